@@ -127,3 +127,48 @@ def test_failed_fast_attempt_is_solved_again_with_the_defaults(monkeypatch):
     assert attempts[0] == 1 and len(attempts) == 2
     np.testing.assert_allclose(q_new, q_ref, atol=1e-4)
     np.testing.assert_allclose(tau_new, tau_ref, atol=1e-4)
+
+
+def test_reused_solver_gives_the_answer_of_a_fresh_one():
+    """conic.SOLVER_POOL re-uses a solver for a program of the same pattern: same bits.
+
+    Clarabel's data update keeps the KKT factorisation's symbolic part; with equilibration
+    off (FAST_SETTINGS) nothing else carries over, so plans stay independent of what was
+    solved before and of the thread (test_threaded_portfolio_gives_the_same_plan_as_serial).
+    """
+    sc = Scenario.from_config(Config.from_flat(CASES['leh']))
+    q, tau, eta = start_plan(sc)
+    step = DirectJointStep(sc.num_slots)
+    q_other, tau_other = step.solve(sc, q, tau, eta)       # a different program first
+    conic.SOLVER_POOL.clear()
+    q_fresh, tau_fresh = step.solve(sc, q_other, tau_other, eta)
+    made = []
+    real = conic.clarabel.DefaultSolver
+    conic.SOLVER_POOL.clear()
+    step.solve(sc, q, tau, eta)                            # leaves its solver in the pool
+    conic.clarabel.DefaultSolver = lambda *args: made.append(1) or real(*args)
+    try:
+        q_reused, tau_reused = step.solve(sc, q_other, tau_other, eta)
+    finally:
+        conic.clarabel.DefaultSolver = real
+    assert not made                                        # the pooled solver was used
+    np.testing.assert_array_equal(q_reused, q_fresh)
+    np.testing.assert_array_equal(tau_reused, tau_fresh)
+
+
+def test_solver_pool_never_hands_one_solver_to_two_users():
+    """A solver is out of the pool while it is used; other patterns get no solver."""
+    pool = conic._SolverPool(size=2)
+    a = conic.scipy.sparse.csc_matrix(np.eye(3))
+    p = conic.scipy.sparse.csc_matrix((3, 3))
+    pool.give('k', p, a, 'solver-1')
+    assert pool.take('k', p, a) == 'solver-1'
+    assert pool.take('k', p, a) is None                    # taken: not handed out twice
+    other = conic.scipy.sparse.csc_matrix(np.ones((3, 3)))
+    pool.give('k', p, a, 'solver-1')
+    assert pool.take('k', p, other) is None                # another sparsity pattern
+    assert pool.take('j', p, a) is None                    # another layout or settings
+    for name in ('solver-2', 'solver-3'):
+        pool.give('k', p, a, name)
+    assert {pool.take('k', p, a), pool.take('k', p, a), pool.take('k', p, a)} == {
+        'solver-2', 'solver-3', None}                      # oldest dropped beyond size

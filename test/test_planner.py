@@ -172,6 +172,33 @@ def test_replan_after_deviation_keeps_past_and_meets_constraints():
     assert np.max(np.linalg.norm(np.diff(r.q_xy_m[k:], axis=0), axis=1)) <= sc.step_m + 1e-6
 
 
+def test_warm_start_survives_solver_round_off_in_the_previous_plan():
+    """A previous plan whose steps exceed V_max delta_t by round-off is still the warm start.
+
+    Plans meet the speed limit to the 1e-6 m tolerance of the true-constraint check; a warm
+    start that required it exactly fell back to the straight line (a 3.5x slower replan
+    from a worse start, seen after a change of solver settings moved the round-off); so
+    did a deviation whose fade-out lengthened a V_max step.  Now the path is blended with
+    the straight line just enough to fly.
+    """
+    from uavbc_ros.core.model import straight_line
+    from uavbc_ros.core.planner import _feasible_warm_start
+    cfg = cfg_with(**SHORT)
+    sc = Scenario.from_config(cfg)
+    planned = plan_mission(cfg, planner=PLANNER).q_xy_m.copy()
+    steps = np.linalg.norm(np.diff(planned, axis=0), axis=1)
+    i = int(np.argmax(steps))
+    assert steps[i] >= sc.step_m * (1 - 1e-6)         # the plan has a transit at V_max
+    planned[i + 1] += (planned[i + 1] - planned[i]) / steps[i] * (sc.step_m - steps[i] + 1e-9)
+    assert np.max(np.linalg.norm(np.diff(planned, axis=0), axis=1)) > sc.step_m
+    moved = sc.replace(start_xy_m=planned[0] + np.array([0.0, 0.5]))
+    warm = _feasible_warm_start(moved, planned)
+    assert np.max(np.linalg.norm(np.diff(warm, axis=0), axis=1)) <= sc.step_m
+    line = straight_line(moved)
+    spread = np.max(np.linalg.norm(planned - line, axis=1))
+    assert np.max(np.linalg.norm(warm - planned, axis=1)) <= 0.5 + 0.05 * spread
+
+
 def test_replan_rejects_bad_slot_index():
     """A slot index outside the mission is a ValueError naming the range."""
     cfg = cfg_with(**SHORT)

@@ -16,7 +16,9 @@ blocks (energy state z; for the joint step tau and the square epigraph v; t when
 
 from __future__ import annotations
 
+import collections
 import functools
+import threading
 
 import clarabel
 import numpy as np
@@ -45,10 +47,14 @@ class ConeProgram:
     def solve(self, p_matrix, c: np.ndarray, settings: dict | None = None) -> np.ndarray:
         """Assemble and solve; returns x or raises :class:`SubproblemError`.
 
-        Clarabel runs first without iterative refinement of its KKT solves
-        (:data:`FAST_SETTINGS`): on these programs that is 1.7x faster with the same
-        iterations and objective to about 1e-8.  Should that answer not be ``Solved`` /
-        ``AlmostSolved``, the program is solved again with Clarabel's defaults.
+        Clarabel runs first with :data:`FAST_SETTINGS` (no iterative refinement of its KKT
+        solves, no equilibration, no presolve): on these programs that is about 1.8x faster
+        with the same iterations and objective to about 1e-7.  That first attempt re-uses a
+        solver of an earlier program with the same sparsity pattern (:class:`_SolverPool`):
+        Clarabel's data update keeps the symbolic factorisation of the KKT system, and
+        without equilibration the answer is bit-identical to a fresh solver's.  Should the
+        answer not be ``Solved`` / ``AlmostSolved``, the program is solved again by a fresh
+        solver with Clarabel's defaults.
         """
         rows, cols, vals, rhs, layout = [], [], [], [], []
         offset = 0
@@ -67,22 +73,93 @@ class ConeProgram:
             p_matrix = scipy.sparse.csc_matrix((self.num_vars, self.num_vars))
         p_upper = scipy.sparse.triu(p_matrix, format='csc')
         b = np.concatenate(rhs)
-        cones = _cones(tuple(layout))
+        layout = tuple(layout)
+        cones = _cones(layout)
         status = ''
-        for base in (FAST_SETTINGS, {}):
-            s = clarabel.DefaultSettings()
-            s.verbose = False
-            for key, value in {**base, **(settings or {})}.items():
-                setattr(s, key, value)
-            sol = clarabel.DefaultSolver(p_upper, c, a, b, cones, s).solve()
+        for attempt, base in enumerate((FAST_SETTINGS, {})):
+            merged = {**base, **(settings or {})}
+            if attempt == 0:
+                key = (self.num_vars, layout, tuple(sorted(merged.items())))
+                solver = SOLVER_POOL.take(key, p_upper, a)
+                if solver is None:
+                    solver = clarabel.DefaultSolver(p_upper, c, a, b, cones,
+                                                    _settings(merged))
+                else:
+                    solver.update(P=p_upper, q=c, A=a, b=b)
+                sol = solver.solve()
+                SOLVER_POOL.give(key, p_upper, a, solver)
+            else:
+                sol = clarabel.DefaultSolver(p_upper, c, a, b, cones,
+                                             _settings(merged)).solve()
             status = str(sol.status)
             if status in ('Solved', 'AlmostSolved'):
                 return np.asarray(sol.x)
         raise SubproblemError('Clarabel status ' + status)
 
 
-#: Clarabel settings of the first attempt (see :meth:`ConeProgram.solve`).
-FAST_SETTINGS = {'iterative_refinement_enable': False}
+#: Clarabel settings of the first attempt (see :meth:`ConeProgram.solve`).  Equilibration
+#: stays off so that a re-used solver gives exactly the answer of a fresh one (Clarabel
+#: keeps the scaling of the data it was built with); the programs are scaled by their
+#: builders (:mod:`.trajectory_step`, :mod:`.joint_step`).
+FAST_SETTINGS = {'iterative_refinement_enable': False, 'equilibrate_enable': False,
+                 'presolve_enable': False}
+
+
+def _settings(values: dict):
+    s = clarabel.DefaultSettings()
+    s.verbose = False
+    for key, value in values.items():
+        setattr(s, key, value)
+    return s
+
+
+class _SolverPool:
+    """Clarabel solvers kept for re-use by programs with the same layout and pattern.
+
+    A solver is taken out while it solves (so threads never share one) and given back
+    afterwards; at most :data:`POOL_SIZE` are kept, least recently returned dropped first
+    (a replanning node meets a new horizon length every slot).
+    """
+
+    def __init__(self, size: int):
+        self.size = size
+        self._lock = threading.Lock()
+        self._free: collections.OrderedDict = collections.OrderedDict()
+
+    @staticmethod
+    def _same_pattern(entry, p_upper, a) -> bool:
+        pa, pp, _ = entry
+        return (np.array_equal(pa[0], a.indptr) and np.array_equal(pa[1], a.indices)
+                and np.array_equal(pp[0], p_upper.indptr)
+                and np.array_equal(pp[1], p_upper.indices))
+
+    def take(self, key, p_upper, a):
+        """Take out a free solver for this key and sparsity pattern (None if there is none)."""
+        with self._lock:
+            for ident, entry in list(self._free.items()):
+                if ident[0] == key and self._same_pattern(entry, p_upper, a):
+                    del self._free[ident]
+                    return entry[2]
+        return None
+
+    def give(self, key, p_upper, a, solver) -> None:
+        """Return a solver after use (or offer a new one)."""
+        entry = ((a.indptr.copy(), a.indices.copy()),
+                 (p_upper.indptr.copy(), p_upper.indices.copy()), solver)
+        with self._lock:
+            self._free[(key, id(solver))] = entry
+            while len(self._free) > self.size:
+                self._free.popitem(last=False)
+
+    def clear(self) -> None:
+        """Drop every kept solver."""
+        with self._lock:
+            self._free.clear()
+
+
+#: Solvers kept by :class:`_SolverPool` (two threads x a few program kinds and horizons).
+POOL_SIZE = 12
+SOLVER_POOL = _SolverPool(POOL_SIZE)
 
 
 @functools.lru_cache(maxsize=64)
@@ -100,10 +177,12 @@ def _cones(layout: tuple[tuple[str, int, int], ...]) -> list:
 
 
 def add_geometry(prog: ConeProgram, sc: Scenario, n1: int, u_d_includes_altitude: bool,
-                 trust_radius_m: float = 0.0, q_prev: np.ndarray | None = None) -> None:
+                 trust_radius_m: float = 0.0, q_prev: np.ndarray | None = None,
+                 with_u_d: bool = True) -> None:
     """End points (eq. 2), speed (eq. 1), u_s >= H^2 + |q - w_s|^2, u_d >= ... (SOC form).
 
-    Variable blocks: q_x [0, n1), q_y [n1, 2 n1), u_s [2 n1, 3 n1), u_d [3 n1, 4 n1).
+    Variable blocks: q_x [0, n1), q_y [n1, 2 n1), u_s [2 n1, 3 n1), u_d [3 n1, 4 n1) (left
+    out with ``with_u_d=False``).
     ``u >= h + |q - w|^2`` is the rotated cone |(2 (q - w), u - h - 1)| <= u - h + 1.
     """
     ix = np.arange(n1)
@@ -112,8 +191,10 @@ def add_geometry(prog: ConeProgram, sc: Scenario, n1: int, u_d_includes_altitude
     prog.add('zero', np.arange(4), np.array([qx[0], qy[0], qx[-1], qy[-1]]), np.ones(4),
              np.array([sc.start_xy_m[0], sc.start_xy_m[1], sc.end_xy_m[0], sc.end_xy_m[1]]))
     h2 = sc.altitude_m ** 2
-    for ublock, w, h in ((us, sc.source_xy_m, h2),
-                         (ud, sc.destination_xy_m, h2 if u_d_includes_altitude else 0.0)):
+    epigraphs = [(us, sc.source_xy_m, h2)]
+    if with_u_d:
+        epigraphs.append((ud, sc.destination_xy_m, h2 if u_d_includes_altitude else 0.0))
+    for ublock, w, h in epigraphs:
         base = 4 * ix
         rows = np.concatenate([base, base + 1, base + 2, base + 3])
         cols = np.concatenate([ublock, qx, qy, ublock])

@@ -28,14 +28,14 @@ import numpy as np
 
 from .config import Config
 from .eta_step import eta_closed_form, eta_exact
-from .evaluate import evaluate_plan, PlanEvaluation
+from .evaluate import evaluate_plan, PlanEvaluation, POSITION_TOL_M
 from .joint_step import DirectJointStep
 from .model import (downlink_snr, harvest_power_w, midpoint, Scenario, straight_line,
                     uplink_rate_bps, via_point)
 from .result import PlanResult, PlanStatus
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
-from .trajectory_step import caching_implied, DirectTrajectoryStep
+from .trajectory_step import caching_implied, DirectTrajectoryStep, enforce_speed
 
 SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
 FIXED_TAU = 0.5
@@ -659,8 +659,11 @@ def _feasible_warm_start(sc: Scenario, planned: np.ndarray) -> np.ndarray:
     """Make the rest of the previous plan a flyable warm start from the new position.
 
     The previous plan's remaining waypoints start where the UB should have been; the offset
-    to where it is fades out linearly over the next slots so that every step respects
-    V_max when possible, falling back to the straight line to q_F.
+    to where it is fades out linearly over the next slots.  Where that (or the solver
+    round-off a plan may carry, within the tolerance of the true-constraint check) makes a
+    step longer than V_max delta_t, the path is blended with the straight line to q_F just
+    enough to fly (:func:`enforce_speed`); the straight line itself only when nothing else
+    is flyable.
     """
     offset = sc.start_xy_m - planned[0]
     dist = float(np.linalg.norm(offset))
@@ -670,6 +673,7 @@ def _feasible_warm_start(sc: Scenario, planned: np.ndarray) -> np.ndarray:
     warm = planned + fade * offset[None, :]
     warm[0] = sc.start_xy_m
     warm[-1] = sc.end_xy_m
+    warm = enforce_speed(warm, sc.step_m)
     steps = np.linalg.norm(np.diff(warm, axis=0), axis=1)
     if steps.size and np.max(steps) <= sc.step_m:
         return warm

@@ -30,6 +30,7 @@ import dataclasses
 import math
 
 import numpy as np
+import scipy.sparse
 
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import harvest_power_from_input_w, Scenario, squared_distance_m2
@@ -135,14 +136,17 @@ class DirectTrajectoryStep:
         """Solve the step of :meth:`TrajectoryStep.solve` (same result up to tolerance)."""
         n1 = self.num_slots + 1
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
-        z0 = 4 * n1
-        num = 5 * n1 + (1 if self.capped else 0)
+        # uncapped, u_d only enters the objective: c_d . (H^2 + |q - w_d|^2) is written as a
+        # diagonal quadratic in q, and the program has the blocks q_x, q_y, u_s, z only
+        z0 = 4 * n1 if self.capped else 3 * n1
+        num = 5 * n1 + 1 if self.capped else 4 * n1
         prog = ConeProgram(num)
         add_geometry(prog, sc, n1, u_d_includes_altitude=True,
                      trust_radius_m=trust_radius_m if self.trust_region else 0.0,
-                     q_prev=q_prev)
+                     q_prev=q_prev, with_u_d=self.capped)
         add_prefix_sums(prog, n1, z0, [(2 * n1, data.e_coef)], upper=data.e_rhs)
         c = np.zeros(num)
+        p_mat = None
         if self.capped:
             t = 5 * n1
             ix = np.arange(n1)
@@ -155,8 +159,13 @@ class DirectTrajectoryStep:
             c[t] = -1.0
         else:
             c[2 * n1:3 * n1] = data.c_s
-            c[3 * n1:4 * n1] = data.c_d
-        x = prog.solve(None, c)
+            w_d = sc.destination_xy_m
+            c[:n1] = -2.0 * data.c_d * w_d[0]
+            c[n1:2 * n1] = -2.0 * data.c_d * w_d[1]
+            iq = np.arange(2 * n1)            # every q entry, zero or not: a fixed pattern
+            p_mat = scipy.sparse.csc_matrix((np.tile(2.0 * data.c_d, 2), (iq, iq)),
+                                            shape=(num, num))
+        x = prog.solve(p_mat, c)
         q = np.column_stack([x[:n1], x[n1:2 * n1]])
         q[0] = sc.start_xy_m
         q[-1] = sc.end_xy_m
@@ -164,11 +173,15 @@ class DirectTrajectoryStep:
 
 
 def enforce_speed(q: np.ndarray, step_m: float) -> np.ndarray:
-    """Remove solver round-off from the speed constraints by a tiny contraction.
+    """Meet ||q_{n+1} - q_n|| <= V delta_t (eq. 1) by blending with the straight line.
 
-    Interior-point solutions can exceed ||q_{n+1} - q_n|| <= V delta_t by ~1e-9 m.  Blending
-    with the straight line between the fixed end points (which is feasible whenever the
-    problem is) restores the bound exactly while moving no point by more than the excess.
+    Interior-point solutions can exceed the bound by ~1e-9 m; a warm start built from an
+    earlier plan (planner._feasible_warm_start) can exceed it by more.  The path
+    (1 - lam) q + lam line, with line the straight line between the same end points (which is
+    feasible whenever the problem is), has steps of at most (1 - lam) max_step + lam
+    line_step, so the smallest such lam (with a margin) restores the bound exactly; for
+    round-off no point moves by more than about the excess.  Returned unchanged when the
+    straight line itself is at V max (then nothing else is flyable).
     """
     steps = np.linalg.norm(np.diff(q, axis=0), axis=1)
     if steps.size == 0 or np.max(steps) <= step_m:
