@@ -12,6 +12,7 @@ with sparse triplets built by numpy.  The cvxpy formulations stay as the readabl
 
 Layout of x (each block of length n1 = N + 1): q_x, q_y, u_s, u_d, then the step-specific
 blocks (energy state z; for the joint step tau and the square epigraph v; t when capped).
+The uncapped trajectory step leaves u_d out (its objective term is a quadratic in q).
 """
 
 from __future__ import annotations
