@@ -28,7 +28,7 @@ import numpy as np
 
 from .config import Config
 from .eta_step import eta_closed_form, eta_exact
-from .evaluate import evaluate_plan, PlanEvaluation, POSITION_TOL_M
+from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
 from .model import (downlink_snr, harvest_power_w, midpoint, Scenario, straight_line,
                     uplink_rate_bps, via_point)
