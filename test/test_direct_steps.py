@@ -161,14 +161,16 @@ def test_solver_pool_never_hands_one_solver_to_two_users():
     pool = conic._SolverPool(size=2)
     a = conic.scipy.sparse.csc_matrix(np.eye(3))
     p = conic.scipy.sparse.csc_matrix((3, 3))
-    pool.give('k', p, a, 'solver-1')
-    assert pool.take('k', p, a) == 'solver-1'
+    pattern = pool.pattern(p, a)
+    pool.give('k', 'solver-1', pattern)
+    assert pool.take('k', p, a) == ('solver-1', pattern)
     assert pool.take('k', p, a) is None                    # taken: not handed out twice
     other = conic.scipy.sparse.csc_matrix(np.ones((3, 3)))
-    pool.give('k', p, a, 'solver-1')
+    pool.give('k', 'solver-1', pattern)
     assert pool.take('k', p, other) is None                # another sparsity pattern
     assert pool.take('j', p, a) is None                    # another layout or settings
     for name in ('solver-2', 'solver-3'):
-        pool.give('k', p, a, name)
-    assert {pool.take('k', p, a), pool.take('k', p, a), pool.take('k', p, a)} == {
+        pool.give('k', name, pattern)
+    taken = [pool.take('k', p, a) for _ in range(3)]
+    assert {t[0] if t else None for t in taken} == {
         'solver-2', 'solver-3', None}                      # oldest dropped beyond size

@@ -49,8 +49,8 @@ class ConeProgram:
         """Assemble and solve; returns x or raises :class:`SubproblemError`.
 
         Clarabel runs first with :data:`FAST_SETTINGS` (no iterative refinement of its KKT
-        solves, no equilibration, no presolve): on these programs that is about 1.8x faster
-        with the same iterations and objective to about 1e-7.  That first attempt re-uses a
+        solves, no equilibration, no presolve; docs/performance.md items 7 and 13 have the
+        measurements: same iterations, objective to about 1e-7).  That first attempt re-uses a
         solver of an earlier program with the same sparsity pattern (:class:`_SolverPool`):
         Clarabel's data update keeps the symbolic factorisation of the KKT system, and
         without equilibration the answer is bit-identical to a fresh solver's.  Should the
@@ -80,18 +80,11 @@ class ConeProgram:
         for attempt, base in enumerate((FAST_SETTINGS, {})):
             merged = {**base, **(settings or {})}
             if attempt == 0:
-                key = (self.num_vars, layout, tuple(sorted(merged.items())))
-                solver = SOLVER_POOL.take(key, p_upper, a)
-                if solver is None:
-                    solver = clarabel.DefaultSolver(p_upper, c, a, b, cones,
-                                                    _settings(merged))
-                else:
-                    solver.update(P=p_upper, q=c, A=a, b=b)
-                sol = solver.solve()
-                SOLVER_POOL.give(key, p_upper, a, solver)
+                sol = SOLVER_POOL.solve((self.num_vars, layout, tuple(sorted(merged.items()))),
+                                        p_upper, c, a, b, lambda: _new_solver(
+                                            p_upper, c, a, b, cones, merged))
             else:
-                sol = clarabel.DefaultSolver(p_upper, c, a, b, cones,
-                                             _settings(merged)).solve()
+                sol = _new_solver(p_upper, c, a, b, cones, merged).solve()
             status = str(sol.status)
             if status in ('Solved', 'AlmostSolved'):
                 return np.asarray(sol.x)
@@ -106,20 +99,21 @@ FAST_SETTINGS = {'iterative_refinement_enable': False, 'equilibrate_enable': Fal
                  'presolve_enable': False}
 
 
-def _settings(values: dict):
+def _new_solver(p_upper, c, a, b, cones, values: dict):
+    """Build a Clarabel solver with the settings ``values`` (quiet)."""
     s = clarabel.DefaultSettings()
     s.verbose = False
     for key, value in values.items():
         setattr(s, key, value)
-    return s
+    return clarabel.DefaultSolver(p_upper, c, a, b, cones, s)
 
 
 class _SolverPool:
     """Clarabel solvers kept for re-use by programs with the same layout and pattern.
 
-    A solver is taken out while it solves (so threads never share one) and given back
-    afterwards; at most :data:`POOL_SIZE` are kept, least recently returned dropped first
-    (a replanning node meets a new horizon length every slot).
+    A solver is taken out while it solves (so threads never share one) and put back
+    afterwards with the pattern it was built for; at most ``size`` are kept, the least
+    recently used dropped first (a replanning node meets a new horizon length every slot).
     """
 
     def __init__(self, size: int):
@@ -128,29 +122,44 @@ class _SolverPool:
         self._free: collections.OrderedDict = collections.OrderedDict()
 
     @staticmethod
-    def _same_pattern(entry, p_upper, a) -> bool:
-        pa, pp, _ = entry
-        return (np.array_equal(pa[0], a.indptr) and np.array_equal(pa[1], a.indices)
-                and np.array_equal(pp[0], p_upper.indptr)
-                and np.array_equal(pp[1], p_upper.indices))
+    def pattern(p_upper, a) -> tuple:
+        """Sparsity pattern of a program (copies: the caller's arrays may change)."""
+        return (a.indptr.copy(), a.indices.copy(), p_upper.indptr.copy(),
+                p_upper.indices.copy())
+
+    @staticmethod
+    def _matches(pattern: tuple, p_upper, a) -> bool:
+        return all(np.array_equal(mine, theirs) for mine, theirs in zip(
+            pattern, (a.indptr, a.indices, p_upper.indptr, p_upper.indices)))
 
     def take(self, key, p_upper, a):
-        """Take out a free solver for this key and sparsity pattern (None if there is none)."""
+        """Take out a free (solver, pattern) for this key and sparsity pattern, or None."""
         with self._lock:
-            for ident, entry in list(self._free.items()):
-                if ident[0] == key and self._same_pattern(entry, p_upper, a):
+            for ident, (solver, pattern) in self._free.items():
+                if ident[0] == key and self._matches(pattern, p_upper, a):
                     del self._free[ident]
-                    return entry[2]
+                    return solver, pattern
         return None
 
-    def give(self, key, p_upper, a, solver) -> None:
-        """Return a solver after use (or offer a new one)."""
-        entry = ((a.indptr.copy(), a.indices.copy()),
-                 (p_upper.indptr.copy(), p_upper.indices.copy()), solver)
+    def give(self, key, solver, pattern: tuple) -> None:
+        """Put a solver (and the pattern it was built for) back, or offer a new one."""
         with self._lock:
-            self._free[(key, id(solver))] = entry
+            self._free[(key, id(solver))] = (solver, pattern)
             while len(self._free) > self.size:
                 self._free.popitem(last=False)
+
+    def solve(self, key, p_upper, c, a, b, build):
+        """Solve with a kept solver after a data update, or with ``build()``; keep it."""
+        found = self.take(key, p_upper, a)
+        if found is None:
+            solver, pattern = build(), self.pattern(p_upper, a)
+        else:
+            solver, pattern = found
+            solver.update(P=p_upper, q=c, A=a, b=b)
+        try:
+            return solver.solve()
+        finally:
+            self.give(key, solver, pattern)
 
     def clear(self) -> None:
         """Drop every kept solver."""
