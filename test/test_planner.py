@@ -172,6 +172,30 @@ def test_replan_after_deviation_keeps_past_and_meets_constraints():
     assert np.max(np.linalg.norm(np.diff(r.q_xy_m[k:], axis=0), axis=1)) <= sc.step_m + 1e-6
 
 
+@pytest.mark.parametrize('model', ['linear', 'nonlinear'])
+def test_replan_method_bcd_matches_the_joint_replan(model):
+    """solver.replan_method: the paper's q step (default) replans as well as the joint one.
+
+    Measured on 297 replans of the 33 IPOPT reference scenarios (docs/performance.md): the
+    worst gap was 2.5e-6.  Here both run on the default mission after deviations of 0.5 and
+    5 m at two slots; the bcd replan never builds a joint step (fresh planners).
+    """
+    cfg = cfg_with(**{'harvest.model': model})
+    first = plan_mission(cfg, planner=PLANNER)
+    sc = Scenario.from_config(cfg)
+    for k, dev in ((50, 5.0), (120, 0.5)):
+        pos = first.q_xy_m[k] + np.array([0.0, dev])
+        energy = float(energy_margin_j(sc, first.q_xy_m, first.tau)[k - 1])
+        got = {}
+        for method in ('bcd', 'joint'):
+            planner = Planner()
+            got[method] = replan(cfg.updated({'solver.replan_method': method}), first, k, pos,
+                                 energy, planner=planner)
+            assert_true_constraints(got[method])
+            assert bool(planner._cache._joint) == (method == 'joint')
+        assert got['bcd'].objective_bits >= got['joint'].objective_bits * (1 - 1e-5), (k, dev)
+
+
 def test_warm_start_survives_solver_round_off_in_the_previous_plan():
     """A previous plan whose steps exceed V_max delta_t by round-off is still the warm start.
 

@@ -197,6 +197,21 @@ class Planner:
         reach = float(np.linalg.norm(sc.end_xy_m - sc.start_xy_m))
         if reach > sc.num_slots * sc.step_m * (1.0 + 1e-12):
             return self._unreachable(sc, scheme, reach, time.perf_counter() - t0)
+        best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0)
+        timings = {'tau_eta_s': sum(r.tau_eta_s for r in all_runs),
+                   'trajectory_s': sum(r.trajectory_s for r in all_runs)}
+        final = evaluate_plan(sc, best.q, best.tau, best.eta, check_demand=True)
+        status, message = self._final_status(sc, final, best.status, best.message)
+        return PlanResult(status=status, q_xy_m=best.q, tau=best.tau, eta=best.eta,
+                          evaluation=final, history_bits=best.history,
+                          iterations=best.iterations,
+                          solve_time_s=time.perf_counter() - t0, scheme=scheme,
+                          message=message, timings_s=timings)
+
+    def _portfolio(self, sc: Scenario, scheme: str, opts: SolverOptions,
+                   initial_q: np.ndarray | None, t0: float
+                   ) -> tuple['_BcdRun', list['_BcdRun']]:
+        """Run the BCD from every start of :meth:`plan`; the best run and all of them."""
         fixed_tau = scheme == 'fixed-tau'
         if scheme == 'fixed-trajectory':
             starts = [via_point(sc, midpoint(sc))]
@@ -206,10 +221,7 @@ class Planner:
             starts = [q]
         elif (opts.initial_trajectory == 'multi_start'
               and sc.num_slots > MULTI_START_MAX_SLOTS):
-            # the coarse portfolio's plan, and the paper's straight-line start, at full N
-            # (the coarse plan alone is 40 % faster at N = 2000 but lost 4.5e-5 at N = 240
-            # against the paper's BCD from the straight line: test_long_mission_...)
-            starts = [self._coarse_start(sc, scheme, opts), straight_line(sc)]
+            starts = self._coarse_starts(sc, scheme, opts)
         else:
             starts = distinct_paths(initial_paths(sc, opts.initial_trajectory))
         runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0) for q in starts]
@@ -232,15 +244,7 @@ class Planner:
             self._each(ranked[:SNAP_RUNS if sc.num_slots <= MULTI_START_MAX_SLOTS else 0],
                        _snap_and_iterate, opts)
             best = max(runs, key=key)
-        timings = {'tau_eta_s': sum(r.tau_eta_s for r in all_runs),
-                   'trajectory_s': sum(r.trajectory_s for r in all_runs)}
-        final = evaluate_plan(sc, best.q, best.tau, best.eta, check_demand=True)
-        status, message = self._final_status(sc, final, best.status, best.message)
-        return PlanResult(status=status, q_xy_m=best.q, tau=best.tau, eta=best.eta,
-                          evaluation=final, history_bits=best.history,
-                          iterations=best.iterations,
-                          solve_time_s=time.perf_counter() - t0, scheme=scheme,
-                          message=message, timings_s=timings)
+        return best, all_runs
 
     @staticmethod
     def _each(runs: list['_BcdRun'], work, opts: SolverOptions) -> None:
@@ -259,20 +263,32 @@ class Planner:
             for future in [pool.submit(work, run) for run in runs]:
                 future.result()
 
-    def _coarse_start(self, sc: Scenario, scheme: str, opts: SolverOptions) -> np.ndarray:
+    def _coarse_starts(self, sc: Scenario, scheme: str, opts: SolverOptions
+                       ) -> list[np.ndarray]:
         """Multi-start on a coarser slot grid, interpolated to the full one (long missions).
 
         The same mission with MULTI_START_MAX_SLOTS slots of T / N_c each is planned with the
-        full portfolio; its trajectory, linearly interpolated in time, is a flyable warm
+        full portfolio; a coarse trajectory, linearly interpolated in time, is a flyable warm
         start of the fine problem (an interpolated step is a fraction of a coarse step, so
-        the speed limit holds).  The fine level runs from it and from the straight line.
+        the speed limit holds).  The fine level refines the best coarse plan and the best
+        coarse run from the straight line (the basin of the paper's single start: the best
+        coarse plan alone lost 4.5e-5 at N = 240 against the BCD from the straight line,
+        test_long_mission_...).  Refining the coarse straight-line run instead of flying the
+        straight line again at full resolution takes 5 instead of 8 SCA iterations at
+        N = 2000 (docs/performance.md, item 17).
         """
         n_c = MULTI_START_MAX_SLOTS
         coarse = sc.replace(num_slots=n_c, slot_s=sc.duration_s / n_c)
-        q_c = self.plan(coarse, scheme, opts).q_xy_m
+        best, runs = self._portfolio(coarse, scheme, opts, None, time.perf_counter())
+        line = straight_line(coarse)
+        key = (lambda r: (r.ev.feasible, r.ev.objective_bits))
+        from_line = [r for r in runs if np.array_equal(r.start, line)]
+        picked = [best] + ([max(from_line, key=key)] if from_line else [])
         t_c = np.linspace(0.0, sc.duration_s, n_c + 1)
         t_f = np.linspace(0.0, sc.duration_s, sc.num_slots + 1)
-        return np.column_stack([np.interp(t_f, t_c, q_c[:, 0]), np.interp(t_f, t_c, q_c[:, 1])])
+        return distinct_paths([np.column_stack([np.interp(t_f, t_c, r.q[:, 0]),
+                                                np.interp(t_f, t_c, r.q[:, 1])])
+                               for r in picked])
 
     def _fallback_step(self, sc, q, tau, eta, radius, opts, err):
         """Retry a failed trajectory step with the other conic backend."""
@@ -317,7 +333,7 @@ class Planner:
 
 
 #: Longest horizon planned with the full multi-start portfolio; longer missions run it on a
-#: grid of this many slots and refine its plan at full resolution (Planner._coarse_start).
+#: grid of this many slots and refine its plan at full resolution (Planner._coarse_starts).
 MULTI_START_MAX_SLOTS = 200
 
 #: Rounds of transit-slot snapping (then SCA again) after the best run converged, and the
@@ -336,7 +352,7 @@ class _BcdRun:
         self.planner, self.sc, self.opts = planner, sc, opts
         self.fixed_tau, self.t0 = fixed_tau, t0
         n1 = sc.num_slots + 1
-        self.q = q
+        self.q = self.start = q
         tau = np.full(n1, FIXED_TAU) if fixed_tau else np.zeros(n1)
         ts = time.perf_counter()
         self.tau, self.eta = planner._polish(sc, q, tau, np.full(n1, sc.eta_max), opts,
@@ -631,9 +647,10 @@ def replan(cfg: Config, previous: PlanResult, slot_index: int, position_xy_m,
 
     Returns a FULL-horizon plan (slots 0..N, same mission start): slots before
     ``slot_index`` are copied from ``previous``, the rest are re-planned, warm-started from
-    the remaining part of ``previous``, with ``solver.replan_patience`` instead of
-    ``solver.patience``.  ``evaluation``, ``status`` and ``objective_bits``
-    refer to the re-planned part; ``first_slot`` says where it starts.
+    the remaining part of ``previous``, with ``solver.replan_patience`` and
+    ``solver.replan_method`` instead of ``solver.patience`` and ``solver.method``.
+    ``evaluation``, ``status`` and ``objective_bits`` refer to the re-planned part;
+    ``first_slot`` says where it starts.
     """
     sc = Scenario.from_config(cfg)
     k = int(slot_index)
@@ -645,7 +662,8 @@ def replan(cfg: Config, previous: PlanResult, slot_index: int, position_xy_m,
     sub = remaining_scenario(sc, previous, k, position_xy_m, energy_j)
     warm = _feasible_warm_start(sub, previous.q_xy_m[k:])
     opts = dataclasses.replace(SolverOptions.from_config(cfg),
-                               patience=cfg.solver.replan_patience)
+                               patience=cfg.solver.replan_patience,
+                               method=cfg.solver.replan_method)
     part = (planner or Planner()).plan(sub, 'proposed', opts, initial_q=warm)
     part.q_xy_m = np.concatenate([previous.q_xy_m[:k], part.q_xy_m])
     part.tau = np.concatenate([previous.tau[:k], part.tau])
