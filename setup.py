@@ -2,7 +2,7 @@
 
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE_NAME = 'uavbc_ros'
 
@@ -17,6 +17,13 @@ NODE_ENTRY_POINTS = {
     'setpoint_bridge': 'uavbc_ros.nodes.setpoint_bridge:main',
 }
 
+# The structured interior-point solver of the SCA steps (uavbc_ros/core/slot_ipm.py loads
+# it with ctypes; plain C99, the Python API only for an empty module init).  Without a C compiler the build still has to
+# succeed: the planner then falls back to Clarabel (optional=True).
+SLOT_IPM = Extension('uavbc_ros.core._slot_ipm', sources=['uavbc_ros/core/_slot_ipm.c'],
+                     define_macros=[('SLOT_IPM_PYTHON_MODULE', '1')],
+                     extra_compile_args=['-O2'], libraries=['m'], optional=True)
+
 setup(
     name=PACKAGE_NAME,
     version='0.1.0',
@@ -28,9 +35,10 @@ setup(
         ('share/' + PACKAGE_NAME + '/launch', glob('launch/*')),
     ],
     package_data={PACKAGE_NAME: ['data/*.yaml']},
+    ext_modules=[SLOT_IPM],
     include_package_data=True,
     install_requires=['setuptools'],
-    zip_safe=True,
+    zip_safe=False,
     maintainer='uavbc_ros maintainers',
     maintainer_email='uavbc-maintainers@example.com',
     description='Planner and node set for a cache-assisted UAV backscatter relay.',

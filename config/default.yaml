@@ -49,7 +49,7 @@ solver:  # planner (Algorithms 1 and 2)
   eta_method: exact  # eta step: exact convex optimum of P1.1^eta, or closed_form (Theorem 2, eq. 45)
   initial_trajectory: multi_start  # initial path of the BCD: straight (q_I -> q_F), via_midpoint (to the source-destination midpoint and back), via_source, via_best_rate (to the point of highest backscatter rate), or multi_start (run from all four, keep the best plan)
   method: joint  # trajectory block of the BCD: bcd is the paper's Algorithm 1/2 (q with tau fixed, P1.2^q / P2.2^q); joint widens it to (q, tau) together by SCA (docs/model.md), then the exact tau and eta steps follow as in the paper
-  backend: clarabel  # conic solver of the trajectory step: clarabel (matrices assembled directly, fastest), or the cvxpy models cvxpy_clarabel / cvxpy_ecos (reference formulations)
+  backend: slot_ipm  # solver of the trajectory and joint steps: slot_ipm (compiled interior-point method over the slot structure, Clarabel when it does not converge or is not built; fastest), clarabel (matrices assembled directly), or the cvxpy models cvxpy_clarabel / cvxpy_ecos (reference formulations)
   trust_region_m: 0.0  # per-iteration bound on how far any waypoint may move in one trajectory step; 0 disables it [m]
   time_limit_s: 60.0  # wall-clock limit of one plan; the best plan so far is returned when it is reached [s]
   threads: 2  # threads on which the runs of a multi-start portfolio are solved side by side (Clarabel releases the GIL); 1 runs them one after another, with the same result

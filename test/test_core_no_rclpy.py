@@ -6,6 +6,7 @@ module of the core found by walking the package.  Nothing may fail, and no refus
 may have been loaded.
 """
 
+import importlib.machinery
 import json
 import subprocess
 import sys
@@ -76,8 +77,14 @@ def test_every_core_module_imports_without_rclpy():
     assert report['attempts'] == [], 'core modules tried to import: {}'.format(
         report['attempts'])
     assert report['loaded'] == []
-    expected = sorted('uavbc_ros.core.' + p.stem
-                      for p in (REPO_ROOT / 'uavbc_ros' / 'core').glob('*.py')
-                      if p.stem != '__init__')
+    core = REPO_ROOT / 'uavbc_ros' / 'core'
+    # Python modules, and the compiled solver when it is built (setup.py, slot_ipm.py)
+    stems = {p.stem for p in core.glob('*.py') if p.stem != '__init__'}
+    for p in core.iterdir():
+        suffix = next((x for x in importlib.machinery.EXTENSION_SUFFIXES
+                       if p.name.endswith(x)), None)   # the longest suffix comes first
+        if suffix:
+            stems.add(p.name[:-len(suffix)])
+    expected = sorted('uavbc_ros.core.' + stem for stem in stems)
     assert sorted(m for m in report['imported'] if m.count('.') == 2) == expected
     assert report['core_file'].startswith(str(REPO_ROOT))

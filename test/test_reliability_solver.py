@@ -65,19 +65,20 @@ def test_every_trajectory_solver_failing_keeps_the_initial_plan(reference):
 
 
 def test_primary_backend_failure_uses_the_fallback_backend(reference):
-    """Clarabel fails: the trajectory step is retried with the other backend (ECOS)."""
+    """The configured backend fails: the step is retried with the other backend (ECOS)."""
     planner = Planner()
     real_get = planner._cache.get
     failing = FailingStep()
     backends = []
+    cfg = load_config(overrides={**SHORT, 'solver.initial_trajectory': 'straight'})
+    assert cfg.solver.backend == 'slot_ipm'         # the default
 
     def get(num_slots, backend, trust, capped=False):
         backends.append(backend)
-        return failing if backend == 'clarabel' else real_get(num_slots, backend, trust,
-                                                              capped)
+        return failing if backend == cfg.solver.backend else real_get(num_slots, backend,
+                                                                      trust, capped)
     planner._cache.get = get
     planner._cache.joint = lambda *args, **kwargs: failing
-    cfg = load_config(overrides={**SHORT, 'solver.initial_trajectory': 'straight'})
     result = plan_mission(cfg, planner=planner)
     assert 'cvxpy_ecos' in backends and failing.calls >= 1
     assert_never_a_bad_plan(result)

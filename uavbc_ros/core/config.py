@@ -157,10 +157,12 @@ SCHEMA: dict[str, Field] = {
                        'Algorithm 1/2 (q with tau fixed, P1.2^q / P2.2^q); joint widens it to '
                        '(q, tau) together by SCA (docs/model.md), then the exact tau and eta '
                        'steps follow as in the paper', '', choices=('joint', 'bcd')),
-    'solver.backend': F('str', 'clarabel', 'conic solver of the trajectory step: clarabel '
-                        '(matrices assembled directly, fastest), or the cvxpy models '
+    'solver.backend': F('str', 'slot_ipm', 'solver of the trajectory and joint steps: '
+                        'slot_ipm (compiled interior-point method over the slot structure, '
+                        'Clarabel when it does not converge or is not built; fastest), '
+                        'clarabel (matrices assembled directly), or the cvxpy models '
                         'cvxpy_clarabel / cvxpy_ecos (reference formulations)', '',
-                        choices=('clarabel', 'cvxpy_clarabel', 'cvxpy_ecos')),
+                        choices=('slot_ipm', 'clarabel', 'cvxpy_clarabel', 'cvxpy_ecos')),
     'solver.trust_region_m': F('float', 0.0, 'per-iteration bound on how far any waypoint '
                                'may move in one trajectory step; 0 disables it', 'm',
                                low=0.0, high=1.0e6),

@@ -32,7 +32,9 @@ import scipy.sparse
 
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import Scenario, squared_distance_m2
-from .trajectory_step import harvest_power_and_slope
+from . import slot_ipm
+from .slot_ipm import SlotQcqp
+from .trajectory_step import harvest_power_and_slope, reach_bound_m2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,20 +105,35 @@ def joint_data(sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray, eta: np.n
 
 
 class DirectJointStep:
-    """The joint step assembled directly for Clarabel (see :mod:`.conic`).
+    """The joint step assembled directly for Clarabel (see :mod:`.conic`) or slot-structured.
 
     Variables: q_x, q_y, u_s, u_d, tau, v, z (energy state), each of length N + 1.
     """
 
-    def __init__(self, num_slots: int):
+    def __init__(self, num_slots: int, structured: bool = False):
         self.num_slots = num_slots
-        self.backend = 'clarabel'
+        self.structured = structured and slot_ipm.available()
+        self.backend = 'slot_ipm' if self.structured else 'clarabel'
 
     def solve(self, sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray,
               eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Solve the step of :meth:`JointStep.solve` (same result up to solver tolerance)."""
+        """Solve the step of :meth:`JointStep.solve` (same result up to solver tolerance).
+
+        With ``structured`` the slot-structured interior-point solver (:mod:`.slot_ipm`)
+        runs first; should it not converge, Clarabel solves the same program.
+        """
         n1 = self.num_slots + 1
         d = joint_data(sc, q_prev, tau_prev, eta)
+        if self.structured:
+            try:
+                x, _ = slot_ipm.solve(joint_qcqp(sc, d, q_prev, tau_prev))
+            except slot_ipm.SlotSolveError:
+                pass
+            else:
+                q = x[:, :2].copy()
+                q[0] = sc.start_xy_m
+                q[-1] = sc.end_xy_m
+                return q, np.clip(x[:, 4], 0.0, 1.0)
         ix = np.arange(n1)
         us, ud, tau, v, z = 2 * n1, 3 * n1, 4 * n1, 5 * n1, 6 * n1
         num = 7 * n1
@@ -150,3 +167,69 @@ class DirectJointStep:
         q[0] = sc.start_xy_m
         q[-1] = sc.end_xy_m
         return q, np.clip(x[tau:tau + n1], 0.0, 1.0)
+
+
+#: Per-slot variables of the joint step in the structured solver (:mod:`.slot_ipm`).
+JOINT_VARS = ('q_x', 'q_y', 'u_s', 'u_d', 'tau', 'v', 'z')
+
+
+def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndarray
+               ) -> SlotQcqp:
+    """The joint step as a slot-structured QCQP (same program as :class:`DirectJointStep`).
+
+    Per slot x_n = (q_x, q_y, u_s, u_d, tau, v, z); constraints u_s >= H^2 + |q - w_s|^2,
+    u_d >= H^2 + |q - w_d|^2, v >= (en_b tau + en_hb u_s + en_c)^2, 0 <= tau <= 1,
+    z >= en_rhs, the speed limit, the energy state z_n = z_{n-1} + en_tau tau + en_us u_s
+    - v / 4, and the end points; u_s and u_d are bounded above by the reach of any flyable
+    path (:func:`~uavbc_ros.core.trajectory_step.reach_bound_m2`, which cuts off no
+    trajectory but keeps the optimal set bounded).  The start point is the previous iterate
+    with tight slacks.
+    """
+    n1 = q_prev.shape[0]
+    qx, qy, us, ud, tau, v, z = range(7)
+    p = SlotQcqp.empty(n1, 7, 8)
+    h2 = sc.altitude_m ** 2
+    for i, (u, w) in enumerate(((us, sc.source_xy_m), (ud, sc.destination_xy_m))):
+        p.qd[:, i, 0, qx] = 1.0
+        p.qd[:, i, 1, qy] = 1.0
+        p.qe[:, i, 0] = -w[0]
+        p.qe[:, i, 1] = -w[1]
+        p.qa[:, i, u] = -1.0
+        p.qb[:, i] = h2
+    p.qd[:, 2, 0, tau] = d.en_b
+    p.qd[:, 2, 0, us] = d.en_hb
+    p.qe[:, 2, 0] = d.en_c
+    p.qa[:, 2, v] = -1.0
+    p.qa[:, 3, tau] = -1.0
+    p.qa[:, 4, tau] = 1.0
+    p.qb[:, 4] = -1.0
+    p.qa[:, 5, z] = -1.0
+    p.qb[:, 5] = d.en_rhs
+    for i, (u, w) in ((6, (us, sc.source_xy_m)), (7, (ud, sc.destination_xy_m))):
+        p.qa[:, i, u] = 1.0
+        p.qb[:, i] = -reach_bound_m2(sc, n1, w)
+    p.active[:] = True
+    p.ee[:, z] = 1.0
+    p.ee[:, tau] = -d.en_tau
+    p.ee[:, us] = -d.en_us
+    p.ee[:, v] = 0.25
+    p.ef[1:, z] = -1.0
+    # objective: 1/4 (sq_a tau + sq_us u_s + sq_ud u_d + sq_c)^2 - obj . x
+    mvec = np.zeros((n1, 7))
+    mvec[:, tau], mvec[:, us], mvec[:, ud] = d.sq_a, d.sq_us, d.sq_ud
+    p.P = 0.5 * mvec[:, :, None] * mvec[:, None, :]
+    p.c = 0.5 * d.sq_c[:, None] * mvec
+    p.c[:, tau] -= d.obj_tau
+    p.c[:, us] -= d.obj_us
+    p.c[:, ud] -= d.obj_ud
+    p.step2 = sc.step_m ** 2
+    x0 = p.x0
+    x0[:, qx], x0[:, qy] = q_prev[:, 0], q_prev[:, 1]
+    x0[0, :2], x0[-1, :2] = sc.start_xy_m, sc.end_xy_m
+    x0[:, us] = squared_distance_m2(x0[:, :2], sc.source_xy_m, sc.altitude_m)
+    x0[:, ud] = squared_distance_m2(x0[:, :2], sc.destination_xy_m, sc.altitude_m)
+    x0[:, tau] = np.clip(tau_prev, 0.0, 1.0)
+    x0[:, v] = (d.en_b * x0[:, tau] + d.en_hb * x0[:, us] + d.en_c) ** 2
+    x0[:, z] = np.cumsum(d.en_tau * x0[:, tau] + d.en_us * x0[:, us] - 0.25 * x0[:, v])
+    p.fixed[0, :2] = p.fixed[-1, :2] = True
+    return p

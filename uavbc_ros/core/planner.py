@@ -38,6 +38,9 @@ from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_cappe
 from .trajectory_step import caching_implied, DirectTrajectoryStep, enforce_speed
 
 SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
+#: Backends that assemble the steps directly (thread-safe, GIL released while solving):
+#: the slot-structured solver (with Clarabel as its fallback) and Clarabel alone.
+DIRECT_BACKENDS = ('slot_ipm', 'clarabel')
 FIXED_TAU = 0.5
 
 
@@ -51,7 +54,7 @@ class SolverOptions:
     eta_method: str = 'exact'
     initial_trajectory: str = 'straight'
     method: str = 'bcd'
-    backend: str = 'clarabel'
+    backend: str = 'slot_ipm'
     trust_region_m: float = 0.0
     time_limit_s: float = 60.0
     patience: int = 1
@@ -83,8 +86,8 @@ class _StepCache:
             if key not in self._joint:
                 if len(self._joint) > 4:
                     self._joint.pop(next(iter(self._joint)))
-                if backend == 'clarabel':
-                    self._joint[key] = DirectJointStep(num_slots)
+                if backend in DIRECT_BACKENDS:
+                    self._joint[key] = DirectJointStep(num_slots, backend == 'slot_ipm')
                 else:
                     from .cvxpy_steps import JointStep
                     self._joint[key] = JointStep(num_slots, backend)
@@ -96,8 +99,9 @@ class _StepCache:
             if key not in self._steps:
                 if len(self._steps) > 8:
                     self._steps.pop(next(iter(self._steps)))
-                if backend == 'clarabel':
-                    self._steps[key] = DirectTrajectoryStep(num_slots, trust, capped)
+                if backend in DIRECT_BACKENDS:
+                    self._steps[key] = DirectTrajectoryStep(num_slots, trust, capped,
+                                                            backend == 'slot_ipm')
                 else:
                     from .cvxpy_steps import TrajectoryStep   # imports cvxpy only when asked
                     self._steps[key] = TrajectoryStep(num_slots, backend, trust, capped)
@@ -254,7 +258,7 @@ class Planner:
         the threads.  Clarabel releases the GIL while it solves, which is most of a run's
         time; the cvxpy backends keep state in their compiled problems and run serially.
         """
-        threads = min(opts.threads, len(runs)) if opts.backend == 'clarabel' else 1
+        threads = min(opts.threads, len(runs)) if opts.backend in DIRECT_BACKENDS else 1
         if threads <= 1:
             for run in runs:
                 work(run)

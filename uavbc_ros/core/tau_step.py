@@ -29,6 +29,8 @@ import numpy as np
 import scipy.optimize
 import scipy.sparse
 
+from . import slot_ipm
+
 
 class SubproblemError(RuntimeError):
     """A subproblem solver failed (status in the message)."""
@@ -72,13 +74,15 @@ class TauProblem:
                     and self.caching_margin_bits(tau) >= -rel_tol * bits_scale)
 
 
-def tau_greedy(prob: TauProblem) -> np.ndarray:
+def tau_greedy(prob: TauProblem, compiled: bool = True) -> np.ndarray:
     """Exact optimum of P1^tau without (P1t:b), by the polymatroid greedy (module doc).
 
     Slots are taken in decreasing bits-per-joule order r_n / (e_n + c); each receives the
     largest tau_n that keeps every later prefix energy constraint satisfied.  O(N^2) in the
     worst case with vectorised prefix updates; slots left of an exhausted prefix are skipped
-    in O(1).
+    in O(1).  The loop runs compiled (:func:`uavbc_ros.core.slot_ipm.tau_greedy_fill`, the
+    same operations in the same order) when the library is built, else (or with
+    ``compiled=False``) in Python.
     """
     r = np.asarray(prob.bits_per_tau, dtype=float)
     e = np.asarray(prob.harvest_j, dtype=float)
@@ -88,6 +92,10 @@ def tau_greedy(prob: TauProblem) -> np.ndarray:
     # slack_n = E_0 + sum_{i<=n} e_i - sum_{i<=n} w_i tau_i (current choice)
     slack = prob.initial_j + np.cumsum(e)
     order = np.argsort(-(r / np.where(w > 0, w, np.inf)), kind='stable')
+    if compiled:
+        filled = slot_ipm.tau_greedy_fill(r, w, order, slack)
+        if filled is not None:
+            return np.clip(filled, 0.0, 1.0)
     # Once the slack of slot j is exhausted, no slot i <= j can take any tau (its room is
     # min(slack[i:]) <= slack[j] = 0): those are skipped without touching the array.
     dead_upto = -1

@@ -33,7 +33,9 @@ import numpy as np
 import scipy.sparse
 
 from .conic import add_geometry, add_prefix_sums, ConeProgram
+from . import slot_ipm
 from .model import harvest_power_from_input_w, Scenario, squared_distance_m2
+from .slot_ipm import SlotQcqp
 
 
 def caching_implied(sc: Scenario) -> bool:
@@ -125,17 +127,35 @@ def trajectory_data(sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.n
 class DirectTrajectoryStep:
     """The trajectory step assembled directly for Clarabel (see :mod:`.conic`)."""
 
-    def __init__(self, num_slots: int, trust_region: bool = False, capped: bool = False):
+    def __init__(self, num_slots: int, trust_region: bool = False, capped: bool = False,
+                 structured: bool = False):
         self.num_slots = num_slots
         self.capped = capped
         self.trust_region = trust_region
-        self.backend = 'clarabel'
+        # the capped step has a scalar epigraph variable: no slot structure, Clarabel only
+        self.structured = structured and not capped and slot_ipm.available()
+        self.backend = 'slot_ipm' if self.structured else 'clarabel'
 
     def solve(self, sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
               trust_radius_m: float = 0.0) -> np.ndarray:
-        """Solve the step of :meth:`TrajectoryStep.solve` (same result up to tolerance)."""
+        """Solve the step of :meth:`TrajectoryStep.solve` (same result up to tolerance).
+
+        With ``structured`` the slot-structured interior-point solver (:mod:`.slot_ipm`)
+        runs first; should it not converge, Clarabel solves the same program.
+        """
         n1 = self.num_slots + 1
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
+        if self.structured:
+            radius = trust_radius_m if self.trust_region else 0.0
+            try:
+                x, _ = slot_ipm.solve(trajectory_qcqp(sc, data, q_prev, radius))
+            except slot_ipm.SlotSolveError:
+                pass
+            else:
+                q = x[:, :2].copy()
+                q[0] = sc.start_xy_m
+                q[-1] = sc.end_xy_m
+                return enforce_speed(q, sc.step_m)
         # uncapped, u_d only enters the objective: c_d . (H^2 + |q - w_d|^2) is written as a
         # diagonal quadratic in q, and the program has the blocks q_x, q_y, u_s, z only
         z0 = 4 * n1 if self.capped else 3 * n1
@@ -170,6 +190,67 @@ class DirectTrajectoryStep:
         q[0] = sc.start_xy_m
         q[-1] = sc.end_xy_m
         return enforce_speed(q, sc.step_m)
+
+
+def trajectory_qcqp(sc: Scenario, data: TrajectoryData, q_prev: np.ndarray,
+                    trust_radius_m: float = 0.0) -> SlotQcqp:
+    """The uncapped trajectory step as a slot-structured QCQP (:mod:`.slot_ipm`).
+
+    Per slot x_n = (q_x, q_y, u_s, z): minimise c_s u_s + c_d |q - w_d|^2 subject to
+    u_s >= H^2 + |q - w_s|^2, z <= e_rhs with the energy state z_n = z_{n-1} + e_coef u_s
+    (eq. 63 as prefix sums), the speed limit, the end points and, with a radius, the trust
+    region |q - q_prev| <= radius.  Same program as :class:`DirectTrajectoryStep`, with
+    u_s <= :func:`reach_bound_m2` added: it holds for every flyable path, so no trajectory
+    is cut off, but a slot with c_s = 0 and e_coef = 0 (tau = 1, no weight) no longer has
+    an unbounded set of optimal u_s, on which an interior-point method diverges.
+    """
+    n1 = q_prev.shape[0]
+    qx, qy, us, z = range(4)
+    p = SlotQcqp.empty(n1, 4, 4 if trust_radius_m > 0.0 else 3)
+    w_s, w_d = sc.source_xy_m, sc.destination_xy_m
+    p.qd[:, 0, 0, qx] = 1.0
+    p.qd[:, 0, 1, qy] = 1.0
+    p.qe[:, 0, 0] = -w_s[0]
+    p.qe[:, 0, 1] = -w_s[1]
+    p.qa[:, 0, us] = -1.0
+    p.qb[:, 0] = sc.altitude_m ** 2
+    p.qa[:, 1, z] = 1.0
+    p.qb[:, 1] = -data.e_rhs
+    p.qa[:, 2, us] = 1.0
+    p.qb[:, 2] = -reach_bound_m2(sc, n1, w_s)
+    if trust_radius_m > 0.0:
+        p.qd[:, 3, 0, qx] = 1.0
+        p.qd[:, 3, 1, qy] = 1.0
+        p.qe[:, 3, 0] = -q_prev[:, 0]
+        p.qe[:, 3, 1] = -q_prev[:, 1]
+        p.qb[:, 3] = -trust_radius_m ** 2
+    p.active[:] = True
+    p.ee[:, z] = 1.0
+    p.ee[:, us] = -data.e_coef
+    p.ef[1:, z] = -1.0
+    p.P[:, qx, qx] = p.P[:, qy, qy] = 2.0 * data.c_d
+    p.c[:, qx] = -2.0 * data.c_d * w_d[0]
+    p.c[:, qy] = -2.0 * data.c_d * w_d[1]
+    p.c[:, us] = data.c_s
+    p.step2 = sc.step_m ** 2
+    x0 = p.x0
+    x0[:, :2] = q_prev
+    x0[0, :2], x0[-1, :2] = sc.start_xy_m, sc.end_xy_m
+    x0[:, us] = squared_distance_m2(x0[:, :2], w_s, sc.altitude_m)
+    x0[:, z] = np.cumsum(data.e_coef * x0[:, us])
+    p.fixed[0, :2] = p.fixed[-1, :2] = True
+    return p
+
+
+def reach_bound_m2(sc: Scenario, n1: int, w_xy_m: np.ndarray) -> np.ndarray:
+    """Upper bound of H^2 + |q_n - w|^2 over every path that flies q_I -> q_F in N slots.
+
+    |q_n - q_I| <= n V delta_t and |q_n - q_F| <= (N - n) V delta_t (eq. 1); 1 m of margin.
+    """
+    n = np.arange(n1)
+    reach = np.minimum(np.linalg.norm(sc.start_xy_m - w_xy_m) + n * sc.step_m,
+                       np.linalg.norm(sc.end_xy_m - w_xy_m) + (n1 - 1 - n) * sc.step_m)
+    return sc.altitude_m ** 2 + (reach + 1.0) ** 2
 
 
 def enforce_speed(q: np.ndarray, step_m: float) -> np.ndarray:

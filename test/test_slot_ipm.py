@@ -1,0 +1,154 @@
+"""The compiled slot-structured interior-point solver (uavbc_ros/core/slot_ipm.py).
+
+It must solve the same SCA steps as the Clarabel programs and the readable cvxpy models:
+same subproblem optimum on the trajectory step (whose q is not unique in slots without
+weight), same q and tau on the joint step (strictly concave in tau), a projection problem
+checked against cvxpy, the fallback to Clarabel when it does not converge, and the
+compiled tau greedy bit-identical to the Python loop.
+"""
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from test_direct_steps import CASES, model_value, polished_bits, start_plan
+from uavbc_ros.core import slot_ipm, tau_step
+from uavbc_ros.core.config import Config
+from uavbc_ros.core.cvxpy_steps import JointStep, TrajectoryStep
+from uavbc_ros.core.evaluate import evaluate_plan
+from uavbc_ros.core.joint_step import DirectJointStep
+from uavbc_ros.core.model import Scenario
+from uavbc_ros.core.trajectory_step import DirectTrajectoryStep, trajectory_data
+
+
+@pytest.fixture
+def solves(monkeypatch):
+    """Record the outcome of every slot_ipm.solve call ('ok' or the error)."""
+    calls = []
+    real = slot_ipm.solve
+
+    def recording(prob, max_iterations=None):
+        try:
+            out = real(prob, max_iterations)
+        except slot_ipm.SlotSolveError as err:
+            calls.append(str(err))
+            raise
+        calls.append('ok')
+        return out
+    monkeypatch.setattr(slot_ipm, 'solve', recording)
+    return calls
+
+
+def test_the_compiled_solver_is_built():
+    """setup.py builds _slot_ipm with the package (make test installs it): it loads."""
+    assert slot_ipm.available()
+
+
+@pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2', 'trust-region'])
+def test_trajectory_step_matches_cvxpy(name, solves):
+    """Same optimum of P1.2^q / P2.2^q as the cvxpy model; the trust region is kept."""
+    cfg = Config.from_flat(CASES[name])
+    sc = Scenario.from_config(cfg)
+    q, tau, eta = start_plan(sc)
+    radius = cfg.solver.trust_region_m
+    trust = radius > 0
+    q_ref = TrajectoryStep(sc.num_slots, 'cvxpy_clarabel', trust).solve(sc, q, tau, eta,
+                                                                        radius)
+    step = DirectTrajectoryStep(sc.num_slots, trust, structured=True)
+    assert step.backend == 'slot_ipm'
+    q_new = step.solve(sc, q, tau, eta, radius)
+    assert solves == ['ok']                      # solved by the slot solver, no fallback
+    data = trajectory_data(sc, q, tau, eta, False)
+    assert model_value(sc, data, q_new, False) == pytest.approx(
+        model_value(sc, data, q_ref, False), rel=1e-6, abs=1e-8)
+    polished_bits(sc, q_new, tau, eta)           # the re-optimised plan is feasible
+    if trust:
+        assert np.max(np.linalg.norm(q_new - q, axis=1)) <= radius + 1e-6
+
+
+@pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2'])
+def test_joint_step_matches_cvxpy(name, solves):
+    """Same (q, tau) as the cvxpy joint model; a true-minorant step (feasible, no loss)."""
+    sc = Scenario.from_config(Config.from_flat(CASES[name]))
+    q, tau, eta = start_plan(sc)
+    q_ref, tau_ref = JointStep(sc.num_slots).solve(sc, q, tau, eta)
+    step = DirectJointStep(sc.num_slots, structured=True)
+    q_new, tau_new = step.solve(sc, q, tau, eta)
+    assert solves == ['ok']
+    np.testing.assert_allclose(q_new, q_ref, atol=1e-3)
+    np.testing.assert_allclose(tau_new, tau_ref, atol=1e-3)
+    before = evaluate_plan(sc, q, tau, eta, check_demand=False).objective_bits
+    ev = evaluate_plan(sc, q_new, tau_new, eta, check_demand=False)
+    assert ev.constraints['energy_causality'].holds and ev.constraints['speed'].holds
+    assert ev.objective_bits >= before * (1 - 1e-7)
+
+
+def test_speed_limited_projection_matches_cvxpy():
+    """Nearest path to random points under the speed limit, ends fixed, with a state row.
+
+    min sum |x_n - a_n|^2 + 0.1 z_n^2 s.t. |x_{n+1} - x_n| <= 1, x_0 and x_N fixed,
+    z_n = z_{n-1} + x_n[0] (a prefix sum) and z_n >= -3: every feature of the solver
+    (coupled quadratic constraints, fixed variables, the equality recursion, bounds) against
+    an independent conic model.
+    """
+    rng = np.random.default_rng(7)
+    n1 = 40
+    a = np.cumsum(rng.normal(0.0, 1.5, (n1, 2)), axis=0)
+    prob = slot_ipm.SlotQcqp.empty(n1, 3, 1)
+    prob.P[:, 0, 0] = prob.P[:, 1, 1] = 2.0
+    prob.P[:, 2, 2] = 0.2
+    prob.c[:, :2] = -2.0 * a
+    prob.qa[:, 0, 2] = -1.0
+    prob.qb[:, 0] = -3.0
+    prob.active[:] = True
+    prob.ee[:, 2] = 1.0
+    prob.ee[:, 0] = -1.0
+    prob.ef[1:, 2] = -1.0
+    prob.step2 = 1.0
+    prob.x0[0, :2], prob.x0[-1, :2] = a[0], a[0] + np.array([5.0, 0.0])
+    prob.fixed[0, :2] = prob.fixed[-1, :2] = True
+    x, info = slot_ipm.solve(prob)
+    # many speed constraints active at once: the reduced Newton systems lose digits near
+    # the end, and the best iterate meets the reduced tolerance (slot_ipm.solve)
+    assert info['status'] in ('solved', 'almost solved')
+
+    xv, zv = cp.Variable((n1, 2)), cp.Variable(n1)
+    cons = [xv[0] == prob.x0[0, :2], xv[-1] == prob.x0[-1, :2], zv >= -3.0,
+            zv[0] == xv[0, 0], zv[1:] == zv[:-1] + xv[1:, 0],
+            cp.norm(xv[1:] - xv[:-1], 2, axis=1) <= 1.0]
+    ref = cp.Problem(cp.Minimize(cp.sum_squares(xv - a) + 0.1 * cp.sum_squares(zv)), cons)
+    ref.solve(solver=cp.CLARABEL)
+    value = np.sum((x[:, :2] - a) ** 2) + 0.1 * np.sum(x[:, 2] ** 2)
+    assert value == pytest.approx(ref.value, rel=1e-8)
+    # 21 speed limits and 3 state bounds are active: the optimum is flat along them
+    np.testing.assert_allclose(x[:, :2], xv.value, atol=1e-3)
+    np.testing.assert_allclose(x[:, 2], np.cumsum(x[:, 0]), atol=1e-9)
+    assert np.max(np.linalg.norm(np.diff(x[:, :2], axis=0), axis=1)) <= 1.0 + 1e-7
+    assert np.min(x[:, 2]) >= -3.0 - 1e-7
+
+
+def test_no_convergence_falls_back_to_clarabel(monkeypatch, solves):
+    """A slot solve that fails (here: one iteration allowed) is solved by Clarabel."""
+    sc = Scenario.from_config(Config.from_flat(CASES['leh']))
+    q, tau, eta = start_plan(sc)
+    q_ref, tau_ref = DirectJointStep(sc.num_slots).solve(sc, q, tau, eta)
+    monkeypatch.setattr(slot_ipm, 'MAX_ITERATIONS', 1)
+    q_new, tau_new = DirectJointStep(sc.num_slots, structured=True).solve(sc, q, tau, eta)
+    assert len(solves) == 1 and 'iteration limit' in solves[0]
+    np.testing.assert_array_equal(q_new, q_ref)
+    np.testing.assert_array_equal(tau_new, tau_ref)
+
+
+def test_compiled_tau_greedy_is_the_python_loop():
+    """Same operations in the same order: bit-identical tau on 300 random problems."""
+    rng = np.random.default_rng(20261214)
+    for _ in range(300):
+        n = int(rng.integers(1, 300))
+        prob = tau_step.TauProblem(
+            bits_per_tau=rng.uniform(0.0, 1.0, n) * (rng.uniform(size=n) > 0.1),
+            uplink_bits_per_tau=np.ones(n),
+            harvest_j=rng.uniform(0.0, 1e-3, n) * (rng.uniform(size=n) > 0.2),
+            circuit_j=float(rng.uniform(1e-5, 1e-3)), initial_j=float(rng.uniform(0, 1e-3)),
+            cached_bits=1.0)
+        np.testing.assert_array_equal(tau_step.tau_greedy(prob),
+                                      tau_step.tau_greedy(prob, compiled=False))

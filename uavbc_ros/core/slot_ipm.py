@@ -1,0 +1,152 @@
+"""Structured interior-point solver for the SCA steps (compiled C, loaded with ctypes).
+
+The trajectory step (P1.2^q / P2.2^q, :mod:`.trajectory_step`) and the joint step
+(:mod:`.joint_step`) are convex QCQPs whose variables come in slots and whose constraints
+couple at most two neighbouring slots (the speed limit, eq. 1, and the energy state of the
+prefix sums, eqs. 52 / 63).  ``_slot_ipm.c`` solves exactly that class by a primal-dual
+interior-point method whose Newton systems are factorised by a block recursion over the
+slots (O(N) per iteration, no general sparse factorisation); docs/performance.md has the
+measurements against Clarabel on the same programs.
+
+The problem handed to :func:`solve` (arrays over slots n = 0..N, k variables per slot)::
+
+    min   sum_n 1/2 x_n' P_n x_n + c_n' x_n
+    s.t.  sum_{t<2} (qd_nit . x_n + qe_nit)^2 + qa_ni . x_n + qb_ni <= 0   (active_ni)
+          (x_{n+1}[0] - x_n[0])^2 + (x_{n+1}[1] - x_n[1])^2 <= step2     (step2 >= 0)
+          ee_n . x_n + ef_n . x_{n-1} = eh_n                                (has_eq)
+          x_n[i] fixed at x0_n[i] where fixed_ni
+
+The library is built with the package (setup.py); when it is missing, :func:`available`
+is False and the steps use Clarabel (:mod:`.conic`) instead.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import importlib.machinery
+from pathlib import Path
+
+import numpy as np
+
+#: Iteration limit and tolerances (on the scaled programs of the step builders).
+MAX_ITERATIONS = 80
+TOL_FEAS = 1e-8
+TOL_GAP = 1e-8
+
+_STATUS = {0: 'solved', 1: 'iteration limit', 2: 'numerical failure', 3: 'bad sizes',
+           4: 'almost solved'}
+
+
+def _load():
+    here = Path(__file__).resolve().parent
+    for suffix in importlib.machinery.EXTENSION_SUFFIXES:
+        path = here / ('_slot_ipm' + suffix)
+        if path.is_file():
+            try:
+                lib = ctypes.CDLL(str(path))
+            except OSError:
+                return None, None
+            fn = lib.slot_qcqp_solve
+            dptr = np.ctypeslib.ndpointer(np.float64, flags='C_CONTIGUOUS')
+            bptr = np.ctypeslib.ndpointer(np.uint8, flags='C_CONTIGUOUS')
+            fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double]
+                           + [dptr] * 6 + [bptr] + [dptr] * 3 + [bptr, dptr, ctypes.c_int,
+                                                                 ctypes.c_double,
+                                                                 ctypes.c_double, dptr])
+            fn.restype = ctypes.c_int
+            greedy = lib.tau_greedy_fill
+            greedy.argtypes = [ctypes.c_int, dptr, dptr,
+                               np.ctypeslib.ndpointer(np.int64, flags='C_CONTIGUOUS'),
+                               dptr, dptr]
+            greedy.restype = None
+            return fn, greedy
+    return None, None
+
+
+_SOLVE, _GREEDY = _load()
+
+
+def available() -> bool:
+    """True when the compiled solver was built and loads."""
+    return _SOLVE is not None
+
+
+class SlotSolveError(RuntimeError):
+    """The structured solver did not reach its tolerances (status in the message)."""
+
+
+@dataclasses.dataclass
+class SlotQcqp:
+    """Data of one slot-structured QCQP (see the module docstring); shapes by slot."""
+
+    P: np.ndarray          # (n1, k, k)
+    c: np.ndarray          # (n1, k)
+    qd: np.ndarray         # (n1, m, 2, k)
+    qe: np.ndarray         # (n1, m, 2)
+    qa: np.ndarray         # (n1, m, k)
+    qb: np.ndarray         # (n1, m)
+    active: np.ndarray     # (n1, m) bool
+    ee: np.ndarray         # (n1, k)
+    ef: np.ndarray         # (n1, k)
+    eh: np.ndarray         # (n1,)
+    fixed: np.ndarray      # (n1, k) bool
+    x0: np.ndarray         # (n1, k)
+    step2: float = -1.0
+    has_eq: bool = True
+
+    @classmethod
+    def empty(cls, n1: int, k: int, m: int) -> 'SlotQcqp':
+        """All-zero data with every constraint inactive and nothing fixed."""
+        z = np.zeros
+        return cls(P=z((n1, k, k)), c=z((n1, k)), qd=z((n1, m, 2, k)), qe=z((n1, m, 2)),
+                   qa=z((n1, m, k)), qb=z((n1, m)), active=np.zeros((n1, m), bool),
+                   ee=z((n1, k)), ef=z((n1, k)), eh=z(n1), fixed=np.zeros((n1, k), bool),
+                   x0=z((n1, k)))
+
+
+def solve(prob: SlotQcqp, max_iterations: int | None = None) -> tuple[np.ndarray, dict]:
+    """Solve ``prob``; returns (x of shape (n1, k), info) or raises SlotSolveError.
+
+    ``max_iterations`` defaults to :data:`MAX_ITERATIONS`.  Status ``almost solved``: the
+    tight tolerances were not met but the best iterate meets 1e-6 (relative residuals).
+    """
+    if max_iterations is None:
+        max_iterations = MAX_ITERATIONS
+    if _SOLVE is None:
+        raise SlotSolveError('the compiled solver _slot_ipm is not built')
+    n1, k = prob.x0.shape
+    m = prob.qb.shape[1]
+    x = np.ascontiguousarray(prob.x0, dtype=np.float64).copy()
+    info = np.zeros(5)
+    f64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64))
+    u8 = (lambda a: np.ascontiguousarray(a, dtype=np.uint8))
+    status = _SOLVE(n1, k, m, int(prob.has_eq), 0, 1, float(prob.step2),
+                    f64(prob.P), f64(prob.c), f64(prob.qd), f64(prob.qe), f64(prob.qa),
+                    f64(prob.qb), u8(prob.active), f64(prob.ee), f64(prob.ef), f64(prob.eh),
+                    u8(prob.fixed), x, int(max_iterations), TOL_FEAS, TOL_GAP, info)
+    out = {'status': _STATUS.get(status, str(status)), 'iterations': int(info[0]),
+           'primal_residual': float(info[1]), 'dual_residual': float(info[2]),
+           'mean_complementarity': float(info[3]), 'objective': float(info[4])}
+    if status not in (0, 4):
+        raise SlotSolveError('slot IPM: {} after {} iterations (primal residual {:.2e}, '
+                             'dual residual {:.2e})'.format(out['status'], out['iterations'],
+                                                            out['primal_residual'],
+                                                            out['dual_residual']))
+    return x, out
+
+
+def tau_greedy_fill(r: np.ndarray, w: np.ndarray, order: np.ndarray, slack: np.ndarray
+                    ) -> np.ndarray | None:
+    """Compiled loop of :func:`uavbc_ros.core.tau_step.tau_greedy`, or None if not built.
+
+    ``slack`` (E_0 + prefix sums of the harvest) is updated in place; returns tau before
+    clipping.  Same operations in the same order as the Python loop (test_slot_ipm).
+    """
+    if _GREEDY is None:
+        return None
+    tau = np.zeros(r.size)
+    _GREEDY(r.size, np.ascontiguousarray(r, dtype=np.float64),
+            np.ascontiguousarray(w, dtype=np.float64),
+            np.ascontiguousarray(order, dtype=np.int64), slack, tau)
+    return tau
