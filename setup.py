@@ -18,8 +18,8 @@ NODE_ENTRY_POINTS = {
 }
 
 # The structured interior-point solver of the SCA steps (uavbc_ros/core/slot_ipm.py loads
-# it with ctypes; plain C99, the Python API only for an empty module init).  Without a C compiler the build still has to
-# succeed: the planner then falls back to Clarabel (optional=True).
+# it with ctypes; plain C99, the Python API only for an empty module init).  Without a C
+# compiler the build still succeeds: the planner then falls back to Clarabel (optional).
 SLOT_IPM = Extension('uavbc_ros.core._slot_ipm', sources=['uavbc_ros/core/_slot_ipm.c'],
                      define_macros=[('SLOT_IPM_PYTHON_MODULE', '1')],
                      extra_compile_args=['-O2'], libraries=['m'], optional=True)

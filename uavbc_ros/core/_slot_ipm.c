@@ -48,6 +48,7 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
 #define PIVOT_EPS 1e-13
 #define PIVOT_DELTA 2e-7
 #define REFINE_STEPS 5
+#define REFINE_TOL 1e-12
 /* iterations without a better iterate after which the solve stops (best iterate kept) */
 #define STALL_ITERATIONS 3
 
@@ -599,7 +600,7 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
             memcpy(sol, rhs, sizeof(double) * nb);
             kkt_solve(&K, sol, w);
             /* iterative refinement against the unregularised matrix (D, Bk) */
-            double rnorm0 = 0.0;
+            double rnorm0 = 0.0, rprev = INFINITY;
             for (size_t i = 0; i < nb; i++) rnorm0 = fmax(rnorm0, fabs(rhs[i]));
             for (int rs = 0; rs < REFINE_STEPS; rs++) {
                 kkt_matvec(D, Bk, n1, b, sol, res);
@@ -608,7 +609,9 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
                     res[i] = rhs[i] - res[i];
                     rn = fmax(rn, fabs(res[i]));
                 }
-                if (rn <= 1e-13 * (1.0 + rnorm0)) break;
+                /* accurate enough, or no longer improving */
+                if (rn <= REFINE_TOL * (1.0 + rnorm0) || rn > 0.5 * rprev) break;
+                rprev = rn;
                 kkt_solve(&K, res, w);
                 for (size_t i = 0; i < nb; i++) sol[i] += res[i];
             }

@@ -30,9 +30,9 @@ import math
 import numpy as np
 import scipy.sparse
 
+from . import slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import Scenario, squared_distance_m2
-from . import slot_ipm
 from .slot_ipm import SlotQcqp
 from .trajectory_step import harvest_power_and_slope, reach_bound_m2
 
@@ -175,7 +175,7 @@ JOINT_VARS = ('q_x', 'q_y', 'u_s', 'u_d', 'tau', 'v', 'z')
 
 def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndarray
                ) -> SlotQcqp:
-    """The joint step as a slot-structured QCQP (same program as :class:`DirectJointStep`).
+    """Write the joint step as a slot-structured QCQP (the program of DirectJointStep).
 
     Per slot x_n = (q_x, q_y, u_s, u_d, tau, v, z); constraints u_s >= H^2 + |q - w_s|^2,
     u_d >= H^2 + |q - w_d|^2, v >= (en_b tau + en_hb u_s + en_c)^2, 0 <= tau <= 1,

@@ -68,7 +68,7 @@ _SOLVE, _GREEDY = _load()
 
 
 def available() -> bool:
-    """True when the compiled solver was built and loads."""
+    """Tell whether the compiled solver was built and loads."""
     return _SOLVE is not None
 
 

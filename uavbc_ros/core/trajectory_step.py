@@ -32,8 +32,8 @@ import math
 import numpy as np
 import scipy.sparse
 
-from .conic import add_geometry, add_prefix_sums, ConeProgram
 from . import slot_ipm
+from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import harvest_power_from_input_w, Scenario, squared_distance_m2
 from .slot_ipm import SlotQcqp
 
@@ -194,7 +194,7 @@ class DirectTrajectoryStep:
 
 def trajectory_qcqp(sc: Scenario, data: TrajectoryData, q_prev: np.ndarray,
                     trust_radius_m: float = 0.0) -> SlotQcqp:
-    """The uncapped trajectory step as a slot-structured QCQP (:mod:`.slot_ipm`).
+    """Write the uncapped trajectory step as a slot-structured QCQP (:mod:`.slot_ipm`).
 
     Per slot x_n = (q_x, q_y, u_s, z): minimise c_s u_s + c_d |q - w_d|^2 subject to
     u_s >= H^2 + |q - w_s|^2, z <= e_rhs with the energy state z_n = z_{n-1} + e_coef u_s
