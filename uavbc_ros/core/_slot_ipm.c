@@ -34,6 +34,7 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
 #endif
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -49,8 +50,14 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
 #define PIVOT_DELTA 2e-7
 #define REFINE_STEPS 5
 #define REFINE_TOL 1e-12
-/* iterations without a better iterate after which the solve stops (best iterate kept) */
+#define REFINE_BELOW_MU 1e-4
+/* iterations without a better iterate after which the solve stops, once the best iterate
+ * is within STALL_BELOW (earlier, residuals may rise for a while); the best iterate is
+ * returned if it meets ALMOST, else the solve failed (the caller falls back to Clarabel):
+ * the residuals of the reduced Newton systems have a floor of about lam / s times the
+ * machine precision, which constraints active to round-off can lift above the tolerance */
 #define STALL_ITERATIONS 3
+#define STALL_BELOW 1e-3
 
 /* Dense LDL' of the symmetric b x b matrix a (row-major, lower part used), in place:
  * unit lower L below the diagonal, 1 / D on the diagonal.  The first nx pivots must be
@@ -193,10 +200,12 @@ static void kkt_solve(const kkt_t *K, double *r, double *w)
 }
 
 /* out = K v for the block tridiagonal K with diagonal blocks D (both triangles stored)
- * and couplings B (block n's rows, block n-1's columns). */
-static void kkt_matvec(const double *D, const double *B, int n1, int b, const double *v,
-                       double *out)
+ * and couplings B (block n's rows, block n-1's columns, nonzero only in the columns
+ * K->cpl). */
+static void kkt_matvec(const kkt_t *K, const double *D, const double *v, double *out)
 {
+    int n1 = K->n1, b = K->b, nc = K->ncpl;
+    const double *B = K->B;
     for (int n = 0; n < n1; n++) {
         const double *Dn = D + (size_t)n * b * b, *vn = v + (size_t)n * b;
         double *on = out + (size_t)n * b;
@@ -210,14 +219,15 @@ static void kkt_matvec(const double *D, const double *B, int n1, int b, const do
             const double *Bn = B + (size_t)n * b * b, *vp = v + (size_t)(n - 1) * b;
             for (int i = 0; i < b; i++) {
                 double acc = 0.0;
-                for (int p = 0; p < b; p++)
-                    acc += Bn[i * b + p] * vp[p];
+                for (int c = 0; c < nc; c++)
+                    acc += Bn[i * b + K->cpl[c]] * vp[K->cpl[c]];
                 on[i] += acc;
             }
         }
         if (n + 1 < n1) {
             const double *Bq = B + (size_t)(n + 1) * b * b, *vq = v + (size_t)(n + 1) * b;
-            for (int p = 0; p < b; p++) {
+            for (int c = 0; c < nc; c++) {
+                int p = K->cpl[c];
                 double acc = 0.0;
                 for (int i = 0; i < b; i++)
                     acc += Bq[i * b + p] * vq[i];
@@ -245,7 +255,7 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
                     const double *qa, const double *qb, const unsigned char *active,
                     const double *ee, const double *ef, const double *eh,
                     const unsigned char *fixed, double *x, int max_iter, double tol_feas,
-                    double tol_gap, double *info)
+                    double tol_gap, int verbose, double *info)
 {
     int b = k + (has_eq ? 1 : 0);
     if (n1 < 1 || k < 1 || k + 1 > MAXB || m < 0 || m > MAXC || b > MAXB)
@@ -460,7 +470,7 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
             memcpy(xbest, x, sizeof(double) * (size_t)n1 * k);
             binfo[0] = pres; binfo[1] = dres; binfo[2] = mu; binfo[3] = fobj;
             since_best = 0;
-        } else if (++since_best >= STALL_ITERATIONS) {
+        } else if (++since_best >= STALL_ITERATIONS && best <= STALL_BELOW) {
             break;
         }
         if (iter == max_iter) break;
@@ -602,8 +612,10 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
             /* iterative refinement against the unregularised matrix (D, Bk) */
             double rnorm0 = 0.0, rprev = INFINITY;
             for (size_t i = 0; i < nb; i++) rnorm0 = fmax(rnorm0, fabs(rhs[i]));
-            for (int rs = 0; rs < REFINE_STEPS; rs++) {
-                kkt_matvec(D, Bk, n1, b, sol, res);
+            /* early on (mu large) the static regularisation's error does not matter */
+            int refine = mu < REFINE_BELOW_MU ? REFINE_STEPS : 0;
+            for (int rs = 0; rs < refine; rs++) {
+                kkt_matvec(&K, D, sol, res);
                 double rn = 0.0;
                 for (size_t i = 0; i < nb; i++) {
                     res[i] = rhs[i] - res[i];
@@ -638,9 +650,27 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
         }
         /* step to the boundary, fraction 0.99 */
         alpha = 1.0;
+        int limit = -1;
         for (int j = 0; j < ncon; j++) {
-            if (ds[j] < 0) alpha = fmin(alpha, -0.99 * s[j] / ds[j]);
-            if (dl[j] < 0) alpha = fmin(alpha, -0.99 * lam[j] / dl[j]);
+            if (ds[j] < 0 && -0.99 * s[j] / ds[j] < alpha) {
+                alpha = -0.99 * s[j] / ds[j];
+                limit = j;
+            }
+            if (dl[j] < 0 && -0.99 * lam[j] / dl[j] < alpha) {
+                alpha = -0.99 * lam[j] / dl[j];
+                limit = j;
+            }
+        }
+        if (verbose) {
+            int wj = -1;
+            double wv = 0.0;
+            for (int j = 0; j < ncon; j++) {
+                if (j < n1 * m && !active[j]) continue;
+                if (fabs(g[j] + s[j]) > wv) { wv = fabs(g[j] + s[j]); wj = j; }
+            }
+            fprintf(stderr, "slot_ipm %3d pres %.2e dres %.2e mu %.2e f %.10e alpha %.2e "
+                    "(limited by constraint %d) worst primal residual: constraint %d\n",
+                    iter, pres, dres, mu, fobj, alpha, limit, wj);
         }
         for (int n = 0; n < n1; n++) {
             for (int i = 0; i < k; i++)

@@ -34,7 +34,7 @@ from . import slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import Scenario, squared_distance_m2
 from .slot_ipm import SlotQcqp
-from .trajectory_step import harvest_power_and_slope, reach_bound_m2
+from .trajectory_step import harvest_power_and_slope
 
 
 @dataclasses.dataclass(frozen=True)
@@ -180,14 +180,13 @@ def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndar
     Per slot x_n = (q_x, q_y, u_s, u_d, tau, v, z); constraints u_s >= H^2 + |q - w_s|^2,
     u_d >= H^2 + |q - w_d|^2, v >= (en_b tau + en_hb u_s + en_c)^2, 0 <= tau <= 1,
     z >= en_rhs, the speed limit, the energy state z_n = z_{n-1} + en_tau tau + en_us u_s
-    - v / 4, and the end points; u_s and u_d are bounded above by the reach of any flyable
-    path (:func:`~uavbc_ros.core.trajectory_step.reach_bound_m2`, which cuts off no
-    trajectory but keeps the optimal set bounded).  The start point is the previous iterate
-    with tight slacks.
+    - v / 4, and the end points.  Unlike the trajectory step (``reach_bound_m2``) no upper
+    bound on u is needed: the square term (coefficients sq_us, sq_ud > 0) keeps the optimal
+    set bounded.  The start point is the previous iterate with tight slacks.
     """
     n1 = q_prev.shape[0]
     qx, qy, us, ud, tau, v, z = range(7)
-    p = SlotQcqp.empty(n1, 7, 8)
+    p = SlotQcqp.empty(n1, 7, 6)
     h2 = sc.altitude_m ** 2
     for i, (u, w) in enumerate(((us, sc.source_xy_m), (ud, sc.destination_xy_m))):
         p.qd[:, i, 0, qx] = 1.0
@@ -205,9 +204,6 @@ def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndar
     p.qb[:, 4] = -1.0
     p.qa[:, 5, z] = -1.0
     p.qb[:, 5] = d.en_rhs
-    for i, (u, w) in ((6, (us, sc.source_xy_m)), (7, (ud, sc.destination_xy_m))):
-        p.qa[:, i, u] = 1.0
-        p.qb[:, i] = -reach_bound_m2(sc, n1, w)
     p.active[:] = True
     p.ee[:, z] = 1.0
     p.ee[:, tau] = -d.en_tau

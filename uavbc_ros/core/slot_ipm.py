@@ -51,9 +51,9 @@ def _load():
             dptr = np.ctypeslib.ndpointer(np.float64, flags='C_CONTIGUOUS')
             bptr = np.ctypeslib.ndpointer(np.uint8, flags='C_CONTIGUOUS')
             fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double]
-                           + [dptr] * 6 + [bptr] + [dptr] * 3 + [bptr, dptr, ctypes.c_int,
-                                                                 ctypes.c_double,
-                                                                 ctypes.c_double, dptr])
+                           + [dptr] * 6 + [bptr] + [dptr] * 3
+                           + [bptr, dptr, ctypes.c_int, ctypes.c_double, ctypes.c_double,
+                              ctypes.c_int, dptr])
             fn.restype = ctypes.c_int
             greedy = lib.tau_greedy_fill
             greedy.argtypes = [ctypes.c_int, dptr, dptr,
@@ -105,11 +105,14 @@ class SlotQcqp:
                    x0=z((n1, k)))
 
 
-def solve(prob: SlotQcqp, max_iterations: int | None = None) -> tuple[np.ndarray, dict]:
+def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = False
+          ) -> tuple[np.ndarray, dict]:
     """Solve ``prob``; returns (x of shape (n1, k), info) or raises SlotSolveError.
 
-    ``max_iterations`` defaults to :data:`MAX_ITERATIONS`.  Status ``almost solved``: the
-    tight tolerances were not met but the best iterate meets 1e-6 (relative residuals).
+    ``max_iterations`` defaults to :data:`MAX_ITERATIONS`; ``verbose`` prints one line per
+    iteration to stderr (residuals, step length and the constraint that limited it).
+    Status ``almost solved``: the tight tolerances were not met but the best iterate meets
+    1e-6 (relative residuals).
     """
     if max_iterations is None:
         max_iterations = MAX_ITERATIONS
@@ -124,7 +127,8 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None) -> tuple[np.ndarray
     status = _SOLVE(n1, k, m, int(prob.has_eq), 0, 1, float(prob.step2),
                     f64(prob.P), f64(prob.c), f64(prob.qd), f64(prob.qe), f64(prob.qa),
                     f64(prob.qb), u8(prob.active), f64(prob.ee), f64(prob.ef), f64(prob.eh),
-                    u8(prob.fixed), x, int(max_iterations), TOL_FEAS, TOL_GAP, info)
+                    u8(prob.fixed), x, int(max_iterations), TOL_FEAS, TOL_GAP, int(verbose),
+                    info)
     out = {'status': _STATUS.get(status, str(status)), 'iterations': int(info[0]),
            'primal_residual': float(info[1]), 'dual_residual': float(info[2]),
            'mean_complementarity': float(info[3]), 'objective': float(info[4])}
