@@ -94,19 +94,25 @@ def test_ament_index_manifest_and_config_installed(workspace):
 
 
 def test_sourced_workspace_uses_installed_package(workspace):
-    """After ``source install/setup.bash`` the index and imports point into install/."""
+    """After ``source install/setup.bash`` the index and imports point into install/.
+
+    The installed copy also has the compiled step solver next to its Python modules.
+    """
     install = workspace / 'install'
     script = (
         'source "{}/setup.bash" && "{}" -c "'
         'import uavbc_ros, uavbc_ros.core.config; '
+        'from uavbc_ros.core import slot_ipm; '
         'from ament_index_python.packages import get_package_share_directory as share; '
+        'print(slot_ipm.available()); '
         'print(uavbc_ros.__file__); print(share(\'uavbc_ros\'))"').format(
             install, sys.executable)
     env = _build_env(workspace)
     proc = subprocess.run(['bash', '-c', script], cwd=workspace, env=env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    module_file, share_dir = proc.stdout.split()[-2:]
+    compiled, module_file, share_dir = proc.stdout.split()[-3:]
+    assert compiled == 'True'       # colcon compiled the step solver (setup.py ext_modules)
     assert Path(module_file).resolve().is_relative_to(install.resolve()), module_file
     assert Path(share_dir).resolve() == (install / 'share' / PACKAGE_NAME).resolve()
 

@@ -152,3 +152,17 @@ def test_compiled_tau_greedy_is_the_python_loop():
             cached_bits=1.0)
         np.testing.assert_array_equal(tau_step.tau_greedy(prob),
                                       tau_step.tau_greedy(prob, compiled=False))
+
+
+def test_without_the_compiled_library_the_steps_use_clarabel(monkeypatch):
+    """No C compiler at install time: solver.backend = slot_ipm plans exactly as clarabel."""
+    from uavbc_ros.core.planner import plan_mission, Planner
+    monkeypatch.setattr(slot_ipm, '_SOLVE', None)
+    assert 'not built' in slot_ipm.describe_backend('slot_ipm')
+    cfg = Config.from_flat({'scenario.duration_s': 15.0})
+    assert cfg.solver.backend == 'slot_ipm'
+    fallback = plan_mission(cfg, planner=Planner())
+    clarabel = plan_mission(cfg.updated({'solver.backend': 'clarabel'}), planner=Planner())
+    np.testing.assert_array_equal(fallback.q_xy_m, clarabel.q_xy_m)
+    np.testing.assert_array_equal(fallback.tau, clarabel.tau)
+    assert fallback.objective_bits == clarabel.objective_bits

@@ -38,6 +38,7 @@ import numpy as np
 from uavbc_ros.commands.common import add_config_arguments, config_from_args, ConfigError, fail
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.model import energy_margin_j, Scenario
+from uavbc_ros.core.slot_ipm import describe_backend
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -489,10 +490,12 @@ def _md_num(value, fmt='{:.4g}'):
 def format_markdown(report: dict[str, Any]) -> str:
     """Render the tables of :func:`format_table` as Markdown."""
     m = report['machine']
-    out = ['Measured by `uavbc bench{}` on {} cores (Python {}, CasADi {}, cvxpy {}); load '
-           'average {:.2f} at the start and {:.2f} at the end; bench wall time {:.0f} s.'
+    out = ['Measured by `uavbc bench{}` on {} cores (Python {}, CasADi {}, cvxpy {}; step '
+           'solver {}); load average {:.2f} at the start and {:.2f} at the end; bench wall '
+           'time {:.0f} s.'
            .format(' --quick' if report['quick'] else '', m['cpu_count'], m['python'],
-                   m['casadi'], m['cvxpy'], m['loadavg_start'][0], m['loadavg_end'][0],
+                   m['casadi'], m['cvxpy'], m.get('step_solver', 'not recorded'),
+                   m['loadavg_start'][0], m['loadavg_end'][0],
                    report.get('bench_wall_s', float('nan'))),
            '']
     code = report.get('code') or {}
@@ -653,7 +656,8 @@ def collect(cfg: Config, quick: bool, repeats: int | None = None,
         'quick': quick, 'repeats': repeats,
         'machine': {'cpu_count': os.cpu_count(), 'loadavg_start': list(os.getloadavg()),
                     'python': platform.python_version(), 'platform': platform.platform(),
-                    'casadi': casadi.__version__, 'cvxpy': cvxpy.__version__},
+                    'casadi': casadi.__version__, 'cvxpy': cvxpy.__version__,
+                    'step_solver': describe_backend(cfg.solver.backend)},
         'config': cfg.nested(),
         'code': code_version(),
     }

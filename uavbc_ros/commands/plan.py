@@ -15,6 +15,7 @@ import sys
 from uavbc_ros.commands.common import add_config_arguments, config_from_args, ConfigError, fail
 from uavbc_ros.core.planner import plan_mission, SCHEMES
 from uavbc_ros.core.result import PlanStatus
+from uavbc_ros.core.slot_ipm import describe_backend
 from uavbc_ros.core.tau_step import SubproblemError
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INFEASIBLE = 0, 1, 2, 3
@@ -40,6 +41,7 @@ def summary_lines(result, cfg) -> list[str]:
         '  served bits     {:.6g} bit (delivered + sigma S)'.format(result.served_bits),
         '  iterations      {}   solve time {:.3f} s'.format(
             result.iterations, result.solve_time_s),
+        '  step solver     ' + describe_backend(cfg.solver.backend),
         '  constraints     ' + ', '.join('{} {}'.format(name, 'ok' if c.holds else 'VIOLATED')
                                          for name, c in result.evaluation.constraints.items()),
     ]

@@ -72,6 +72,16 @@ def available() -> bool:
     return _SOLVE is not None
 
 
+def describe_backend(backend: str) -> str:
+    """One line on the step solver that ``solver.backend`` selects here, for reports."""
+    if backend != 'slot_ipm':
+        return backend
+    if available():
+        return 'slot_ipm (compiled, Clarabel as its fallback)'
+    return ('slot_ipm requested, but uavbc_ros/core/_slot_ipm is not built (no C compiler '
+            'at install time?): Clarabel, about 3x slower')
+
+
 class SlotSolveError(RuntimeError):
     """The structured solver did not reach its tolerances (status in the message)."""
 
