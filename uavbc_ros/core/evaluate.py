@@ -62,14 +62,16 @@ class PlanEvaluation:
         return [name for name, c in self.constraints.items() if not c.holds]
 
 
-def delivered_bits_per_slot(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray
-                            ) -> np.ndarray:
+def delivered_bits_per_slot(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
+                            d2: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """tau_n delta_t R_d^n: bits delivered in each slot (terms of P1:a); shape (N + 1,)."""
-    return np.asarray(tau) * sc.slot_s * downlink_rate_bps(sc, q, eta)
+    d2s, d2d = d2 if d2 is not None else (None, None)
+    return np.asarray(tau) * sc.slot_s * downlink_rate_bps(sc, q, eta, d2s, d2d)
 
 
 def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
-                  check_demand: bool = True) -> PlanEvaluation:
+                  check_demand: bool = True,
+                  d2: tuple[np.ndarray, np.ndarray] | None = None) -> PlanEvaluation:
     """Objective and every true constraint of P1 (linear EH) or P2 (sigmoid EH).
 
     Parameters
@@ -82,6 +84,8 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
         Time-splitting ratios and reflection coefficients per slot.
     check_demand : bool
         Include (P1:c) delivered >= S.
+    d2 : (ndarray, ndarray), optional
+        ``model.squared_distances(sc, q)`` when the caller has them (same result).
 
     """
     q = np.asarray(q, dtype=float)
@@ -91,8 +95,9 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
     if q.shape != (n1, 2) or tau.shape != (n1,) or eta.shape != (n1,):
         raise ValueError('plan shapes must be q ({0}, 2), tau ({0},), eta ({0},); got {1}, '
                          '{2}, {3}'.format(n1, q.shape, tau.shape, eta.shape))
-    delivered = float(np.sum(delivered_bits_per_slot(sc, q, tau, eta)))
-    uplink = float(np.sum(tau * sc.slot_s * uplink_rate_bps(sc, q)))
+    d2s = d2[0] if d2 is not None else None
+    delivered = float(np.sum(delivered_bits_per_slot(sc, q, tau, eta, d2)))
+    uplink = float(np.sum(tau * sc.slot_s * uplink_rate_bps(sc, q, d2s)))
     checks: dict[str, ConstraintCheck] = {}
 
     step = np.linalg.norm(np.diff(q, axis=0), axis=1) if n1 > 1 else np.zeros(0)
@@ -101,7 +106,7 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
     end_v = float(max(np.linalg.norm(q[0] - sc.start_xy_m), np.linalg.norm(q[-1] - sc.end_xy_m)))
     checks['endpoints'] = ConstraintCheck(end_v <= POSITION_TOL_M, end_v, 'm', 'P1:f / eq. 2')
 
-    margin = energy_margin_j(sc, q, tau)
+    margin = energy_margin_j(sc, q, tau, d2s)
     used = float(np.sum(tau) * sc.slot_s * sc.circuit_power_w)
     energy_v = float(np.max(-margin))
     checks['energy_causality'] = ConstraintCheck(

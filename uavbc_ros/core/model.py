@@ -136,44 +136,70 @@ def squared_distance_m2(q_xy_m: np.ndarray, w_xy_m: np.ndarray, altitude_m: floa
     return altitude_m ** 2 + np.sum(diff * diff, axis=-1)
 
 
+def squared_distances(sc: Scenario, q_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(d_su^2, d_ud^2) of eq. 3 at every waypoint, computed once for the functions below.
+
+    The rate and harvest functions take them as ``d2s`` / ``d2d`` keywords (the planner's
+    line search evaluates several of them at each candidate path); without them they
+    compute the distances from ``q_xy_m``, with the same operations, so the results are the
+    same bits either way.
+    """
+    return (squared_distance_m2(q_xy_m, sc.source_xy_m, sc.altitude_m),
+            squared_distance_m2(q_xy_m, sc.destination_xy_m, sc.altitude_m))
+
+
 def path_gain(sc: Scenario, q_xy_m: np.ndarray, w_xy_m: np.ndarray) -> np.ndarray:
     """Large-scale power gain psi = omega_0 d^-alpha (eq. 5)."""
     d2 = squared_distance_m2(q_xy_m, w_xy_m, sc.altitude_m)
+    return _gain(sc, d2)
+
+
+def _gain(sc: Scenario, d2: np.ndarray) -> np.ndarray:
     return sc.ref_gain * d2 ** (-sc.path_loss_exponent / 2.0)
 
 
-def received_power_w(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
+def _d2s(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None) -> np.ndarray:
+    return squared_distance_m2(q_xy_m, sc.source_xy_m, sc.altitude_m) if d2s is None else d2s
+
+
+def received_power_w(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
+                     ) -> np.ndarray:
     """RF power at the UB, P_s E[|h_su|^2] = P_s omega_0 d_su^-alpha (eq. 9)."""
-    return sc.source_power_w * path_gain(sc, q_xy_m, sc.source_xy_m)
+    return sc.source_power_w * _gain(sc, _d2s(sc, q_xy_m, d2s))
 
 
 # --- rates (Lemma 1) ----------------------------------------------------------------------
-def uplink_snr(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
+def uplink_snr(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
+               ) -> np.ndarray:
     """SNR of the source-UB link inside R_u of Lemma 1 (eq. Lemma1_1).
 
     omega_0 P_s / d_su^alpha, divided by sigma_d^2 when ``radio.uplink_noise_normalised``
     (MODEL_NOTES 3.1) and taken literally otherwise.
     """
-    return received_power_w(sc, q_xy_m) / sc.uplink_noise_w
+    return received_power_w(sc, q_xy_m, d2s) / sc.uplink_noise_w
 
 
-def downlink_snr(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float) -> np.ndarray:
+def downlink_snr(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float,
+                 d2s: np.ndarray | None = None, d2d: np.ndarray | None = None) -> np.ndarray:
     """Theta eta P_s / (d_su^alpha d_ud^alpha), the SNR inside R_d of Lemma 1."""
     a = sc.path_loss_exponent / 2.0
-    d2s = squared_distance_m2(q_xy_m, sc.source_xy_m, sc.altitude_m)
-    d2d = squared_distance_m2(q_xy_m, sc.destination_xy_m, sc.altitude_m)
+    d2s = _d2s(sc, q_xy_m, d2s)
+    if d2d is None:
+        d2d = squared_distance_m2(q_xy_m, sc.destination_xy_m, sc.altitude_m)
     return sc.theta * np.asarray(eta, dtype=float) * sc.source_power_w / (d2s ** a * d2d ** a)
 
 
-def uplink_rate_bps(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
+def uplink_rate_bps(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
+                    ) -> np.ndarray:
     """R_u^n = B log2(1 + omega_0 P_s / d_su^alpha [/ sigma_d^2]) (Lemma 1)."""
-    return sc.bandwidth_hz * np.log2(1.0 + uplink_snr(sc, q_xy_m))
+    return sc.bandwidth_hz * np.log2(1.0 + uplink_snr(sc, q_xy_m, d2s))
 
 
-def downlink_rate_bps(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float
+def downlink_rate_bps(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float,
+                      d2s: np.ndarray | None = None, d2d: np.ndarray | None = None
                       ) -> np.ndarray:
     """R_d^n = B log2(1 + Theta eta P_s / (d_su^alpha d_ud^alpha)) (Lemma 1)."""
-    return sc.bandwidth_hz * np.log2(1.0 + downlink_snr(sc, q_xy_m, eta))
+    return sc.bandwidth_hz * np.log2(1.0 + downlink_snr(sc, q_xy_m, eta, d2s, d2d))
 
 
 # --- energy harvesting (eq. 7) ------------------------------------------------------------
@@ -191,14 +217,17 @@ def harvest_power_from_input_w(sc: Scenario, input_power_w: np.ndarray) -> np.nd
     return sc.max_harvest_w / (1.0 - phi) * (logistic - phi)
 
 
-def harvest_power_w(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
+def harvest_power_w(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Harvested power while harvesting at position q (per unit time of eq. 7)."""
-    return harvest_power_from_input_w(sc, received_power_w(sc, q_xy_m))
+    return harvest_power_from_input_w(sc, received_power_w(sc, q_xy_m, d2s))
 
 
-def harvested_energy_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray) -> np.ndarray:
+def harvested_energy_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
+                       d2s: np.ndarray | None = None) -> np.ndarray:
     """E_h^n = (1 - tau_n) delta_t P_h(q_n), eq. (7); shape (N + 1,)."""
-    return (1.0 - np.asarray(tau, dtype=float)) * sc.slot_s * harvest_power_w(sc, q_xy_m)
+    return (1.0 - np.asarray(tau, dtype=float)) * sc.slot_s * harvest_power_w(sc, q_xy_m,
+                                                                                 d2s)
 
 
 def consumed_energy_j(sc: Scenario, tau: np.ndarray) -> np.ndarray:
@@ -206,7 +235,8 @@ def consumed_energy_j(sc: Scenario, tau: np.ndarray) -> np.ndarray:
     return np.asarray(tau, dtype=float) * sc.slot_s * sc.circuit_power_w
 
 
-def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray) -> np.ndarray:
+def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
+                    d2s: np.ndarray | None = None) -> np.ndarray:
     """Per-slot energy-causality margin of eq. (8) / (P1:d), as decided in MODEL_NOTES 3.3.
 
     margin_n = E_0 + sum_{i<=n} E_h^i - sum_{i<=n} tau_i delta_t P_c >= 0 for every n.
@@ -214,7 +244,7 @@ def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray) -> np.nda
     includes the energy harvested in slot n.  ``E_0`` is ``buffer.initial_energy_j`` (0 in the
     paper).
     """
-    return sc.initial_energy_j + np.cumsum(harvested_energy_j(sc, q_xy_m, tau)
+    return sc.initial_energy_j + np.cumsum(harvested_energy_j(sc, q_xy_m, tau, d2s)
                                            - consumed_energy_j(sc, tau))
 
 

@@ -30,8 +30,8 @@ from .config import Config
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import (downlink_snr, harvest_power_w, midpoint, Scenario, straight_line,
-                    uplink_rate_bps, via_point)
+from .model import (downlink_snr, harvest_power_w, midpoint, Scenario, squared_distances,
+                    straight_line, uplink_rate_bps, via_point)
 from .result import PlanResult, PlanStatus
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
@@ -128,55 +128,65 @@ class Planner:
 
     # --- the three blocks ---------------------------------------------------------------
     @staticmethod
-    def tau_problem(sc: Scenario, q: np.ndarray, eta: np.ndarray) -> TauProblem:
-        """Build the data of P1^tau / P2^tau at trajectory q and coefficients eta."""
-        r = sc.slot_s * sc.bandwidth_hz * np.log2(1.0 + downlink_snr(sc, q, eta))
+    def tau_problem(sc: Scenario, q: np.ndarray, eta: np.ndarray,
+                    d2: tuple[np.ndarray, np.ndarray] | None = None) -> TauProblem:
+        """Build the data of P1^tau / P2^tau at trajectory q and coefficients eta.
+
+        ``d2``: ``squared_distances(sc, q)`` when the caller has them (same result).
+        """
+        d2s, d2d = d2 if d2 is not None else (None, None)
+        r = sc.slot_s * sc.bandwidth_hz * np.log2(1.0 + downlink_snr(sc, q, eta, d2s, d2d))
         return TauProblem(bits_per_tau=r,
-                          uplink_bits_per_tau=sc.slot_s * uplink_rate_bps(sc, q),
-                          harvest_j=sc.slot_s * harvest_power_w(sc, q),
+                          uplink_bits_per_tau=sc.slot_s * uplink_rate_bps(sc, q, d2s),
+                          harvest_j=sc.slot_s * harvest_power_w(sc, q, d2s),
                           circuit_j=sc.slot_s * sc.circuit_power_w,
                           initial_j=sc.initial_energy_j,
                           cached_bits=sc.cache_budget_bits)
 
-    def tau_step(self, sc: Scenario, q: np.ndarray, eta: np.ndarray, method: str
-                 ) -> np.ndarray:
+    def tau_step(self, sc: Scenario, q: np.ndarray, eta: np.ndarray, method: str,
+                 d2: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Solve P1^tau / P2^tau: ``exact`` (LP optimum) or ``closed_form`` (eq. 23/56)."""
         if method == 'closed_form':
-            return tau_closed_form(self.tau_problem(sc, q, eta), sc.num_slots, sc.slot_s)
+            return tau_closed_form(self.tau_problem(sc, q, eta, d2), sc.num_slots, sc.slot_s)
         try:
             if not caching_implied(sc):
                 # (P1:b) may bind: the tau and eta blocks jointly and exactly (tau_lp_capped)
-                return tau_lp_capped(self.tau_problem(sc, q, np.full_like(eta, sc.eta_max)))
-            return tau_exact(self.tau_problem(sc, q, eta))
+                return tau_lp_capped(self.tau_problem(sc, q, np.full_like(eta, sc.eta_max),
+                                                      d2))
+            return tau_exact(self.tau_problem(sc, q, eta, d2))
         except SubproblemError:
             # the LP solver failed: Theorem 1's candidates are always feasible (fallback)
-            return tau_closed_form(self.tau_problem(sc, q, eta), sc.num_slots, sc.slot_s)
+            return tau_closed_form(self.tau_problem(sc, q, eta, d2), sc.num_slots, sc.slot_s)
 
     @staticmethod
     def eta_step(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta_prev: np.ndarray,
-                 method: str) -> np.ndarray:
+                 method: str, d2: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Solve P1^eta: ``exact`` or ``closed_form`` (Theorem 2, eq. 45)."""
+        d2s, d2d = d2 if d2 is not None else (None, None)
         weights = sc.bandwidth_hz * tau * sc.slot_s
-        phi1 = downlink_snr(sc, q, 1.0)
-        uplink = float(np.sum(tau * sc.slot_s * uplink_rate_bps(sc, q)))
+        phi1 = downlink_snr(sc, q, 1.0, d2s, d2d)
+        uplink = float(np.sum(tau * sc.slot_s * uplink_rate_bps(sc, q, d2s)))
         if method == 'closed_form':
             return eta_closed_form(weights, phi1, uplink, sc.cache_budget_bits, sc.eta_max,
                                    eta_prev)
         return eta_exact(weights, phi1, uplink, sc.cache_budget_bits, sc.eta_max)
 
     def _polish(self, sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
-                opts: SolverOptions, fixed_tau: bool) -> tuple[np.ndarray, np.ndarray]:
+                opts: SolverOptions, fixed_tau: bool,
+                d2: tuple[np.ndarray, np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
         """Run the tau and eta steps at a fixed trajectory.
 
         Two alternations; one suffices when (P1:b) is implied, since eta = eta_max then
-        whatever tau is (MODEL_NOTES 3.5) and the tau step already used it.
+        whatever tau is (MODEL_NOTES 3.5) and the tau step already used it.  ``d2``:
+        ``squared_distances(sc, q)`` when the caller has them (same result).
         """
         rounds = 1 if caching_implied(sc) and opts.eta_method == 'exact' \
             and np.all(eta == sc.eta_max) else 2
         for _ in range(rounds):
             if not fixed_tau:
-                tau = self.tau_step(sc, q, eta, opts.tau_method)
-            eta = self.eta_step(sc, q, tau, eta, opts.eta_method)
+                tau = self.tau_step(sc, q, eta, opts.tau_method, d2)
+            eta = self.eta_step(sc, q, tau, eta, opts.eta_method, d2)
         return tau, eta
 
     # --- Algorithm 1 / 2 ----------------------------------------------------------------
@@ -492,9 +502,10 @@ class _BcdRun:
             for neighbour in (n - 1, n + 1):
                 q_try = self.q.copy()
                 q_try[n] = q_try[neighbour]
+                d2 = squared_distances(sc, q_try)
                 tau, eta = self.planner._polish(sc, q_try, self.tau, self.eta, self.opts,
-                                                False)
-                ev = evaluate_plan(sc, q_try, tau, eta, check_demand=False)
+                                                False, d2)
+                ev = evaluate_plan(sc, q_try, tau, eta, check_demand=False, d2=d2)
                 if ev.feasible and ev.objective_bits > (best[3].objective_bits if best
                                                         else self.ev.objective_bits):
                     best = (q_try, tau, eta, ev)
@@ -530,9 +541,10 @@ class _BcdRun:
 
     def _try(self, q_try: np.ndarray):
         """Exact tau/eta on q_try; the candidate if feasible and no worse, else None."""
+        d2 = squared_distances(self.sc, q_try)       # once for the steps and the check
         tau, eta = self.planner._polish(self.sc, q_try, self.tau, self.eta, self.opts,
-                                        self.fixed_tau)
-        ev = evaluate_plan(self.sc, q_try, tau, eta, check_demand=False)
+                                        self.fixed_tau, d2)
+        ev = evaluate_plan(self.sc, q_try, tau, eta, check_demand=False, d2=d2)
         if ev.feasible and ev.objective_bits >= self.ev.objective_bits * (1.0 - 1e-12):
             return q_try, tau, eta, ev
         return None
