@@ -226,8 +226,8 @@ def harvest_power_w(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = N
 def harvested_energy_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
                        d2s: np.ndarray | None = None) -> np.ndarray:
     """E_h^n = (1 - tau_n) delta_t P_h(q_n), eq. (7); shape (N + 1,)."""
-    return (1.0 - np.asarray(tau, dtype=float)) * sc.slot_s * harvest_power_w(sc, q_xy_m,
-                                                                                 d2s)
+    power = harvest_power_w(sc, q_xy_m, d2s)
+    return (1.0 - np.asarray(tau, dtype=float)) * sc.slot_s * power
 
 
 def consumed_energy_j(sc: Scenario, tau: np.ndarray) -> np.ndarray:
