@@ -124,16 +124,10 @@ class DirectJointStep:
         """
         n1 = self.num_slots + 1
         d = joint_data(sc, q_prev, tau_prev, eta)
-        if self.structured:
-            try:
-                x, _ = slot_ipm.solve(joint_qcqp(sc, d, q_prev, tau_prev))
-            except slot_ipm.SlotSolveError:
-                pass
-            else:
-                q = x[:, :2].copy()
-                q[0] = sc.start_xy_m
-                q[-1] = sc.end_xy_m
-                return q, np.clip(x[:, 4], 0.0, 1.0)
+        solved = slot_ipm.solve_path(joint_qcqp(sc, d, q_prev, tau_prev), sc.start_xy_m,
+                                     sc.end_xy_m) if self.structured else None
+        if solved is not None:
+            return solved[0], np.clip(solved[1][:, 4], 0.0, 1.0)
         ix = np.arange(n1)
         us, ud, tau, v, z = 2 * n1, 3 * n1, 4 * n1, 5 * n1, 6 * n1
         num = 7 * n1

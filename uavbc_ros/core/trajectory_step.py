@@ -147,15 +147,10 @@ class DirectTrajectoryStep:
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
         if self.structured:
             radius = trust_radius_m if self.trust_region else 0.0
-            try:
-                x, _ = slot_ipm.solve(trajectory_qcqp(sc, data, q_prev, radius))
-            except slot_ipm.SlotSolveError:
-                pass
-            else:
-                q = x[:, :2].copy()
-                q[0] = sc.start_xy_m
-                q[-1] = sc.end_xy_m
-                return enforce_speed(q, sc.step_m)
+            solved = slot_ipm.solve_path(trajectory_qcqp(sc, data, q_prev, radius),
+                                         sc.start_xy_m, sc.end_xy_m)
+            if solved is not None:
+                return enforce_speed(solved[0], sc.step_m)
         # uncapped, u_d only enters the objective: c_d . (H^2 + |q - w_d|^2) is written as a
         # diagonal quadratic in q, and the program has the blocks q_x, q_y, u_s, z only
         z0 = 4 * n1 if self.capped else 3 * n1
