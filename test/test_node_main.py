@@ -63,16 +63,19 @@ def test_node_exits_0_on_sigterm(tmp_path, exe):
 
 
 def test_planner_interrupted_while_planning_exits_at_once_and_quietly(tmp_path):
-    """SIGINT during a long initial plan (N = 4000, seconds): the solve is cancelled.
+    """SIGINT during a long initial plan (N = 8000, seconds): the solve is cancelled.
 
     The exit is quick (Planner.cancel stops the BCD at its next iteration) and leaves no
     rclpy task error in the log (the pool is drained before the executor's guard condition
-    is destroyed).
+    is destroyed).  N = 4000 planned in about 0.9 s with the compiled step solver, too
+    close to the 0.5 s this test waits; N = 8000 takes about twice as long.  The start
+    line names the step solver (the compiled one here, built by ``make test``).
     """
-    proc = NodeProcess('planner', tmp_path, {'scenario.duration_s': 2000.0})
+    proc = NodeProcess('planner', tmp_path, {'scenario.duration_s': 4000.0})
     proc.start()
     try:
         proc.wait_log('planning the mission', timeout_s=60.0)
+        assert 'step solver slot_ipm (compiled' in proc.log()
         time.sleep(0.5)
         assert 'plan 0 published' not in proc.log()      # still solving
     finally:

@@ -280,9 +280,13 @@ def test_repeated_initial_paths_are_run_once():
 
 
 def test_cancel_stops_a_long_plan_at_its_next_iteration():
-    """Planner.cancel (node shutdown) ends a running N = 2000 plan within a second."""
+    """Planner.cancel (node shutdown) ends a running N = 8000 plan within a second.
+
+    N = 8000 plans in about 2 s with the compiled step solver (N = 2000 in 0.9 s, too close
+    to the 0.3 s this test waits).
+    """
     planner = Planner()
-    cfg = cfg_with(**{'scenario.duration_s': 1000.0})          # N = 2000, seconds to plan
+    cfg = cfg_with(**{'scenario.duration_s': 4000.0})          # N = 8000, seconds to plan
     out = {}
     worker = threading.Thread(
         target=lambda: out.setdefault('r', plan_mission(cfg, planner=planner)))
@@ -295,6 +299,6 @@ def test_cancel_stops_a_long_plan_at_its_next_iteration():
     assert time.monotonic() - t0 < 1.0
     result = out['r']
     assert result.status == PlanStatus.TIME_LIMIT and result.message == 'cancelled'
-    assert result.q_xy_m.shape == (2001, 2)
+    assert result.q_xy_m.shape == (8001, 2)
     assert result.evaluation.constraints['speed'].holds
     assert result.evaluation.constraints['energy_causality'].holds

@@ -65,6 +65,7 @@ from ..core.evaluate import delivered_bits_per_slot, evaluate_plan
 from ..core.model import energy_margin_j, Scenario
 from ..core.planner import plan_mission, Planner, replan
 from ..core.result import PlanResult, PlanStatus
+from ..core.slot_ipm import describe_backend
 
 #: QoS of the latched topics plan, schedule and diagnostics.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -261,8 +262,11 @@ class PlannerNode(Node):
 
         self._start_job(SolveJob(kind='initial', reason='initial plan', cfg=self._cfg,
                                  ticket=0, scheme=self.get_parameter('scheme').value))
-        self.get_logger().info('planning the mission (N = {} slots of {:g} s, scheme {})'.format(
-            self._cfg.num_slots, self._cfg.scenario.slot_s, self.get_parameter('scheme').value))
+        self.get_logger().info(
+            'planning the mission (N = {} slots of {:g} s, scheme {}; step solver {})'.format(
+                self._cfg.num_slots, self._cfg.scenario.slot_s,
+                self.get_parameter('scheme').value,
+                describe_backend(self._cfg.solver.backend)))
 
     # --- parameters -------------------------------------------------------------------
     def _declare_node_parameters(self) -> None:
