@@ -22,7 +22,11 @@ NODE_ENTRY_POINTS = {
 # compiler the build still succeeds: the planner then falls back to Clarabel (optional).
 SLOT_IPM = Extension('uavbc_ros.core._slot_ipm', sources=['uavbc_ros/core/_slot_ipm.c'],
                      define_macros=[('SLOT_IPM_PYTHON_MODULE', '1')],
-                     extra_compile_args=['-O2'], libraries=['m'], optional=True)
+                     # -O3 without vectorisation measured fastest (3.2 ms per joint step
+                     # against 3.7 at -O2 and 3.4 at -O3, docs/performance.md item 22); no
+                     # -ffast-math or -march: both change the rounding, hence the plans
+                     extra_compile_args=['-O3', '-fno-tree-vectorize'], libraries=['m'],
+                     optional=True)
 
 setup(
     name=PACKAGE_NAME,

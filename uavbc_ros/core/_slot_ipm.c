@@ -38,6 +38,11 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
 #include <stdlib.h>
 #include <string.h>
 
+/* the hot functions are inlined into solver bodies specialised for the block sizes of the
+ * trajectory and joint steps (slot_qcqp_solve), so their loops have constant trip counts;
+ * the operations and their order are those of the generic body (same results) */
+#define HOT static inline __attribute__((always_inline))
+
 #define MAXB 12
 #define MAXC 16
 /* relative residual accepted when the tight tolerances cannot be met ("almost solved") */
@@ -66,7 +71,7 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
  * of 1e13 whose differences are O(1)); it is replaced by the magnitude of the block's own
  * diagonal entry ``diag[j]`` (at least PIVOT_DELTA): a too stiff pivot damps the step in
  * that direction, where a tiny one would blow up the Schur complements of later slots. */
-static void ldl_factor(double *a, int b, int nx, const double *diag)
+HOT void ldl_factor(double *a, int b, int nx, const double *diag)
 {
     double dd[MAXB];
     for (int j = 0; j < b; j++) {
@@ -96,8 +101,22 @@ static void ldl_factor(double *a, int b, int nx, const double *diag)
     }
 }
 
+/* ldl_solve for r = e_j0 (the unit vector j0): the forward substitution skips the leading
+ * zeros, whose terms are exact zeros (the same result as ldl_solve). */
+HOT void ldl_solve_unit(const double *f, int b, int j0, double *r)
+{
+    for (int i = j0 + 1; i < b; i++)
+        for (int p = j0; p < i; p++)
+            r[i] -= f[i * b + p] * r[p];
+    for (int i = 0; i < b; i++)
+        r[i] *= f[i * b + i];
+    for (int i = b - 1; i >= 0; i--)
+        for (int p = i + 1; p < b; p++)
+            r[i] -= f[p * b + i] * r[p];
+}
+
 /* Solve (L D L') x = r in place with the factor of ldl_factor. */
-static void ldl_solve(const double *f, int b, double *r)
+HOT void ldl_solve(const double *f, int b, double *r)
 {
     for (int i = 0; i < b; i++)
         for (int p = 0; p < i; p++)
@@ -110,8 +129,9 @@ static void ldl_solve(const double *f, int b, double *r)
 }
 
 typedef struct {
-    int n1, b, ncpl;
+    int n1, b, ncpl, nrow;
     int cpl[MAXB];
+    int row[MAXB];    /* the rows of block n that the couplings can reach (others are 0) */
     double *S;    /* n1 * b * b: factors of the Schur complements */
     double *B;    /* n1 * b * b: coupling blocks K[n, n-1] (rows of n, cols of n-1) */
 } kkt_t;
@@ -119,9 +139,9 @@ typedef struct {
 /* Factorise the block tridiagonal K in place: K->S holds the diagonal blocks on entry and
  * the LDL' factors of the Schur complements S_n = D_n - B_n S_{n-1}^-1 B_n' on return; only
  * the columns cpl of block n-1 couple into block n. */
-static void kkt_factor(kkt_t *K, int nx, const double *D)
+HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
 {
-    int b = K->b, nc = K->ncpl;
+    int nc = K->ncpl;
     double X[MAXB * MAXB], Z[MAXB * MAXB], col[MAXB];
     for (int n = 0; n < K->n1; n++) {
         double *S = K->S + (size_t)n * b * b;
@@ -131,24 +151,31 @@ static void kkt_factor(kkt_t *K, int nx, const double *D)
             for (int c = 0; c < nc; c++) {
                 memset(col, 0, sizeof(double) * b);
                 col[K->cpl[c]] = 1.0;
-                ldl_solve(Sp, b, col);
+                ldl_solve_unit(Sp, b, K->cpl[c], col);
                 for (int r = 0; r < nc; r++)
                     Z[r * nc + c] = col[K->cpl[r]];
             }
-            for (int i = 0; i < b; i++)
+            /* rows of B_n outside K->row are zero: their terms are exact zeros */
+            for (int ii = 0; ii < K->nrow; ii++) {
+                int i = K->row[ii];
                 for (int c = 0; c < nc; c++) {
                     double v = 0.0;
                     for (int r = 0; r < nc; r++)
                         v += Bn[i * b + K->cpl[r]] * Z[r * nc + c];
                     X[i * nc + c] = v;
                 }
-            for (int i = 0; i < b; i++)
-                for (int j = 0; j <= i; j++) {
+            }
+            for (int ii = 0; ii < K->nrow; ii++) {
+                int i = K->row[ii];
+                for (int jj = 0; jj < K->nrow; jj++) {
+                    int j = K->row[jj];
+                    if (j > i) continue;
                     double v = 0.0;
                     for (int c = 0; c < nc; c++)
                         v += X[i * nc + c] * Bn[j * b + K->cpl[c]];
                     S[i * b + j] -= v;
                 }
+            }
         }
         double diag[MAXB];
         for (int i = 0; i < b; i++)
@@ -158,16 +185,17 @@ static void kkt_factor(kkt_t *K, int nx, const double *D)
 }
 
 /* Solve K x = r (r: n1 * b, overwritten by x); w is workspace of n1 * b. */
-static void kkt_solve(const kkt_t *K, double *r, double *w)
+HOT void kkt_solve(const kkt_t *K, int b, double *r, double *w)
 {
-    int b = K->b, nc = K->ncpl;
+    int nc = K->ncpl;
     /* forward: z_n = r_n - B_n (S_{n-1}^-1 z_{n-1}); w_n = S_n^-1 z_n */
     for (int n = 0; n < K->n1; n++) {
         double *rn = r + (size_t)n * b;
         if (n > 0) {
             const double *Bn = K->B + (size_t)n * b * b;
             const double *wp = w + (size_t)(n - 1) * b;
-            for (int i = 0; i < b; i++) {
+            for (int ii = 0; ii < K->nrow; ii++) {
+                int i = K->row[ii];
                 double v = 0.0;
                 for (int c = 0; c < nc; c++)
                     v += Bn[i * b + K->cpl[c]] * wp[K->cpl[c]];
@@ -187,8 +215,8 @@ static void kkt_solve(const kkt_t *K, double *r, double *w)
         memset(t, 0, sizeof(double) * b);
         for (int c = 0; c < nc; c++) {
             double v = 0.0;
-            for (int i = 0; i < b; i++)
-                v += Bq[i * b + K->cpl[c]] * xq[i];
+            for (int ii = 0; ii < K->nrow; ii++)
+                v += Bq[K->row[ii] * b + K->cpl[c]] * xq[K->row[ii]];
             t[K->cpl[c]] = v;
         }
         ldl_solve(K->S + (size_t)n * b * b, b, t);
@@ -202,9 +230,9 @@ static void kkt_solve(const kkt_t *K, double *r, double *w)
 /* out = K v for the block tridiagonal K with diagonal blocks D (both triangles stored)
  * and couplings B (block n's rows, block n-1's columns, nonzero only in the columns
  * K->cpl). */
-static void kkt_matvec(const kkt_t *K, const double *D, const double *v, double *out)
+HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, double *out)
 {
-    int n1 = K->n1, b = K->b, nc = K->ncpl;
+    int n1 = K->n1, nc = K->ncpl;
     const double *B = K->B;
     for (int n = 0; n < n1; n++) {
         const double *Dn = D + (size_t)n * b * b, *vn = v + (size_t)n * b;
@@ -217,7 +245,8 @@ static void kkt_matvec(const kkt_t *K, const double *D, const double *v, double 
         }
         if (n > 0) {
             const double *Bn = B + (size_t)n * b * b, *vp = v + (size_t)(n - 1) * b;
-            for (int i = 0; i < b; i++) {
+            for (int ii = 0; ii < K->nrow; ii++) {
+                int i = K->row[ii];
                 double acc = 0.0;
                 for (int c = 0; c < nc; c++)
                     acc += Bn[i * b + K->cpl[c]] * vp[K->cpl[c]];
@@ -229,8 +258,8 @@ static void kkt_matvec(const kkt_t *K, const double *D, const double *v, double 
             for (int c = 0; c < nc; c++) {
                 int p = K->cpl[c];
                 double acc = 0.0;
-                for (int i = 0; i < b; i++)
-                    acc += Bq[i * b + p] * vq[i];
+                for (int ii = 0; ii < K->nrow; ii++)
+                    acc += Bq[K->row[ii] * b + p] * vq[K->row[ii]];
                 on[p] += acc;
             }
         }
@@ -250,7 +279,7 @@ static void kkt_matvec(const kkt_t *K, const double *D, const double *v, double 
  * 1 + the largest constant of a constraint, dual to 1 + the largest |c|, the gap
  * s' lam to max(1, |objective|).
  */
-int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
+HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
                     const double *P, const double *c, const double *qd, const double *qe,
                     const double *qa, const double *qb, const unsigned char *active,
                     const double *ee, const double *ef, const double *eh,
@@ -304,6 +333,14 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
                     break;
                 }
         }
+    /* rows of the coupling blocks: the speed variables and the equality row */
+    K.nrow = 0;
+    if (nsp) {
+        K.row[K.nrow++] = ix;
+        K.row[K.nrow++] = iy;
+    }
+    if (has_eq)
+        K.row[K.nrow++] = k;
     int nact = nsp;
     for (int n = 0; n < n1 * m; n++)
         nact += active[n] ? 1 : 0;
@@ -555,7 +592,7 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
             if (has_eq)
                 Sn[k * b + k] -= STATIC_REG;
         }
-        kkt_factor(&K, k, D);
+        kkt_factor(&K, b, k, D);
 
         /* predictor (affine) and corrector */
         double alpha = 0.0;
@@ -608,14 +645,14 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
                 for (int i = 0; i < k; i++)
                     if (fixed[(size_t)n * k + i]) rhs[(size_t)n * b + i] = 0.0;
             memcpy(sol, rhs, sizeof(double) * nb);
-            kkt_solve(&K, sol, w);
+            kkt_solve(&K, b, sol, w);
             /* iterative refinement against the unregularised matrix (D, Bk) */
             double rnorm0 = 0.0, rprev = INFINITY;
             for (size_t i = 0; i < nb; i++) rnorm0 = fmax(rnorm0, fabs(rhs[i]));
             /* early on (mu large) the static regularisation's error does not matter */
             int refine = mu < REFINE_BELOW_MU ? REFINE_STEPS : 0;
             for (int rs = 0; rs < refine; rs++) {
-                kkt_matvec(&K, D, sol, res);
+                kkt_matvec(&K, b, D, sol, res);
                 double rn = 0.0;
                 for (size_t i = 0; i < nb; i++) {
                     res[i] = rhs[i] - res[i];
@@ -624,7 +661,7 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
                 /* accurate enough, or no longer improving */
                 if (rn <= REFINE_TOL * (1.0 + rnorm0) || rn > 0.5 * rprev) break;
                 rprev = rn;
-                kkt_solve(&K, res, w);
+                kkt_solve(&K, b, res, w);
                 for (size_t i = 0; i < nb; i++) sol[i] += res[i];
             }
             /* ds = -rp - J dx ; dlam = (-rc - lam ds) / s */
@@ -704,6 +741,25 @@ done:
     free(dla); free(rc); free(y); free(rd); free(re); free(rhs); free(sol); free(w); free(D);
     free(Bk); free(S0); free(xbest); free(res);
     return status;
+}
+
+/* The exported solver: solve_body specialised for the trajectory step (k = 4, m = 3 or 4)
+ * and the joint step (k = 7, m = 6), generic otherwise. */
+int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
+                    const double *P, const double *c, const double *qd, const double *qe,
+                    const double *qa, const double *qb, const unsigned char *active,
+                    const double *ee, const double *ef, const double *eh,
+                    const unsigned char *fixed, double *x, int max_iter, double tol_feas,
+                    double tol_gap, int verbose, double *info)
+{
+#define SLOT_SOLVE(K_, M_, E_) solve_body(n1, K_, M_, E_, ix, iy, step2, P, c, qd, qe, qa, \
+                                          qb, active, ee, ef, eh, fixed, x, max_iter,     \
+                                          tol_feas, tol_gap, verbose, info)
+    if (has_eq && k == 7 && m == 6) return SLOT_SOLVE(7, 6, 1);
+    if (has_eq && k == 4 && m == 3) return SLOT_SOLVE(4, 3, 1);
+    if (has_eq && k == 4 && m == 4) return SLOT_SOLVE(4, 4, 1);
+    return SLOT_SOLVE(k, m, has_eq);
+#undef SLOT_SOLVE
 }
 
 /*

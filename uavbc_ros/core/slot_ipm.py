@@ -55,7 +55,9 @@ def _load():
                            + [bptr, dptr, ctypes.c_int, ctypes.c_double, ctypes.c_double,
                               ctypes.c_int, dptr])
             fn.restype = ctypes.c_int
-            greedy = lib.tau_greedy_fill
+            # the greedy takes microseconds: called with the GIL held (PyDLL), as releasing
+            # it would hand the GIL to another planner thread for up to the switch interval
+            greedy = ctypes.PyDLL(str(path)).tau_greedy_fill
             greedy.argtypes = [ctypes.c_int, dptr, dptr,
                                np.ctypeslib.ndpointer(np.int64, flags='C_CONTIGUOUS'),
                                dptr, dptr]
