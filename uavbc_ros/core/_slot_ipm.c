@@ -134,6 +134,7 @@ typedef struct {
     int row[MAXB];    /* the rows of block n that the couplings can reach (others are 0) */
     double *S;    /* n1 * b * b: factors of the Schur complements */
     double *B;    /* n1 * b * b: coupling blocks K[n, n-1] (rows of n, cols of n-1) */
+    double *M;    /* n1 * b * ncpl: S_n^-1 restricted to the columns cpl (back substitution) */
 } kkt_t;
 
 /* Factorise the block tridiagonal K in place: K->S holds the diagonal blocks on entry and
@@ -154,6 +155,9 @@ HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
                 ldl_solve_unit(Sp, b, K->cpl[c], col);
                 for (int r = 0; r < nc; r++)
                     Z[r * nc + c] = col[K->cpl[r]];
+                double *Mp = K->M + (size_t)(n - 1) * b * nc;
+                for (int i = 0; i < b; i++)
+                    Mp[i * nc + c] = col[i];
             }
             /* rows of B_n outside K->row are zero: their terms are exact zeros */
             for (int ii = 0; ii < K->nrow; ii++) {
@@ -207,23 +211,27 @@ HOT void kkt_solve(const kkt_t *K, int b, double *r, double *w)
         ldl_solve(K->S + (size_t)n * b * b, b, wn);
     }
     /* backward: x_N = w_N; x_n = w_n - S_n^-1 (B_{n+1}' x_{n+1}) */
-    double t[MAXB];
     memcpy(r + (size_t)(K->n1 - 1) * b, w + (size_t)(K->n1 - 1) * b, sizeof(double) * b);
     for (int n = K->n1 - 2; n >= 0; n--) {
         const double *Bq = K->B + (size_t)(n + 1) * b * b;
         const double *xq = r + (size_t)(n + 1) * b;
-        memset(t, 0, sizeof(double) * b);
+        double u[MAXB];
         for (int c = 0; c < nc; c++) {
             double v = 0.0;
             for (int ii = 0; ii < K->nrow; ii++)
                 v += Bq[K->row[ii] * b + K->cpl[c]] * xq[K->row[ii]];
-            t[K->cpl[c]] = v;
+            u[c] = v;
         }
-        ldl_solve(K->S + (size_t)n * b * b, b, t);
+        /* S_n^-1 (E u) = M_n u: the columns cpl of S_n^-1, kept by kkt_factor */
+        const double *Mn = K->M + (size_t)n * b * nc;
         double *xn = r + (size_t)n * b;
         const double *wn = w + (size_t)n * b;
-        for (int i = 0; i < b; i++)
-            xn[i] = wn[i] - t[i];
+        for (int i = 0; i < b; i++) {
+            double v = 0.0;
+            for (int c = 0; c < nc; c++)
+                v += Mn[i * nc + c] * u[c];
+            xn[i] = wn[i] - v;
+        }
     }
 }
 
@@ -306,9 +314,10 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
     double *D = malloc(sizeof(double) * nb * b), *Bk = malloc(sizeof(double) * nb * b);
     double *S0 = malloc(sizeof(double) * nb * b), *res = malloc(sizeof(double) * nb);
     double *xbest = malloc(sizeof(double) * (size_t)n1 * k);
+    double *Mc = malloc(sizeof(double) * nb * MAXB);
     int status = 3;
     if (!s || !lam || !g || !grad || !gfull || !ds || !dl || !dsa || !dla || !rc || !y ||
-        !rd || !re || !rhs || !sol || !w || !D || !Bk || !S0 || !xbest || !res)
+        !rd || !re || !rhs || !sol || !w || !D || !Bk || !S0 || !xbest || !res || !Mc)
         goto done;
 
     kkt_t K;
@@ -316,6 +325,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
     K.b = b;
     K.S = S0;
     K.B = Bk;
+    K.M = Mc;
     /* coupling columns of block n-1 in block n's rows: the speed variables and the
      * variables of x_{n-1} in the equality rows */
     K.ncpl = 0;
@@ -541,7 +551,6 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     }
                 }
             }
-            for (int i = 0; i < k; i++)
             if (has_eq) {
                 for (int p = 0; p < k; p++) {
                     Dn[k * b + p] = ee[(size_t)n * k + p];
@@ -739,7 +748,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
 done:
     free(s); free(lam); free(g); free(grad); free(gfull); free(ds); free(dl); free(dsa);
     free(dla); free(rc); free(y); free(rd); free(re); free(rhs); free(sol); free(w); free(D);
-    free(Bk); free(S0); free(xbest); free(res);
+    free(Bk); free(S0); free(xbest); free(res); free(Mc);
     return status;
 }
 

@@ -11,7 +11,8 @@ import dataclasses
 
 import numpy as np
 
-from .model import (downlink_rate_bps, energy_margin_j, Scenario, uplink_rate_bps)
+from .model import (downlink_rate_bps, energy_margin_j, harvest_power_at, Scenario,
+                    SlotDistances, uplink_rate_at)
 
 #: Absolute tolerances of the true-constraint checks, in the constraint's own unit.
 POSITION_TOL_M = 1e-6
@@ -65,6 +66,9 @@ class PlanEvaluation:
 def delivered_bits_per_slot(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
                             d2: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """tau_n delta_t R_d^n: bits delivered in each slot (terms of P1:a); shape (N + 1,)."""
+    if isinstance(d2, SlotDistances):
+        return np.asarray(tau) * sc.slot_s * (sc.bandwidth_hz
+                                              * np.log2(1.0 + d2.downlink_snr(eta)))
     d2s, d2d = d2 if d2 is not None else (None, None)
     return np.asarray(tau) * sc.slot_s * downlink_rate_bps(sc, q, eta, d2s, d2d)
 
@@ -97,7 +101,7 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
                          '{2}, {3}'.format(n1, q.shape, tau.shape, eta.shape))
     d2s = d2[0] if d2 is not None else None
     delivered = float(np.sum(delivered_bits_per_slot(sc, q, tau, eta, d2)))
-    uplink = float(np.sum(tau * sc.slot_s * uplink_rate_bps(sc, q, d2s)))
+    uplink = float(np.sum(tau * sc.slot_s * uplink_rate_at(sc, q, d2)))
     checks: dict[str, ConstraintCheck] = {}
 
     step = np.linalg.norm(np.diff(q, axis=0), axis=1) if n1 > 1 else np.zeros(0)
@@ -106,7 +110,8 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
     end_v = float(max(np.linalg.norm(q[0] - sc.start_xy_m), np.linalg.norm(q[-1] - sc.end_xy_m)))
     checks['endpoints'] = ConstraintCheck(end_v <= POSITION_TOL_M, end_v, 'm', 'P1:f / eq. 2')
 
-    margin = energy_margin_j(sc, q, tau, d2s)
+    margin = energy_margin_j(sc, q, tau, d2s, harvest_power_at(sc, q, d2)
+                             if isinstance(d2, SlotDistances) else None)
     used = float(np.sum(tau) * sc.slot_s * sc.circuit_power_w)
     energy_v = float(np.max(-margin))
     checks['energy_causality'] = ConstraintCheck(

@@ -136,16 +136,76 @@ def squared_distance_m2(q_xy_m: np.ndarray, w_xy_m: np.ndarray, altitude_m: floa
     return altitude_m ** 2 + np.sum(diff * diff, axis=-1)
 
 
-def squared_distances(sc: Scenario, q_xy_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+class SlotDistances(tuple):
+    """(d_su^2, d_ud^2) of one trajectory, with the per-slot terms derived from them kept.
+
+    A plain pair for the ``d2s`` / ``d2d`` keywords of the functions below; the tau step,
+    the eta step and :func:`uavbc_ros.core.evaluate.evaluate_plan` of one candidate path
+    (the planner's line search) all need the uplink rate, the harvested power and the path
+    loss product, which :meth:`uplink_rate_bps`, :meth:`harvest_power_w` and
+    :meth:`downlink_snr` compute once, with the operations of the module functions (the
+    same bits).
+    """
+
+    def __new__(cls, sc: 'Scenario', d2s: np.ndarray, d2d: np.ndarray) -> 'SlotDistances':
+        self = super().__new__(cls, (d2s, d2d))
+        self._sc = sc
+        self._memo: dict[str, np.ndarray] = {}
+        return self
+
+    def _get(self, key: str, make) -> np.ndarray:
+        value = self._memo.get(key)
+        if value is None:
+            value = self._memo[key] = make()
+        return value
+
+    def uplink_rate_bps(self) -> np.ndarray:
+        """:func:`uplink_rate_bps` at these distances."""
+        return self._get('uplink', lambda: uplink_rate_bps(self._sc, None, self[0]))
+
+    def harvest_power_w(self) -> np.ndarray:
+        """:func:`harvest_power_w` at these distances."""
+        return self._get('harvest', lambda: harvest_power_w(self._sc, None, self[0]))
+
+    def downlink_snr(self, eta: np.ndarray | float) -> np.ndarray:
+        """:func:`downlink_snr` at these distances."""
+        den = self._get('path', lambda: _path_product(self._sc, self[0], self[1]))
+        return _snr_from_path(self._sc, eta, den)
+
+
+def uplink_rate_at(sc: 'Scenario', q_xy_m: np.ndarray, d2: tuple | None) -> np.ndarray:
+    """:func:`uplink_rate_bps`, from the kept terms when ``d2`` is a SlotDistances."""
+    if isinstance(d2, SlotDistances):
+        return d2.uplink_rate_bps()
+    return uplink_rate_bps(sc, q_xy_m, d2[0] if d2 is not None else None)
+
+
+def harvest_power_at(sc: 'Scenario', q_xy_m: np.ndarray, d2: tuple | None) -> np.ndarray:
+    """:func:`harvest_power_w`, from the kept terms when ``d2`` is a SlotDistances."""
+    if isinstance(d2, SlotDistances):
+        return d2.harvest_power_w()
+    return harvest_power_w(sc, q_xy_m, d2[0] if d2 is not None else None)
+
+
+def downlink_snr_at(sc: 'Scenario', q_xy_m: np.ndarray, eta: np.ndarray | float,
+                    d2: tuple | None) -> np.ndarray:
+    """:func:`downlink_snr`, from the kept terms when ``d2`` is a SlotDistances."""
+    if isinstance(d2, SlotDistances):
+        return d2.downlink_snr(eta)
+    d2s, d2d = d2 if d2 is not None else (None, None)
+    return downlink_snr(sc, q_xy_m, eta, d2s, d2d)
+
+
+def squared_distances(sc: Scenario, q_xy_m: np.ndarray) -> SlotDistances:
     """(d_su^2, d_ud^2) of eq. 3 at every waypoint, computed once for the functions below.
 
     The rate and harvest functions take them as ``d2s`` / ``d2d`` keywords (the planner's
     line search evaluates several of them at each candidate path); without them they
     compute the distances from ``q_xy_m``, with the same operations, so the results are the
-    same bits either way.
+    same bits either way.  The pair also keeps the terms derived from it (SlotDistances).
     """
-    return (squared_distance_m2(q_xy_m, sc.source_xy_m, sc.altitude_m),
-            squared_distance_m2(q_xy_m, sc.destination_xy_m, sc.altitude_m))
+    return SlotDistances(sc, squared_distance_m2(q_xy_m, sc.source_xy_m, sc.altitude_m),
+                         squared_distance_m2(q_xy_m, sc.destination_xy_m, sc.altitude_m))
 
 
 def path_gain(sc: Scenario, q_xy_m: np.ndarray, w_xy_m: np.ndarray) -> np.ndarray:
@@ -182,11 +242,20 @@ def uplink_snr(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
 def downlink_snr(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float,
                  d2s: np.ndarray | None = None, d2d: np.ndarray | None = None) -> np.ndarray:
     """Theta eta P_s / (d_su^alpha d_ud^alpha), the SNR inside R_d of Lemma 1."""
-    a = sc.path_loss_exponent / 2.0
     d2s = _d2s(sc, q_xy_m, d2s)
     if d2d is None:
         d2d = squared_distance_m2(q_xy_m, sc.destination_xy_m, sc.altitude_m)
-    return sc.theta * np.asarray(eta, dtype=float) * sc.source_power_w / (d2s ** a * d2d ** a)
+    return _snr_from_path(sc, eta, _path_product(sc, d2s, d2d))
+
+
+def _path_product(sc: Scenario, d2s: np.ndarray, d2d: np.ndarray) -> np.ndarray:
+    """d_su^alpha d_ud^alpha from the squared distances."""
+    a = sc.path_loss_exponent / 2.0
+    return d2s ** a * d2d ** a
+
+
+def _snr_from_path(sc: Scenario, eta: np.ndarray | float, path: np.ndarray) -> np.ndarray:
+    return sc.theta * np.asarray(eta, dtype=float) * sc.source_power_w / path
 
 
 def uplink_rate_bps(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
@@ -224,9 +293,13 @@ def harvest_power_w(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = N
 
 
 def harvested_energy_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
-                       d2s: np.ndarray | None = None) -> np.ndarray:
-    """E_h^n = (1 - tau_n) delta_t P_h(q_n), eq. (7); shape (N + 1,)."""
-    power = harvest_power_w(sc, q_xy_m, d2s)
+                       d2s: np.ndarray | None = None, power_w: np.ndarray | None = None
+                       ) -> np.ndarray:
+    """E_h^n = (1 - tau_n) delta_t P_h(q_n), eq. (7); shape (N + 1,).
+
+    ``power_w``: :func:`harvest_power_w` at q when the caller has it.
+    """
+    power = harvest_power_w(sc, q_xy_m, d2s) if power_w is None else power_w
     return (1.0 - np.asarray(tau, dtype=float)) * sc.slot_s * power
 
 
@@ -236,7 +309,8 @@ def consumed_energy_j(sc: Scenario, tau: np.ndarray) -> np.ndarray:
 
 
 def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
-                    d2s: np.ndarray | None = None) -> np.ndarray:
+                    d2s: np.ndarray | None = None, power_w: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Per-slot energy-causality margin of eq. (8) / (P1:d), as decided in MODEL_NOTES 3.3.
 
     margin_n = E_0 + sum_{i<=n} E_h^i - sum_{i<=n} tau_i delta_t P_c >= 0 for every n.
@@ -244,7 +318,7 @@ def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
     includes the energy harvested in slot n.  ``E_0`` is ``buffer.initial_energy_j`` (0 in the
     paper).
     """
-    return sc.initial_energy_j + np.cumsum(harvested_energy_j(sc, q_xy_m, tau, d2s)
+    return sc.initial_energy_j + np.cumsum(harvested_energy_j(sc, q_xy_m, tau, d2s, power_w)
                                            - consumed_energy_j(sc, tau))
 
 

@@ -18,6 +18,7 @@ Benchmarks of Table II: ``no-cache`` (sigma = 0), ``fixed-tau`` (tau_n = 0.5),
 
 from __future__ import annotations
 
+import collections
 import concurrent.futures
 import dataclasses
 import math
@@ -30,8 +31,8 @@ from .config import Config
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import (downlink_snr, harvest_power_w, midpoint, Scenario, squared_distances,
-                    straight_line, uplink_rate_bps, via_point)
+from .model import (downlink_snr_at, harvest_power_at, midpoint, Scenario,
+                    squared_distances, straight_line, uplink_rate_at, via_point)
 from .result import PlanResult, PlanStatus
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
@@ -134,11 +135,10 @@ class Planner:
 
         ``d2``: ``squared_distances(sc, q)`` when the caller has them (same result).
         """
-        d2s, d2d = d2 if d2 is not None else (None, None)
-        r = sc.slot_s * sc.bandwidth_hz * np.log2(1.0 + downlink_snr(sc, q, eta, d2s, d2d))
+        r = sc.slot_s * sc.bandwidth_hz * np.log2(1.0 + downlink_snr_at(sc, q, eta, d2))
         return TauProblem(bits_per_tau=r,
-                          uplink_bits_per_tau=sc.slot_s * uplink_rate_bps(sc, q, d2s),
-                          harvest_j=sc.slot_s * harvest_power_w(sc, q, d2s),
+                          uplink_bits_per_tau=sc.slot_s * uplink_rate_at(sc, q, d2),
+                          harvest_j=sc.slot_s * harvest_power_at(sc, q, d2),
                           circuit_j=sc.slot_s * sc.circuit_power_w,
                           initial_j=sc.initial_energy_j,
                           cached_bits=sc.cache_budget_bits)
@@ -162,10 +162,9 @@ class Planner:
     def eta_step(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta_prev: np.ndarray,
                  method: str, d2: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Solve P1^eta: ``exact`` or ``closed_form`` (Theorem 2, eq. 45)."""
-        d2s, d2d = d2 if d2 is not None else (None, None)
         weights = sc.bandwidth_hz * tau * sc.slot_s
-        phi1 = downlink_snr(sc, q, 1.0, d2s, d2d)
-        uplink = float(np.sum(tau * sc.slot_s * uplink_rate_bps(sc, q, d2s)))
+        phi1 = downlink_snr_at(sc, q, 1.0, d2)
+        uplink = float(np.sum(tau * sc.slot_s * uplink_rate_at(sc, q, d2)))
         if method == 'closed_form':
             return eta_closed_form(weights, phi1, uplink, sc.cache_budget_bits, sc.eta_max,
                                    eta_prev)
@@ -248,12 +247,13 @@ class Planner:
         all_runs = list(runs)
         if scheme == 'fixed-trajectory':
             best = runs[0]
+            best.begin()
             best.status = PlanStatus.OPTIMAL
         else:
             key = (lambda r: (r.ev.feasible, r.ev.objective_bits))
             # every run to convergence: racing (a few iterations each, then only the leaders)
             # halves the time but lost 0.3 % on 2 of the 33 reference scenarios
-            self._each(runs, lambda run: run.iterate(opts.max_iterations), opts)
+            self._iterate_all(runs, opts)
             ranked = sorted(runs, key=key, reverse=True)
             self._each(ranked[:SNAP_RUNS if sc.num_slots <= MULTI_START_MAX_SLOTS else 0],
                        _snap_and_iterate, opts)
@@ -275,6 +275,48 @@ class Planner:
             return
         with concurrent.futures.ThreadPoolExecutor(threads, thread_name_prefix='bcd') as pool:
             for future in [pool.submit(work, run) for run in runs]:
+                future.result()
+
+    @staticmethod
+    def _iterate_all(runs: list['_BcdRun'], opts: SolverOptions) -> None:
+        """``run.iterate(opts.max_iterations)`` for every run, one iteration at a time.
+
+        On ``opts.threads`` threads the runs are advanced round robin, one BCD iteration per
+        turn, so that the threads stay busy until the last iterations (whole runs as the
+        unit of work left one thread idle for 12 ms of the 96 ms default plan: the runs take
+        7 to 13 iterations of different costs).  Each run sees the same sequence of calls,
+        one iteration each, as on one thread, so the result does not depend on the threads.
+        """
+        budget = opts.max_iterations
+        threads = min(opts.threads, len(runs)) if opts.backend in DIRECT_BACKENDS else 1
+        if threads <= 1:
+            for run in runs:
+                run.iterate(budget)
+            return
+        pending = collections.deque((run, 0) for run in runs)
+        busy = [0]
+        ready = threading.Condition()
+
+        def worker() -> None:
+            while True:
+                with ready:
+                    while not pending and busy[0]:
+                        ready.wait()
+                    if not pending:
+                        return
+                    run, used = pending.popleft()
+                    busy[0] += 1
+                try:
+                    run.iterate(1)
+                finally:
+                    with ready:
+                        busy[0] -= 1
+                        if not run.done and used + 1 < budget:
+                            pending.append((run, used + 1))
+                        ready.notify_all()
+
+        with concurrent.futures.ThreadPoolExecutor(threads, thread_name_prefix='bcd') as pool:
+            for future in [pool.submit(worker) for _ in range(threads)]:
                 future.result()
 
     def _coarse_starts(self, sc: Scenario, scheme: str, opts: SolverOptions
@@ -354,7 +396,9 @@ MULTI_START_MAX_SLOTS = 200
 #: most slots tried per round.
 SNAP_PASSES = 2
 SNAP_MAX_SLOTS = 40
-#: Number of best runs of a multi-start that get the snapping rounds.
+#: Number of best runs of a multi-start that get the snapping rounds (snapping every run
+#: on its own thread, without the barrier, made the default plan 12 % slower: the other
+#: runs' snaps start more SCA iterations).
 SNAP_RUNS = 3
 
 
@@ -365,16 +409,10 @@ class _BcdRun:
                  fixed_tau: bool, t0: float):
         self.planner, self.sc, self.opts = planner, sc, opts
         self.fixed_tau, self.t0 = fixed_tau, t0
-        n1 = sc.num_slots + 1
         self.q = self.start = q
-        tau = np.full(n1, FIXED_TAU) if fixed_tau else np.zeros(n1)
-        ts = time.perf_counter()
-        self.tau, self.eta = planner._polish(sc, q, tau, np.full(n1, sc.eta_max), opts,
-                                             fixed_tau)
-        self.tau_eta_s = time.perf_counter() - ts
-        self.trajectory_s = 0.0
-        self.ev = evaluate_plan(sc, q, self.tau, self.eta, check_demand=False)
-        self.history = [self.ev.objective_bits]
+        self.tau_eta_s = self.trajectory_s = 0.0
+        self.tau = self.eta = self.ev = None
+        self.history: list[float] = []
         self.iterations = 0
         self.status = PlanStatus.MAX_ITERATIONS
         self.message = ''
@@ -386,6 +424,21 @@ class _BcdRun:
         self.small_steps = 0
         self.phase = 'joint' if (opts.method == 'joint' and not fixed_tau
                                  and caching_implied(sc)) else 'bcd'
+
+    def begin(self) -> None:
+        """Exact tau and eta on the start path (done by the first :meth:`iterate`, on the
+        run's thread)."""
+        if self.ev is not None:
+            return
+        sc, q = self.sc, self.q
+        n1 = sc.num_slots + 1
+        tau = np.full(n1, FIXED_TAU) if self.fixed_tau else np.zeros(n1)
+        ts = time.perf_counter()
+        self.tau, self.eta = self.planner._polish(sc, q, tau, np.full(n1, sc.eta_max),
+                                                  self.opts, self.fixed_tau)
+        self.tau_eta_s += time.perf_counter() - ts
+        self.ev = evaluate_plan(sc, q, self.tau, self.eta, check_demand=False)
+        self.history.append(self.ev.objective_bits)
 
     def _converged(self, message: str = '') -> None:
         """Stop: converged, or no improving step."""
@@ -402,6 +455,7 @@ class _BcdRun:
     def iterate(self, budget: int) -> None:
         """Advance by at most ``budget`` iterations (stops early on convergence)."""
         sc, opts = self.sc, self.opts
+        self.begin()
         for _ in range(max(budget, 0)):
             if self.done:
                 return
@@ -462,6 +516,8 @@ class _BcdRun:
 
     def _small_change(self, change: float) -> bool:
         """Count small relative changes; True after ``patience`` of them in a row (stop)."""
+        if change < self.opts.tolerance * _TINY:
+            return True
         self.small_steps = self.small_steps + 1 if change < self.opts.tolerance else 0
         return self.small_steps >= self.opts.patience
 
@@ -531,7 +587,7 @@ class _BcdRun:
             lam *= 0.5
         else:
             return None
-        if lam == 1.0:
+        if lam == 1.0 and not (_NOEXT and self.small_steps > 0):
             for factor in EXTRAPOLATION:
                 longer = self._try(self.q + factor * (q_new - self.q))
                 if longer is None or longer[3].objective_bits <= found[3].objective_bits:
@@ -559,6 +615,9 @@ def _snap_and_iterate(run: _BcdRun) -> None:
         run.iterate(run.opts.max_iterations - run.iterations)
 
 
+import os
+_TINY = float(os.environ.get('TINY', '0'))
+_NOEXT = float(os.environ.get('NOEXT', '0'))
 #: Step multipliers tried after an improving full SCA step (see _BcdRun._line_search).
 EXTRAPOLATION = (2.0, 4.0)
 
