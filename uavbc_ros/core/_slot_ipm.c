@@ -289,7 +289,8 @@ HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, dou
  */
 HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
                     const double *P, const double *c, const double *qd, const double *qe,
-                    const double *qa, const double *qb, const unsigned char *active,
+                    const double *qa, const double *qb, const double *qf,
+                    const unsigned char *active,
                     const double *ee, const double *ef, const double *eh,
                     const unsigned char *fixed, double *x, int max_iter, double tol_feas,
                     double tol_gap, int verbose, double *info)
@@ -326,31 +327,6 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
     K.S = S0;
     K.B = Bk;
     K.M = Mc;
-    /* coupling columns of block n-1 in block n's rows: the speed variables and the
-     * variables of x_{n-1} in the equality rows */
-    K.ncpl = 0;
-    if (nsp) {
-        K.cpl[K.ncpl++] = ix;
-        K.cpl[K.ncpl++] = iy;
-    }
-    if (has_eq)
-        for (int i = 0; i < k; i++) {
-            if (nsp && (i == ix || i == iy))
-                continue;
-            for (int n = 1; n < n1; n++)
-                if (ef[(size_t)n * k + i] != 0.0) {
-                    K.cpl[K.ncpl++] = i;
-                    break;
-                }
-        }
-    /* rows of the coupling blocks: the speed variables and the equality row */
-    K.nrow = 0;
-    if (nsp) {
-        K.row[K.nrow++] = ix;
-        K.row[K.nrow++] = iy;
-    }
-    if (has_eq)
-        K.row[K.nrow++] = k;
     int nact = nsp;
     for (int n = 0; n < n1 * m; n++)
         nact += active[n] ? 1 : 0;
@@ -381,6 +357,59 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                 nz = P[(size_t)n * k * k + a_ * k + p] != 0.0;
             if (nz) { nzp[nnzp][0] = a_; nzp[nnzp][1] = p; nnzp++; }
         }
+    /* linear terms of the constraints in the previous slot's variables (qf, slots n >= 1;
+     * NULL when there are none) */
+    int nzf[MAXC][MAXB], nnzf[MAXC];
+    for (int i = 0; i < m; i++) {
+        nnzf[i] = 0;
+        for (int p = 0; qf && p < k; p++)
+            for (int n = 1; n < n1; n++)
+                if (qf[((size_t)n * m + i) * k + p] != 0.0) {
+                    nzf[i][nnzf[i]++] = p;
+                    break;
+                }
+    }
+    /* coupling columns of block n-1 in block n's rows: the speed variables, the variables
+     * of x_{n-1} in the equality rows and in the constraints' terms qf */
+    K.ncpl = 0;
+    int in_cpl[MAXB] = {0};
+    if (nsp) {
+        K.cpl[K.ncpl++] = ix;
+        K.cpl[K.ncpl++] = iy;
+        in_cpl[ix] = in_cpl[iy] = 1;
+    }
+    if (has_eq)
+        for (int i = 0; i < k; i++) {
+            if (in_cpl[i])
+                continue;
+            for (int n = 1; n < n1; n++)
+                if (ef[(size_t)n * k + i] != 0.0) {
+                    K.cpl[K.ncpl++] = i;
+                    in_cpl[i] = 1;
+                    break;
+                }
+        }
+    for (int i = 0; i < m; i++)
+        for (int u = 0; u < nnzf[i]; u++)
+            if (!in_cpl[nzf[i][u]]) {
+                K.cpl[K.ncpl++] = nzf[i][u];
+                in_cpl[nzf[i][u]] = 1;
+            }
+    /* rows of the coupling blocks, ascending: the speed variables, the equality row and
+     * the variables of constraints with terms in the previous slot */
+    int in_row[MAXB] = {0};
+    if (nsp)
+        in_row[ix] = in_row[iy] = 1;
+    if (has_eq)
+        in_row[k] = 1;
+    for (int i = 0; i < m; i++)
+        if (nnzf[i])
+            for (int u = 0; u < nnzc[i]; u++)
+                in_row[nzc[i][u]] = 1;
+    K.nrow = 0;
+    for (int i = 0; i < b; i++)
+        if (in_row[i])
+            K.row[K.nrow++] = i;
     memset(gfull, 0, sizeof(double) * (size_t)n1 * m * k);
 
     /* constraint values and gradients at x */
@@ -398,6 +427,9 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     int p = nzc[i][u];                                                    \
                     v += a[p] * xn[p]; gr[p] = a[p];                                      \
                 }                                                                         \
+                if (n > 0)                                                                \
+                    for (int u = 0; u < nnzf[i]; u++)                                     \
+                        v += qf[j * k + nzf[i][u]] * xn[nzf[i][u] - k];                   \
                 for (int t = 0; t < 2; t++) {                                             \
                     const double *d = qd + (j * 2 + t) * k;                               \
                     double lin = qe[j * 2 + t];                                           \
@@ -459,6 +491,9 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                 const double *gr = gfull + j * k;
                 for (int u = 0; u < nnzc[i]; u++)
                     r[nzc[i][u]] += lam[j] * gr[nzc[i][u]];
+                if (n > 0)   /* r - k: the previous slot's entries */
+                    for (int u = 0; u < nnzf[i]; u++)
+                        r[nzf[i][u] - k] += lam[j] * qf[j * k + nzf[i][u]];
             }
             if (has_eq) {
                 const double *e = ee + (size_t)n * k;
@@ -540,6 +575,23 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     double ga = sig * gr[a_];
                     for (int w_ = 0; w_ < nnzc[i]; w_++)
                         Dn[a_ * b + nzc[i][w_]] += ga * gr[nzc[i][w_]];
+                }
+                if (n > 0 && nnzf[i]) {
+                    /* the terms in x_{n-1}: into D_{n-1} and the coupling block B_n */
+                    const double *f = qf + j * k;
+                    double *Dp = D + (size_t)(n - 1) * b * b, *Bn = Bk + (size_t)n * b * b;
+                    for (int u = 0; u < nnzf[i]; u++) {
+                        int a_ = nzf[i][u];
+                        double fa = sig * f[a_];
+                        for (int w_ = 0; w_ < nnzf[i]; w_++)
+                            Dp[a_ * b + nzf[i][w_]] += fa * f[nzf[i][w_]];
+                    }
+                    for (int u = 0; u < nnzc[i]; u++) {
+                        int a_ = nzc[i][u];
+                        double ga = sig * gr[a_];
+                        for (int w_ = 0; w_ < nnzf[i]; w_++)
+                            Bn[a_ * b + nzf[i][w_]] += ga * f[nzf[i][w_]];
+                    }
                 }
                 for (int t = 0; t < 2; t++) {
                     const double *d = qd + (j * 2 + t) * k;
@@ -638,6 +690,9 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     const double *gr = gfull + j * k;
                     for (int u = 0; u < nnzc[i]; u++)
                         rh[nzc[i][u]] -= gr[nzc[i][u]] * f;
+                    if (n > 0)   /* rh - b: the previous slot's block */
+                        for (int u = 0; u < nnzf[i]; u++)
+                            rh[nzf[i][u] - b] -= qf[j * k + nzf[i][u]] * f;
                 }
                 if (has_eq)
                     rh[k] = -re[n];
@@ -683,6 +738,9 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     double jd = 0.0;
                     for (int u = 0; u < nnzc[i]; u++)
                         jd += gr[nzc[i][u]] * sol[(size_t)n * b + nzc[i][u]];
+                    if (n > 0)
+                        for (int u = 0; u < nnzf[i]; u++)
+                            jd += qf[j * k + nzf[i][u]] * sol[(size_t)(n - 1) * b + nzf[i][u]];
                     dsx[j] = -(g[j] + s[j]) - jd;
                     dlx[j] = (-rc[j] - lam[j] * dsx[j]) / s[j];
                 }
@@ -756,15 +814,16 @@ done:
  * and the joint step (k = 7, m = 6), generic otherwise. */
 int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
                     const double *P, const double *c, const double *qd, const double *qe,
-                    const double *qa, const double *qb, const unsigned char *active,
+                    const double *qa, const double *qb, const double *qf,
+                    const unsigned char *active,
                     const double *ee, const double *ef, const double *eh,
                     const unsigned char *fixed, double *x, int max_iter, double tol_feas,
                     double tol_gap, int verbose, double *info)
 {
 #define SLOT_SOLVE(K_, M_, E_) solve_body(n1, K_, M_, E_, ix, iy, step2, P, c, qd, qe, qa, \
-                                          qb, active, ee, ef, eh, fixed, x, max_iter,     \
+                                          qb, qf, active, ee, ef, eh, fixed, x, max_iter,     \
                                           tol_feas, tol_gap, verbose, info)
-    if (has_eq && k == 7 && m == 6) return SLOT_SOLVE(7, 6, 1);
+    if (!has_eq && k == 6 && m == 6) return SLOT_SOLVE(6, 6, 0);
     if (has_eq && k == 4 && m == 3) return SLOT_SOLVE(4, 3, 1);
     if (has_eq && k == 4 && m == 4) return SLOT_SOLVE(4, 4, 1);
     return SLOT_SOLVE(k, m, has_eq);

@@ -164,23 +164,31 @@ class DirectJointStep:
 
 
 #: Per-slot variables of the joint step in the structured solver (:mod:`.slot_ipm`).
-JOINT_VARS = ('q_x', 'q_y', 'u_s', 'u_d', 'tau', 'v', 'z')
+JOINT_VARS = ('q_x', 'q_y', 'u_s', 'u_d', 'tau', 'z')
 
 
 def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndarray
                ) -> SlotQcqp:
     """Write the joint step as a slot-structured QCQP (the program of DirectJointStep).
 
-    Per slot x_n = (q_x, q_y, u_s, u_d, tau, v, z); constraints u_s >= H^2 + |q - w_s|^2,
-    u_d >= H^2 + |q - w_d|^2, v >= (en_b tau + en_hb u_s + en_c)^2, 0 <= tau <= 1,
-    z >= en_rhs, the speed limit, the energy state z_n = z_{n-1} + en_tau tau + en_us u_s
-    - v / 4, and the end points.  Unlike the trajectory step (``reach_bound_m2``) no upper
-    bound on u is needed: the square term (coefficients sq_us, sq_ud > 0) keeps the optimal
-    set bounded.  The start point is the previous iterate with tight slacks.
+    Per slot x_n = (q_x, q_y, u_s, u_d, tau, z); constraints u_s >= H^2 + |q - w_s|^2,
+    u_d >= H^2 + |q - w_d|^2, 0 <= tau <= 1, z >= en_rhs, the speed limit, the end points,
+    and the energy state as one convex constraint per slot,
+
+        z_n - z_{n-1} <= en_tau tau + en_us u_s - (en_b tau + en_hb u_s + en_c)^2 / 4,
+
+    (z_{-1} = 0).  With z_n >= en_rhs_n this holds for some z exactly when the prefix sums
+    of DirectJointStep do (take z at its upper bound); it replaces that program's slack
+    v >= (...)^2 and the equality z_n = z_{n-1} + ... - v / 4, so a slot has 6 variables and
+    no equality row, and the solver's blocks shrink from 8 to 6 (docs/performance.md, item
+    23).  Unlike the trajectory step (``reach_bound_m2``) no upper bound on u is needed:
+    the square term of the objective (coefficients sq_us, sq_ud > 0) keeps the optimal set
+    bounded.  The start point is the previous iterate with tight slacks.
     """
     n1 = q_prev.shape[0]
-    qx, qy, us, ud, tau, v, z = range(7)
-    p = SlotQcqp.empty(n1, 7, 6)
+    qx, qy, us, ud, tau, z = range(6)
+    p = SlotQcqp.empty(n1, 6, 6)
+    p.has_eq = False
     h2 = sc.altitude_m ** 2
     for i, (u, w) in enumerate(((us, sc.source_xy_m), (ud, sc.destination_xy_m))):
         p.qd[:, i, 0, qx] = 1.0
@@ -189,23 +197,22 @@ def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndar
         p.qe[:, i, 1] = -w[1]
         p.qa[:, i, u] = -1.0
         p.qb[:, i] = h2
-    p.qd[:, 2, 0, tau] = d.en_b
-    p.qd[:, 2, 0, us] = d.en_hb
-    p.qe[:, 2, 0] = d.en_c
-    p.qa[:, 2, v] = -1.0
+    # energy state: (r / 2)^2 - en_tau tau - en_us u_s + z_n - z_{n-1} <= 0
+    p.qd[:, 2, 0, tau] = 0.5 * d.en_b
+    p.qd[:, 2, 0, us] = 0.5 * d.en_hb
+    p.qe[:, 2, 0] = 0.5 * d.en_c
+    p.qa[:, 2, tau] = -d.en_tau
+    p.qa[:, 2, us] = -d.en_us
+    p.qa[:, 2, z] = 1.0
+    p.qf[1:, 2, z] = -1.0
     p.qa[:, 3, tau] = -1.0
     p.qa[:, 4, tau] = 1.0
     p.qb[:, 4] = -1.0
     p.qa[:, 5, z] = -1.0
     p.qb[:, 5] = d.en_rhs
     p.active[:] = True
-    p.ee[:, z] = 1.0
-    p.ee[:, tau] = -d.en_tau
-    p.ee[:, us] = -d.en_us
-    p.ee[:, v] = 0.25
-    p.ef[1:, z] = -1.0
     # objective: 1/4 (sq_a tau + sq_us u_s + sq_ud u_d + sq_c)^2 - obj . x
-    mvec = np.zeros((n1, 7))
+    mvec = np.zeros((n1, 6))
     mvec[:, tau], mvec[:, us], mvec[:, ud] = d.sq_a, d.sq_us, d.sq_ud
     p.P = 0.5 * mvec[:, :, None] * mvec[:, None, :]
     p.c = 0.5 * d.sq_c[:, None] * mvec
@@ -219,7 +226,7 @@ def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndar
     x0[:, us] = squared_distance_m2(x0[:, :2], sc.source_xy_m, sc.altitude_m)
     x0[:, ud] = squared_distance_m2(x0[:, :2], sc.destination_xy_m, sc.altitude_m)
     x0[:, tau] = np.clip(tau_prev, 0.0, 1.0)
-    x0[:, v] = (d.en_b * x0[:, tau] + d.en_hb * x0[:, us] + d.en_c) ** 2
-    x0[:, z] = np.cumsum(d.en_tau * x0[:, tau] + d.en_us * x0[:, us] - 0.25 * x0[:, v])
+    r = d.en_b * x0[:, tau] + d.en_hb * x0[:, us] + d.en_c
+    x0[:, z] = np.cumsum(d.en_tau * x0[:, tau] + d.en_us * x0[:, us] - 0.25 * r ** 2)
     p.fixed[0, :2] = p.fixed[-1, :2] = True
     return p

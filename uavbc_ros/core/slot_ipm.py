@@ -11,7 +11,8 @@ measurements against Clarabel on the same programs.
 The problem handed to :func:`solve` (arrays over slots n = 0..N, k variables per slot)::
 
     min   sum_n 1/2 x_n' P_n x_n + c_n' x_n
-    s.t.  sum_{t<2} (qd_nit . x_n + qe_nit)^2 + qa_ni . x_n + qb_ni <= 0   (active_ni)
+    s.t.  sum_{t<2} (qd_nit . x_n + qe_nit)^2 + qa_ni . x_n + qf_ni . x_{n-1} + qb_ni <= 0
+                                                                            (active_ni)
           (x_{n+1}[0] - x_n[0])^2 + (x_{n+1}[1] - x_n[1])^2 <= step2     (step2 >= 0)
           ee_n . x_n + ef_n . x_{n-1} = eh_n                                (has_eq)
           x_n[i] fixed at x0_n[i] where fixed_ni
@@ -51,7 +52,7 @@ def _load():
             dptr = np.ctypeslib.ndpointer(np.float64, flags='C_CONTIGUOUS')
             bptr = np.ctypeslib.ndpointer(np.uint8, flags='C_CONTIGUOUS')
             fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double]
-                           + [dptr] * 6 + [bptr] + [dptr] * 3
+                           + [dptr] * 7 + [bptr] + [dptr] * 3
                            + [bptr, dptr, ctypes.c_int, ctypes.c_double, ctypes.c_double,
                               ctypes.c_int, dptr])
             fn.restype = ctypes.c_int
@@ -98,6 +99,7 @@ class SlotQcqp:
     qe: np.ndarray         # (n1, m, 2)
     qa: np.ndarray         # (n1, m, k)
     qb: np.ndarray         # (n1, m)
+    qf: np.ndarray         # (n1, m, k): terms in the previous slot's x (row 0 unused)
     active: np.ndarray     # (n1, m) bool
     ee: np.ndarray         # (n1, k)
     ef: np.ndarray         # (n1, k)
@@ -112,7 +114,8 @@ class SlotQcqp:
         """All-zero data with every constraint inactive and nothing fixed."""
         z = np.zeros
         return cls(P=z((n1, k, k)), c=z((n1, k)), qd=z((n1, m, 2, k)), qe=z((n1, m, 2)),
-                   qa=z((n1, m, k)), qb=z((n1, m)), active=np.zeros((n1, m), bool),
+                   qa=z((n1, m, k)), qb=z((n1, m)), qf=z((n1, m, k)),
+                   active=np.zeros((n1, m), bool),
                    ee=z((n1, k)), ef=z((n1, k)), eh=z(n1), fixed=np.zeros((n1, k), bool),
                    x0=z((n1, k)))
 
@@ -138,7 +141,7 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     u8 = (lambda a: np.ascontiguousarray(a, dtype=np.uint8))
     status = _SOLVE(n1, k, m, int(prob.has_eq), 0, 1, float(prob.step2),
                     f64(prob.P), f64(prob.c), f64(prob.qd), f64(prob.qe), f64(prob.qa),
-                    f64(prob.qb), u8(prob.active), f64(prob.ee), f64(prob.ef), f64(prob.eh),
+                    f64(prob.qb), f64(prob.qf), u8(prob.active), f64(prob.ee), f64(prob.ef), f64(prob.eh),
                     u8(prob.fixed), x, int(max_iterations), TOL_FEAS, TOL_GAP, int(verbose),
                     info)
     out = {'status': _STATUS.get(status, str(status)), 'iterations': int(info[0]),
