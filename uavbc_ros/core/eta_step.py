@@ -26,7 +26,7 @@ import numpy as np
 
 def delivered_bits(weights_bits: np.ndarray, phi1: np.ndarray, eta: np.ndarray) -> float:
     """F(eta) = sum_n w_n log2(1 + phi_1^n eta_n), with w_n = B tau_n delta_t."""
-    return float(np.sum(weights_bits * np.log2(1.0 + phi1 * eta)))
+    return float((weights_bits * np.log2(1.0 + phi1 * eta)).sum())
 
 
 def _scale_onto_cap(weights_bits: np.ndarray, phi1: np.ndarray, eta_top: np.ndarray,

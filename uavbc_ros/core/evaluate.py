@@ -8,6 +8,7 @@ be flown.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -63,6 +64,11 @@ class PlanEvaluation:
         return [name for name, c in self.constraints.items() if not c.holds]
 
 
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a 1-D vector (its computation: the square root of v . v)."""
+    return math.sqrt(float(v.dot(v)))
+
+
 def delivered_bits_per_slot(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
                             d2: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """tau_n delta_t R_d^n: bits delivered in each slot (terms of P1:a); shape (N + 1,)."""
@@ -100,20 +106,26 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
         raise ValueError('plan shapes must be q ({0}, 2), tau ({0},), eta ({0},); got {1}, '
                          '{2}, {3}'.format(n1, q.shape, tau.shape, eta.shape))
     d2s = d2[0] if d2 is not None else None
-    delivered = float(np.sum(delivered_bits_per_slot(sc, q, tau, eta, d2)))
-    uplink = float(np.sum(tau * sc.slot_s * uplink_rate_at(sc, q, d2)))
+    # ndarray methods rather than np.sum / np.max / np.linalg.norm: the same reductions
+    # without the dispatch (this runs for every line-search candidate of the planner)
+    delivered = float(delivered_bits_per_slot(sc, q, tau, eta, d2).sum())
+    uplink = float((tau * sc.slot_s * uplink_rate_at(sc, q, d2)).sum())
     checks: dict[str, ConstraintCheck] = {}
 
-    step = np.linalg.norm(np.diff(q, axis=0), axis=1) if n1 > 1 else np.zeros(0)
-    speed_v = float(np.max(step - sc.step_m)) if step.size else 0.0
+    if n1 > 1:
+        hop = q[1:] - q[:-1]
+        step = np.sqrt(np.add.reduce(hop * hop, axis=1))     # np.linalg.norm(..., axis=1)
+    else:
+        step = np.zeros(0)
+    speed_v = float((step - sc.step_m).max()) if step.size else 0.0
     checks['speed'] = ConstraintCheck(speed_v <= POSITION_TOL_M, speed_v, 'm', 'P1:e / eq. 1')
-    end_v = float(max(np.linalg.norm(q[0] - sc.start_xy_m), np.linalg.norm(q[-1] - sc.end_xy_m)))
+    end_v = max(_norm(q[0] - sc.start_xy_m), _norm(q[-1] - sc.end_xy_m))
     checks['endpoints'] = ConstraintCheck(end_v <= POSITION_TOL_M, end_v, 'm', 'P1:f / eq. 2')
 
     margin = energy_margin_j(sc, q, tau, d2s, harvest_power_at(sc, q, d2)
                              if isinstance(d2, SlotDistances) else None)
-    used = float(np.sum(tau) * sc.slot_s * sc.circuit_power_w)
-    energy_v = float(np.max(-margin))
+    used = float(tau.sum() * sc.slot_s * sc.circuit_power_w)
+    energy_v = float((-margin).max())
     checks['energy_causality'] = ConstraintCheck(
         energy_v <= ENERGY_TOL_J + 1e-9 * used, energy_v, 'J',
         'P1:d / P2:c / eq. 8, one per slot')
@@ -125,9 +137,9 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
         demand_v = sc.demand_bits - delivered
         checks['demand'] = ConstraintCheck(demand_v <= BITS_TOL + 1e-9 * sc.demand_bits,
                                            demand_v, 'bit', 'P1:c')
-    tau_v = float(max(np.max(-tau), np.max(tau - 1.0)))
+    tau_v = float(max((-tau).max(), (tau - 1.0).max()))
     checks['tau_bounds'] = ConstraintCheck(tau_v <= RATIO_TOL, tau_v, '', 'P1:g')
-    eta_v = float(max(np.max(-eta), np.max(eta - sc.eta_max)))
+    eta_v = float(max((-eta).max(), (eta - sc.eta_max).max()))
     checks['eta_bounds'] = ConstraintCheck(eta_v <= RATIO_TOL, eta_v, '', 'P1:h')
     return PlanEvaluation(objective_bits=delivered, served_bits=delivered + sc.cached_bits,
                           uplink_bits=uplink, constraints=checks)

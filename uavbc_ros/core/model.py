@@ -133,7 +133,7 @@ def squared_distance_m2(q_xy_m: np.ndarray, w_xy_m: np.ndarray, altitude_m: floa
                         ) -> np.ndarray:
     """(d_iu^n)^2 = H^2 + ||q_n - w_i||^2 (eq. 3); ``q_xy_m`` shape (..., 2)."""
     diff = np.asarray(q_xy_m, dtype=float) - np.asarray(w_xy_m, dtype=float)
-    return altitude_m ** 2 + np.sum(diff * diff, axis=-1)
+    return altitude_m ** 2 + np.add.reduce(diff * diff, axis=-1)     # np.sum without dispatch
 
 
 class SlotDistances(tuple):

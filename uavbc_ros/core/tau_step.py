@@ -204,7 +204,7 @@ def tau_exact(prob: TauProblem) -> np.ndarray:
 def _repair_energy(prob: TauProblem, tau: np.ndarray) -> np.ndarray:
     """Remove round-off energy deficits by shrinking the offending slots' tau."""
     margin = prob.energy_margin_j(tau)
-    if np.min(margin) >= 0.0:
+    if margin.min() >= 0.0:
         return tau
     tau = tau.copy()
     w = prob.harvest_j + prob.circuit_j
