@@ -120,14 +120,28 @@ class DirectJointStep:
         """Solve the step of :meth:`JointStep.solve` (same result up to solver tolerance).
 
         With ``structured`` the slot-structured interior-point solver (:mod:`.slot_ipm`)
-        runs first; should it not converge, Clarabel solves the same program.
+        runs first; should it not converge, Clarabel solves the same program.  The same as
+        :meth:`prepare`, :func:`uavbc_ros.core.slot_ipm.solve_x` on its program, then
+        :meth:`complete` (which the planner runs on different threads).
         """
-        n1 = self.num_slots + 1
+        d, prob = self.prepare(sc, q_prev, tau_prev, eta)
+        return self.complete(sc, d, slot_ipm.solve_x(prob) if prob is not None else None)
+
+    def prepare(self, sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray,
+                eta: np.ndarray) -> tuple[JointData, SlotQcqp | None]:
+        """Minorants at the previous iterate and, when ``structured``, the QCQP to solve."""
         d = joint_data(sc, q_prev, tau_prev, eta)
-        solved = slot_ipm.solve_path(joint_qcqp(sc, d, q_prev, tau_prev), sc.start_xy_m,
-                                     sc.end_xy_m) if self.structured else None
-        if solved is not None:
-            return solved[0], np.clip(solved[1][:, 4], 0.0, 1.0)
+        return d, joint_qcqp(sc, d, q_prev, tau_prev) if self.structured else None
+
+    def complete(self, sc: Scenario, d: JointData, x: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray]:
+        """(q, tau) from the structured solution ``x``; when it is None, Clarabel solves."""
+        if x is not None:
+            q = x[:, :2].copy()
+            q[0] = sc.start_xy_m
+            q[-1] = sc.end_xy_m
+            return q, np.clip(x[:, 4], 0.0, 1.0)
+        n1 = self.num_slots + 1
         ix = np.arange(n1)
         us, ud, tau, v, z = 2 * n1, 3 * n1, 4 * n1, 5 * n1, 6 * n1
         num = 7 * n1

@@ -27,12 +27,14 @@ import time
 
 import numpy as np
 
+from . import slot_ipm
 from .config import Config
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import (downlink_snr_at, harvest_power_at, midpoint, Scenario,
-                    squared_distances, straight_line, uplink_rate_at, via_point)
+from .model import (downlink_snr, downlink_snr_at, harvest_power_at, midpoint, Scenario,
+                    squared_distances, straight_line, uplink_rate_at, uplink_rate_bps,
+                    via_point)
 from .result import PlanResult, PlanStatus
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
@@ -255,45 +257,40 @@ class Planner:
             # halves the time but lost 0.3 % on 2 of the 33 reference scenarios
             self._iterate_all(runs, opts)
             ranked = sorted(runs, key=key, reverse=True)
-            self._each(ranked[:SNAP_RUNS if sc.num_slots <= MULTI_START_MAX_SLOTS else 0],
-                       _snap_and_iterate, opts)
+            # rounds of transit-slot snapping, each followed by SCA to convergence again
+            snapping = ranked[:SNAP_RUNS if sc.num_slots <= MULTI_START_MAX_SLOTS else 0]
+            for _ in range(SNAP_PASSES):
+                snapping = [run for run in snapping if run.snap_transit_slots()]
+                for run in snapping:
+                    run.done = False
+                self._iterate_all(snapping, opts,
+                                  [opts.max_iterations - run.iterations for run in snapping])
             best = max(runs, key=key)
         return best, all_runs
 
     @staticmethod
-    def _each(runs: list['_BcdRun'], work, opts: SolverOptions) -> None:
-        """Apply ``work(run)`` to every run, on ``opts.threads`` threads when that helps.
+    def _iterate_all(runs: list['_BcdRun'], opts: SolverOptions,
+                     budgets: list[int] | None = None) -> None:
+        """``run.iterate(budget)`` for every run (budget: ``opts.max_iterations``, or the
+        run's entry of ``budgets``), on ``opts.threads`` threads when that helps.
 
-        The runs are independent and each is deterministic, so the result does not depend on
-        the threads.  Clarabel releases the GIL while it solves, which is most of a run's
-        time; the cvxpy backends keep state in their compiled problems and run serially.
+        The runs are advanced round robin, one BCD iteration per turn, each turn on any free
+        thread, so that the threads stay busy until the last iterations (whole runs as the
+        unit of work left one thread idle for 12 ms of a 96 ms default plan: the runs take 7
+        to 13 iterations of different costs).  Measured and not kept: this thread doing all
+        the Python work with the compiled solves on solver threads (86 ms against 78 ms
+        round robin; three threads on two cores, docs/performance.md item 24).  Each run
+        goes through the same calls as on one thread, so the result does not depend on the
+        threads.
         """
+        if budgets is None:
+            budgets = [opts.max_iterations] * len(runs)
         threads = min(opts.threads, len(runs)) if opts.backend in DIRECT_BACKENDS else 1
         if threads <= 1:
-            for run in runs:
-                work(run)
-            return
-        with concurrent.futures.ThreadPoolExecutor(threads, thread_name_prefix='bcd') as pool:
-            for future in [pool.submit(work, run) for run in runs]:
-                future.result()
-
-    @staticmethod
-    def _iterate_all(runs: list['_BcdRun'], opts: SolverOptions) -> None:
-        """``run.iterate(opts.max_iterations)`` for every run, one iteration at a time.
-
-        On ``opts.threads`` threads the runs are advanced round robin, one BCD iteration per
-        turn, so that the threads stay busy until the last iterations (whole runs as the
-        unit of work left one thread idle for 12 ms of the 96 ms default plan: the runs take
-        7 to 13 iterations of different costs).  Each run sees the same sequence of calls,
-        one iteration each, as on one thread, so the result does not depend on the threads.
-        """
-        budget = opts.max_iterations
-        threads = min(opts.threads, len(runs)) if opts.backend in DIRECT_BACKENDS else 1
-        if threads <= 1:
-            for run in runs:
+            for run, budget in zip(runs, budgets):
                 run.iterate(budget)
             return
-        pending = collections.deque((run, 0) for run in runs)
+        pending = collections.deque(zip(runs, budgets))
         busy = [0]
         ready = threading.Condition()
 
@@ -304,15 +301,15 @@ class Planner:
                         ready.wait()
                     if not pending:
                         return
-                    run, used = pending.popleft()
+                    run, left = pending.popleft()
                     busy[0] += 1
                 try:
                     run.iterate(1)
                 finally:
                     with ready:
                         busy[0] -= 1
-                        if not run.done and used + 1 < budget:
-                            pending.append((run, used + 1))
+                        if not run.done and left > 1:
+                            pending.append((run, left - 1))
                         ready.notify_all()
 
         with concurrent.futures.ThreadPoolExecutor(threads, thread_name_prefix='bcd') as pool:
@@ -402,6 +399,10 @@ SNAP_MAX_SLOTS = 40
 SNAP_RUNS = 3
 
 
+#: What _BcdRun.prepare_iteration returns once the run has stopped.
+STOPPED = object()
+
+
 class _BcdRun:
     """State of one BCD run (Algorithm 1 / 2) that can be advanced a few iterations."""
 
@@ -446,73 +447,111 @@ class _BcdRun:
         self.message = message
         self.done = True
 
-    def _joint_candidate(self):
-        """Trajectory of the joint (q, tau) SCA step (its tau is re-optimised exactly)."""
-        step = self.planner._cache.joint(self.sc.num_slots, self.opts.backend)
-        q_new, _ = step.solve(self.sc, self.q, self.tau, self.eta)
-        return q_new
-
     def iterate(self, budget: int) -> None:
-        """Advance by at most ``budget`` iterations (stops early on convergence)."""
+        """Advance by at most ``budget`` iterations (stops early on convergence).
+
+        Each iteration is :meth:`prepare_iteration`, the step's compiled solve, and
+        :meth:`complete_iteration`; :meth:`Planner._iterate_all` runs the same three parts
+        with the solves on other threads.
+        """
+        for _ in range(max(budget, 0)):
+            prob = self.prepare_iteration()
+            if prob is STOPPED:
+                return
+            ts = time.perf_counter()
+            x = slot_ipm.solve_x(prob) if prob is not None else None
+            self.complete_iteration(x, time.perf_counter() - ts)
+
+    def prepare_iteration(self):
+        """First part of an iteration: the stopping checks and the step's program.
+
+        Returns the step's slot-structured program (solve it with
+        :func:`uavbc_ros.core.slot_ipm.solve_x`, on any thread, and pass the result to
+        :meth:`complete_iteration`), None when the step has none (Clarabel or cvxpy solve
+        it in :meth:`complete_iteration`), or STOPPED when the run has stopped.
+        """
         sc, opts = self.sc, self.opts
         self.begin()
-        for _ in range(max(budget, 0)):
-            if self.done:
-                return
-            if self.planner._cancel.is_set():
-                self.status = PlanStatus.TIME_LIMIT
-                self.message = 'cancelled'
-                self.done = True
-                return
-            if time.perf_counter() - self.t0 > opts.time_limit_s:
-                self.status = PlanStatus.TIME_LIMIT
-                self.message = 'time limit of {:g} s reached'.format(opts.time_limit_s)
-                self.done = True
-                return
-            self.iterations += 1
-            ts = time.perf_counter()
-            if self.phase == 'joint':
-                try:
-                    q_new = self._joint_candidate()
-                except SubproblemError as err:
-                    # fall back to the paper's trajectory step for the rest of the run
-                    self.iterations -= 1
-                    self.phase = 'bcd'
-                    self.message = 'joint step failed ({}); continued with BCD'.format(err)
-                    continue
-                self.trajectory_s += time.perf_counter() - ts
-                ts = time.perf_counter()
-                accepted = self._line_search(q_new)
-                self.tau_eta_s += time.perf_counter() - ts
-                if accepted is None:
-                    self.history.append(self.ev.objective_bits)
-                    self._converged()
-                    continue
-                if self._small_change(self._accept(accepted)):
-                    self._converged()
-                continue
+        if self.done:
+            return STOPPED
+        if self.planner._cancel.is_set():
+            self.status = PlanStatus.TIME_LIMIT
+            self.message = 'cancelled'
+            self.done = True
+            return STOPPED
+        if time.perf_counter() - self.t0 > opts.time_limit_s:
+            self.status = PlanStatus.TIME_LIMIT
+            self.message = 'time limit of {:g} s reached'.format(opts.time_limit_s)
+            self.done = True
+            return STOPPED
+        self.iterations += 1
+        ts = time.perf_counter()
+        if self.phase == 'joint':
+            step = self.planner._cache.joint(sc.num_slots, opts.backend)
+            data, prob = (step.prepare(sc, self.q, self.tau, self.eta)
+                          if isinstance(step, DirectJointStep) else (None, None))
+        else:
+            step = self.step
+            data, prob = (step.prepare(sc, self.q, self.tau, self.eta, opts.trust_region_m)
+                          if isinstance(step, DirectTrajectoryStep) else (None, None))
+        self._pending = (step, data)
+        self.trajectory_s += time.perf_counter() - ts
+        return prob
+
+    def complete_iteration(self, x: np.ndarray | None, solve_s: float = 0.0) -> None:
+        """Second part of an iteration: the new trajectory from the solved program ``x``
+        (None: not solved, the step's Clarabel / cvxpy path runs here), the line search
+        with the exact tau and eta steps, and the stopping rule.  ``solve_s``: the time of
+        the compiled solve, for the timings."""
+        sc, opts = self.sc, self.opts
+        step, data = self._pending
+        self._pending = None
+        ts = time.perf_counter()
+        if self.phase == 'joint':
             try:
-                q_new = self.step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m)
+                q_new = (step.complete(sc, data, x) if data is not None
+                         else step.solve(sc, self.q, self.tau, self.eta))[0]
             except SubproblemError as err:
-                q_new = self.planner._fallback_step(sc, self.q, self.tau, self.eta,
-                                                    opts.trust_region_m, opts, err)
-                if q_new is None:
-                    self.message = ('trajectory step failed on {} and on the fallback backend '
-                                    '({}); kept the best plan found'.format(opts.backend, err))
-                    if self.iterations == 1 and not self.ev.feasible:
-                        self.status = PlanStatus.SOLVER_ERROR
-                    self.done = True
-                    return
-            self.trajectory_s += time.perf_counter() - ts
+                # fall back to the paper's trajectory step for the rest of the run
+                self.iterations -= 1
+                self.phase = 'bcd'
+                self.message = 'joint step failed ({}); continued with BCD'.format(err)
+                return
+            self.trajectory_s += time.perf_counter() - ts + solve_s
             ts = time.perf_counter()
             accepted = self._line_search(q_new)
             self.tau_eta_s += time.perf_counter() - ts
             if accepted is None:
                 self.history.append(self.ev.objective_bits)
-                self._converged('no improving trajectory step (local optimum)')
-                continue
+                self._converged()
+                return
             if self._small_change(self._accept(accepted)):
                 self._converged()
+            return
+        try:
+            q_new = (step.complete(sc, self.q, data, x, opts.trust_region_m)
+                     if data is not None
+                     else step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m))
+        except SubproblemError as err:
+            q_new = self.planner._fallback_step(sc, self.q, self.tau, self.eta,
+                                                opts.trust_region_m, opts, err)
+            if q_new is None:
+                self.message = ('trajectory step failed on {} and on the fallback backend '
+                                '({}); kept the best plan found'.format(opts.backend, err))
+                if self.iterations == 1 and not self.ev.feasible:
+                    self.status = PlanStatus.SOLVER_ERROR
+                self.done = True
+                return
+        self.trajectory_s += time.perf_counter() - ts + solve_s
+        ts = time.perf_counter()
+        accepted = self._line_search(q_new)
+        self.tau_eta_s += time.perf_counter() - ts
+        if accepted is None:
+            self.history.append(self.ev.objective_bits)
+            self._converged('no improving trajectory step (local optimum)')
+            return
+        if self._small_change(self._accept(accepted)):
+            self._converged()
 
     def _small_change(self, change: float) -> bool:
         """Count small relative changes; True after ``patience`` of them in a row (stop)."""
@@ -604,15 +643,6 @@ class _BcdRun:
         if ev.feasible and ev.objective_bits >= self.ev.objective_bits * (1.0 - 1e-12):
             return q_try, tau, eta, ev
         return None
-
-
-def _snap_and_iterate(run: _BcdRun) -> None:
-    """Run rounds of transit-slot snapping, each followed by SCA to convergence again."""
-    for _ in range(SNAP_PASSES):
-        if not run.snap_transit_slots():
-            break
-        run.done = False
-        run.iterate(run.opts.max_iterations - run.iterations)
 
 
 import os

@@ -155,6 +155,16 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     return x, out
 
 
+def solve_x(prob: SlotQcqp) -> np.ndarray | None:
+    """The solution x of ``prob`` (shape (n1, k)), or None when the solver did not converge
+    (the caller then solves the same program with Clarabel).  Releases the GIL while the
+    compiled solver runs."""
+    try:
+        return solve(prob)[0]
+    except SlotSolveError:
+        return None
+
+
 def solve_path(prob: SlotQcqp, start_xy_m: np.ndarray, end_xy_m: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray] | None:
     """Solve a step whose first two variables per slot are q; (q, x) or None if it failed.

@@ -141,16 +141,32 @@ class DirectTrajectoryStep:
         """Solve the step of :meth:`TrajectoryStep.solve` (same result up to tolerance).
 
         With ``structured`` the slot-structured interior-point solver (:mod:`.slot_ipm`)
-        runs first; should it not converge, Clarabel solves the same program.
+        runs first; should it not converge, Clarabel solves the same program.  The same as
+        :meth:`prepare`, :func:`uavbc_ros.core.slot_ipm.solve_x` on its program, then
+        :meth:`complete` (which the planner runs on different threads).
         """
-        n1 = self.num_slots + 1
+        data, prob = self.prepare(sc, q_prev, tau, eta, trust_radius_m)
+        return self.complete(sc, q_prev, data, slot_ipm.solve_x(prob) if prob is not None
+                             else None, trust_radius_m)
+
+    def prepare(self, sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
+                trust_radius_m: float = 0.0) -> tuple[TrajectoryData, SlotQcqp | None]:
+        """Step data at the previous iterate and, when ``structured``, the QCQP to solve."""
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
-        if self.structured:
-            radius = trust_radius_m if self.trust_region else 0.0
-            solved = slot_ipm.solve_path(trajectory_qcqp(sc, data, q_prev, radius),
-                                         sc.start_xy_m, sc.end_xy_m)
-            if solved is not None:
-                return enforce_speed(solved[0], sc.step_m)
+        if not self.structured:
+            return data, None
+        radius = trust_radius_m if self.trust_region else 0.0
+        return data, trajectory_qcqp(sc, data, q_prev, radius)
+
+    def complete(self, sc: Scenario, q_prev: np.ndarray, data: TrajectoryData,
+                 x: np.ndarray | None, trust_radius_m: float = 0.0) -> np.ndarray:
+        """The new trajectory from the structured solution ``x``, or solved by Clarabel."""
+        n1 = self.num_slots + 1
+        if x is not None:
+            q = x[:, :2].copy()
+            q[0] = sc.start_xy_m
+            q[-1] = sc.end_xy_m
+            return enforce_speed(q, sc.step_m)
         # uncapped, u_d only enters the objective: c_d . (H^2 + |q - w_d|^2) is written as a
         # diagonal quadratic in q, and the program has the blocks q_x, q_y, u_s, z only
         z0 = 4 * n1 if self.capped else 3 * n1
