@@ -40,6 +40,7 @@
     # --- solver ---
     solver.tolerance: 0.0001  # BCD stops when the relative objective change is below this (epsilon)
     solver.patience: 3  # stop when the relative change stays below tolerance for this many iterations in a row (1 is the paper's rule; SCA can plateau briefly)
+    solver.converged_tolerance: 1.0e-06  # a relative change below this stops the BCD at once, whatever solver.patience (the SCA has converged; 0 disables)
     solver.replan_patience: 1  # solver.patience of a warm-started replan (its start is the previous optimum moved to the current state, so the paper's rule, 1, suffices)
     solver.replan_method: bcd  # trajectory block of a warm-started replan: bcd (the paper's q step, about a third of the joint step's cost; 297 replans of the 33 IPOPT reference scenarios came within 2.5e-6 of joint, docs/performance.md) or joint
     solver.max_iterations: 50  # BCD iteration limit

@@ -131,6 +131,9 @@ SCHEMA: dict[str, Field] = {
     'solver.patience': F('int', 3, 'stop when the relative change stays below tolerance for '
                          "this many iterations in a row (1 is the paper's rule; SCA can "
                          'plateau briefly)', '', low=1, high=100),
+    'solver.converged_tolerance': F('float', 1.0e-6, 'a relative change below this stops the '
+                                    'BCD at once, whatever solver.patience (the SCA has '
+                                    'converged; 0 disables)', '', low=0.0, high=1.0),
     'solver.replan_patience': F('int', 1, 'solver.patience of a warm-started replan (its '
                                 'start is the previous optimum moved to the current state, so '
                                 "the paper's rule, 1, suffices)", '', low=1, high=100),

@@ -318,8 +318,8 @@ def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
     includes the energy harvested in slot n.  ``E_0`` is ``buffer.initial_energy_j`` (0 in the
     paper).
     """
-    return sc.initial_energy_j + np.cumsum(harvested_energy_j(sc, q_xy_m, tau, d2s, power_w)
-                                           - consumed_energy_j(sc, tau))
+    return sc.initial_energy_j + (harvested_energy_j(sc, q_xy_m, tau, d2s, power_w)
+                                  - consumed_energy_j(sc, tau)).cumsum()
 
 
 # --- small-scale fading (eq. 6), for simulation -------------------------------------------

@@ -61,6 +61,7 @@ class SolverOptions:
     trust_region_m: float = 0.0
     time_limit_s: float = 60.0
     patience: int = 1
+    converged_tolerance: float = 0.0
     threads: int = 1
 
     @classmethod
@@ -72,7 +73,8 @@ class SolverOptions:
                    initial_trajectory=s.initial_trajectory,
                    method=s.method, backend=s.backend,
                    trust_region_m=s.trust_region_m, time_limit_s=s.time_limit_s,
-                   patience=s.patience, threads=s.threads)
+                   patience=s.patience, converged_tolerance=s.converged_tolerance,
+                   threads=s.threads)
 
 
 class _StepCache:
@@ -183,7 +185,7 @@ class Planner:
         ``squared_distances(sc, q)`` when the caller has them (same result).
         """
         rounds = 1 if caching_implied(sc) and opts.eta_method == 'exact' \
-            and np.all(eta == sc.eta_max) else 2
+            and bool((eta == sc.eta_max).all()) else 2
         for _ in range(rounds):
             if not fixed_tau:
                 tau = self.tau_step(sc, q, eta, opts.tau_method, d2)
@@ -554,8 +556,9 @@ class _BcdRun:
             self._converged()
 
     def _small_change(self, change: float) -> bool:
-        """Count small relative changes; True after ``patience`` of them in a row (stop)."""
-        if change < self.opts.tolerance * _TINY:
+        """Count small relative changes; True after ``patience`` of them in a row, or at
+        once below ``converged_tolerance`` (stop)."""
+        if change < self.opts.converged_tolerance:
             return True
         self.small_steps = self.small_steps + 1 if change < self.opts.tolerance else 0
         return self.small_steps >= self.opts.patience
@@ -616,7 +619,9 @@ class _BcdRun:
         When the full step improves, longer steps along the same direction (x2, x4) are tried
         too: SCA steps shrink near the optimum because the minorants are conservative, and
         extrapolation recovers much of that (every candidate is checked against the true
-        constraints, including the speed limit, before it is kept).
+        constraints, including the speed limit, before it is kept).  Not once the last step
+        changed the objective by less than ``tolerance``: the run is then stopping and the
+        longer steps rarely pay (default plan 76 -> 73 ms, docs/performance.md item 25).
         """
         lam = 1.0
         for _ in range(12):
@@ -626,7 +631,7 @@ class _BcdRun:
             lam *= 0.5
         else:
             return None
-        if lam == 1.0 and not (_NOEXT and self.small_steps > 0):
+        if lam == 1.0 and self.small_steps == 0:
             for factor in EXTRAPOLATION:
                 longer = self._try(self.q + factor * (q_new - self.q))
                 if longer is None or longer[3].objective_bits <= found[3].objective_bits:
@@ -645,9 +650,6 @@ class _BcdRun:
         return None
 
 
-import os
-_TINY = float(os.environ.get('TINY', '0'))
-_NOEXT = float(os.environ.get('NOEXT', '0'))
 #: Step multipliers tried after an improving full SCA step (see _BcdRun._line_search).
 EXTRAPOLATION = (2.0, 4.0)
 

@@ -48,26 +48,31 @@ def _load():
                 lib = ctypes.CDLL(str(path))
             except OSError:
                 return None, None
+            # raw pointers (c_void_p, from _pointer) rather than ndpointer argtypes: the
+            # checks of ndpointer cost about 3 us per array, a few ms per default plan
             fn = lib.slot_qcqp_solve
-            dptr = np.ctypeslib.ndpointer(np.float64, flags='C_CONTIGUOUS')
-            bptr = np.ctypeslib.ndpointer(np.uint8, flags='C_CONTIGUOUS')
-            fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double]
-                           + [dptr] * 7 + [bptr] + [dptr] * 3
-                           + [bptr, dptr, ctypes.c_int, ctypes.c_double, ctypes.c_double,
-                              ctypes.c_int, dptr])
+            ptr = ctypes.c_void_p
+            fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double] + [ptr] * 13
+                           + [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ptr])
             fn.restype = ctypes.c_int
             # the greedy takes microseconds: called with the GIL held (PyDLL), as releasing
             # it would hand the GIL to another planner thread for up to the switch interval
             greedy = ctypes.PyDLL(str(path)).tau_greedy_fill
-            greedy.argtypes = [ctypes.c_int, dptr, dptr,
-                               np.ctypeslib.ndpointer(np.int64, flags='C_CONTIGUOUS'),
-                               dptr, dptr]
+            greedy.argtypes = [ctypes.c_int] + [ptr] * 5
             greedy.restype = None
             return fn, greedy
     return None, None
 
 
 _SOLVE, _GREEDY = _load()
+
+
+def _contiguous(a: np.ndarray, dtype) -> np.ndarray:
+    """``a`` as a C-contiguous array of ``dtype`` (itself when it already is one); the
+    caller keeps the result alive while the library reads its pointer."""
+    if isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=dtype)
 
 
 def available() -> bool:
@@ -135,15 +140,16 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
         raise SlotSolveError('the compiled solver _slot_ipm is not built')
     n1, k = prob.x0.shape
     m = prob.qb.shape[1]
-    x = np.ascontiguousarray(prob.x0, dtype=np.float64).copy()
+    x = np.array(prob.x0, dtype=np.float64, order='C')
     info = np.zeros(5)
-    f64 = (lambda a: np.ascontiguousarray(a, dtype=np.float64))
-    u8 = (lambda a: np.ascontiguousarray(a, dtype=np.uint8))
+    keep = [_contiguous(a, np.float64) for a in (prob.P, prob.c, prob.qd, prob.qe, prob.qa,
+                                                  prob.qb, prob.qf)]
+    keep.append(_contiguous(prob.active, np.uint8))
+    keep += [_contiguous(a, np.float64) for a in (prob.ee, prob.ef, prob.eh)]
+    keep.append(_contiguous(prob.fixed, np.uint8))
     status = _SOLVE(n1, k, m, int(prob.has_eq), 0, 1, float(prob.step2),
-                    f64(prob.P), f64(prob.c), f64(prob.qd), f64(prob.qe), f64(prob.qa),
-                    f64(prob.qb), f64(prob.qf), u8(prob.active), f64(prob.ee), f64(prob.ef), f64(prob.eh),
-                    u8(prob.fixed), x, int(max_iterations), TOL_FEAS, TOL_GAP, int(verbose),
-                    info)
+                    *[a.ctypes.data for a in keep], x.ctypes.data, int(max_iterations),
+                    TOL_FEAS, TOL_GAP, int(verbose), info.ctypes.data)
     out = {'status': _STATUS.get(status, str(status)), 'iterations': int(info[0]),
            'primal_residual': float(info[1]), 'dual_residual': float(info[2]),
            'mean_complementarity': float(info[3]), 'objective': float(info[4])}
@@ -192,7 +198,11 @@ def tau_greedy_fill(r: np.ndarray, w: np.ndarray, order: np.ndarray, slack: np.n
     if _GREEDY is None:
         return None
     tau = np.zeros(r.size)
-    _GREEDY(r.size, np.ascontiguousarray(r, dtype=np.float64),
-            np.ascontiguousarray(w, dtype=np.float64),
-            np.ascontiguousarray(order, dtype=np.int64), slack, tau)
+    r = _contiguous(r, np.float64)
+    w = _contiguous(w, np.float64)
+    order = _contiguous(order, np.int64)
+    if not (slack.flags.c_contiguous and slack.dtype == np.float64):
+        raise ValueError('slack must be a C-contiguous float64 array (updated in place)')
+    _GREEDY(r.size, r.ctypes.data, w.ctypes.data, order.ctypes.data, slack.ctypes.data,
+            tau.ctypes.data)
     return tau

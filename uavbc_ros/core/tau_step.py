@@ -58,8 +58,8 @@ class TauProblem:
 
     def energy_margin_j(self, tau: np.ndarray) -> np.ndarray:
         """E_0 + prefix sums of e_i - (e_i + c) tau_i; must be >= 0."""
-        return self.initial_j + np.cumsum(self.harvest_j - (self.harvest_j + self.circuit_j)
-                                          * tau)
+        return self.initial_j + (self.harvest_j - (self.harvest_j + self.circuit_j)
+                                 * tau).cumsum()
 
     def caching_margin_bits(self, tau: np.ndarray) -> float:
         """Return sigma S - sum (r_n - u_n) tau_n, which must be >= 0."""
@@ -90,12 +90,14 @@ def tau_greedy(prob: TauProblem, compiled: bool = True) -> np.ndarray:
     n1 = r.size
     tau = np.zeros(n1)
     # slack_n = E_0 + sum_{i<=n} e_i - sum_{i<=n} w_i tau_i (current choice)
-    slack = prob.initial_j + np.cumsum(e)
-    order = np.argsort(-(r / np.where(w > 0, w, np.inf)), kind='stable')
+    # ndarray methods: the same operations as np.cumsum / np.argsort / np.clip, without
+    # their dispatch (the greedy runs for every line-search candidate of the planner)
+    slack = prob.initial_j + e.cumsum()
+    order = (-(r / np.where(w > 0, w, np.inf))).argsort(kind='stable')
     if compiled:
         filled = slot_ipm.tau_greedy_fill(r, w, order, slack)
         if filled is not None:
-            return np.clip(filled, 0.0, 1.0)
+            return filled.clip(0.0, 1.0)
     # Once the slack of slot j is exhausted, no slot i <= j can take any tau (its room is
     # min(slack[i:]) <= slack[j] = 0): those are skipped without touching the array.
     dead_upto = -1
