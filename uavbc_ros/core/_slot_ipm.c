@@ -845,21 +845,42 @@ void tau_greedy_fill(int n1, const double *r, const double *w, const long long *
         double wi = w[i];
         if (i <= dead_upto || r[i] <= 0.0 || wi <= 0.0)
             continue;
+        /* room = the smallest slack at or after i, j = its first index.  The minimum is
+         * taken over four interleaved lanes (comparisons are exact, so the order does not
+         * matter), then j is the first index holding that value: the same j and room as
+         * the plain scan "if (slack[t] < room)" of tau_step.tau_greedy. */
+        long long t = i, end = n1;
+        double m0 = slack[i], m1 = m0, m2 = m0, m3 = m0;
+        for (; t + 4 <= end; t += 4) {
+            m0 = slack[t] < m0 ? slack[t] : m0;
+            m1 = slack[t + 1] < m1 ? slack[t + 1] : m1;
+            m2 = slack[t + 2] < m2 ? slack[t + 2] : m2;
+            m3 = slack[t + 3] < m3 ? slack[t + 3] : m3;
+        }
+        for (; t < end; t++)
+            m0 = slack[t] < m0 ? slack[t] : m0;
+        double room = m0 < m1 ? m0 : m1;
+        double m23 = m2 < m3 ? m2 : m3;
+        room = room < m23 ? room : m23;
         long long j = i;
-        double room = slack[i];
-        for (long long t = i + 1; t < n1; t++)
-            if (slack[t] < room) { room = slack[t]; j = t; }
+        while (j + 1 < end && !(slack[j] <= room))   /* bounded: a NaN slack stops at the end */
+            j++;
+        room = slack[j];
         if (room <= 0.0) {
             if (j > dead_upto) dead_upto = j;
             continue;
         }
-        if (wi < room) {
-            tau[i] = 1.0;
-            for (long long t = i; t < n1; t++) slack[t] -= wi;
-        } else {
-            tau[i] = room / wi;
-            for (long long t = i; t < n1; t++) slack[t] -= room;
-            if (j > dead_upto) dead_upto = j;
+        double cut = wi < room ? wi : room;
+        tau[i] = wi < room ? 1.0 : room / wi;
+        for (t = i; t + 4 <= end; t += 4) {
+            slack[t] -= cut;
+            slack[t + 1] -= cut;
+            slack[t + 2] -= cut;
+            slack[t + 3] -= cut;
         }
+        for (; t < end; t++)
+            slack[t] -= cut;
+        if (!(wi < room) && j > dead_upto)
+            dead_upto = j;
     }
 }

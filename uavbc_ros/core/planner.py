@@ -273,9 +273,9 @@ class Planner:
     @staticmethod
     def _iterate_all(runs: list['_BcdRun'], opts: SolverOptions,
                      budgets: list[int] | None = None) -> None:
-        """``run.iterate(budget)`` for every run (budget: ``opts.max_iterations``, or the
-        run's entry of ``budgets``), on ``opts.threads`` threads when that helps.
+        """Run ``run.iterate(budget)`` for every run, on ``opts.threads`` threads.
 
+        ``budget`` is ``opts.max_iterations``, or the run's entry of ``budgets``.
         The runs are advanced round robin, one BCD iteration per turn, each turn on any free
         thread, so that the threads stay busy until the last iterations (whole runs as the
         unit of work left one thread idle for 12 ms of a 96 ms default plan: the runs take 7
@@ -429,8 +429,7 @@ class _BcdRun:
                                  and caching_implied(sc)) else 'bcd'
 
     def begin(self) -> None:
-        """Exact tau and eta on the start path (done by the first :meth:`iterate`, on the
-        run's thread)."""
+        """Compute the exact tau and eta on the start path (once; by the first iterate)."""
         if self.ev is not None:
             return
         sc, q = self.sc, self.q
@@ -465,7 +464,7 @@ class _BcdRun:
             self.complete_iteration(x, time.perf_counter() - ts)
 
     def prepare_iteration(self):
-        """First part of an iteration: the stopping checks and the step's program.
+        """Start an iteration: the stopping checks and the step's program.
 
         Returns the step's slot-structured program (solve it with
         :func:`uavbc_ros.core.slot_ipm.solve_x`, on any thread, and pass the result to
@@ -501,10 +500,12 @@ class _BcdRun:
         return prob
 
     def complete_iteration(self, x: np.ndarray | None, solve_s: float = 0.0) -> None:
-        """Second part of an iteration: the new trajectory from the solved program ``x``
-        (None: not solved, the step's Clarabel / cvxpy path runs here), the line search
-        with the exact tau and eta steps, and the stopping rule.  ``solve_s``: the time of
-        the compiled solve, for the timings."""
+        """Finish an iteration: new trajectory, line search and stopping rule.
+
+        The new trajectory comes from the solved program ``x`` (None: not solved, the
+        step's Clarabel / cvxpy path runs here); the line search runs the exact tau and eta
+        steps.  ``solve_s``: the time of the compiled solve, for the timings.
+        """
         sc, opts = self.sc, self.opts
         step, data = self._pending
         self._pending = None
@@ -556,8 +557,10 @@ class _BcdRun:
             self._converged()
 
     def _small_change(self, change: float) -> bool:
-        """Count small relative changes; True after ``patience`` of them in a row, or at
-        once below ``converged_tolerance`` (stop)."""
+        """Count small relative changes; True (stop) after ``patience`` in a row.
+
+        A change below ``converged_tolerance`` stops at once.
+        """
         if change < self.opts.converged_tolerance:
             return True
         self.small_steps = self.small_steps + 1 if change < self.opts.tolerance else 0

@@ -68,8 +68,10 @@ _SOLVE, _GREEDY = _load()
 
 
 def _contiguous(a: np.ndarray, dtype) -> np.ndarray:
-    """``a`` as a C-contiguous array of ``dtype`` (itself when it already is one); the
-    caller keeps the result alive while the library reads its pointer."""
+    """Return ``a`` as a C-contiguous array of ``dtype`` (itself when it already is one).
+
+    The caller keeps the result alive while the library reads its pointer.
+    """
     if isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous:
         return a
     return np.ascontiguousarray(a, dtype=dtype)
@@ -142,8 +144,8 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     m = prob.qb.shape[1]
     x = np.array(prob.x0, dtype=np.float64, order='C')
     info = np.zeros(5)
-    keep = [_contiguous(a, np.float64) for a in (prob.P, prob.c, prob.qd, prob.qe, prob.qa,
-                                                  prob.qb, prob.qf)]
+    keep = [_contiguous(a, np.float64)
+            for a in (prob.P, prob.c, prob.qd, prob.qe, prob.qa, prob.qb, prob.qf)]
     keep.append(_contiguous(prob.active, np.uint8))
     keep += [_contiguous(a, np.float64) for a in (prob.ee, prob.ef, prob.eh)]
     keep.append(_contiguous(prob.fixed, np.uint8))
@@ -162,9 +164,11 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
 
 
 def solve_x(prob: SlotQcqp) -> np.ndarray | None:
-    """The solution x of ``prob`` (shape (n1, k)), or None when the solver did not converge
-    (the caller then solves the same program with Clarabel).  Releases the GIL while the
-    compiled solver runs."""
+    """Solve ``prob``; its x (shape (n1, k)), or None when the solver did not converge.
+
+    The caller then solves the same program with Clarabel.  The GIL is released while the
+    compiled solver runs.
+    """
     try:
         return solve(prob)[0]
     except SlotSolveError:

@@ -160,7 +160,7 @@ class DirectTrajectoryStep:
 
     def complete(self, sc: Scenario, q_prev: np.ndarray, data: TrajectoryData,
                  x: np.ndarray | None, trust_radius_m: float = 0.0) -> np.ndarray:
-        """The new trajectory from the structured solution ``x``, or solved by Clarabel."""
+        """Return the new trajectory from the structured solution ``x`` (or Clarabel's)."""
         n1 = self.num_slots + 1
         if x is not None:
             q = x[:, :2].copy()
