@@ -43,6 +43,11 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
  * the operations and their order are those of the generic body (same results) */
 #define HOT static inline __attribute__((always_inline))
 
+/* fmin / fmax for a first argument that is never NaN (a NaN second argument leaves it), as
+ * compare-and-select instead of the library calls that -O3 emits for fmin / fmax */
+#define MIN_OF(a, v) ((v) < (a) ? (v) : (a))
+#define MAX_OF(a, v) ((v) > (a) ? (v) : (a))
+
 #define MAXB 12
 #define MAXC 16
 /* relative residual accepted when the tight tolerances cannot be met ("almost solved") */
@@ -78,11 +83,11 @@ HOT void ldl_factor(double *a, int b, int nx, const double *diag)
         double d = a[j * b + j];
         for (int p = 0; p < j; p++)
             d -= a[j * b + p] * a[j * b + p] * dd[p];
-        double fix = fmax(fabs(diag[j]), PIVOT_DELTA);
+        /* (the repair value only when a pivot needs it: fmax is a library call) */
         if (j < nx) {
-            if (d < PIVOT_EPS) d = fix;
+            if (d < PIVOT_EPS) d = fmax(fabs(diag[j]), PIVOT_DELTA);
         } else {
-            if (d > -PIVOT_EPS) d = -fix;
+            if (d > -PIVOT_EPS) d = -fmax(fabs(diag[j]), PIVOT_DELTA);
         }
         double dinv = 1.0 / d;
         dd[j] = d;
@@ -664,8 +669,8 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
             } else {
                 double aa = 1.0;
                 for (int j = 0; j < ncon; j++) {
-                    if (dsa[j] < 0) aa = fmin(aa, -s[j] / dsa[j]);
-                    if (dla[j] < 0) aa = fmin(aa, -lam[j] / dla[j]);
+                    if (dsa[j] < 0) aa = MIN_OF(aa, -s[j] / dsa[j]);
+                    if (dla[j] < 0) aa = MIN_OF(aa, -lam[j] / dla[j]);
                 }
                 double sa = 0.0;
                 for (int j = 0; j < ncon; j++)
@@ -712,7 +717,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
             kkt_solve(&K, b, sol, w);
             /* iterative refinement against the unregularised matrix (D, Bk) */
             double rnorm0 = 0.0, rprev = INFINITY;
-            for (size_t i = 0; i < nb; i++) rnorm0 = fmax(rnorm0, fabs(rhs[i]));
+            for (size_t i = 0; i < nb; i++) rnorm0 = MAX_OF(rnorm0, fabs(rhs[i]));
             /* early on (mu large) the static regularisation's error does not matter */
             int refine = mu < REFINE_BELOW_MU ? REFINE_STEPS : 0;
             for (int rs = 0; rs < refine; rs++) {
@@ -720,7 +725,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                 double rn = 0.0;
                 for (size_t i = 0; i < nb; i++) {
                     res[i] = rhs[i] - res[i];
-                    rn = fmax(rn, fabs(res[i]));
+                    rn = MAX_OF(rn, fabs(res[i]));
                 }
                 /* accurate enough, or no longer improving */
                 if (rn <= REFINE_TOL * (1.0 + rnorm0) || rn > 0.5 * rprev) break;
