@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from uavbc_ros.core.config import load_config
+from uavbc_ros.core.config import Config, load_config
 from uavbc_ros.core.model import (downlink_rate_bps, energy_margin_j, harvest_power_w,
                                   rician_power_gain, Scenario, straight_line, uplink_rate_bps,
                                   via_point)
@@ -88,3 +88,22 @@ def test_via_point_respects_speed_and_end_points():
         assert q.shape == (sc.num_slots + 1, 2)
         assert np.allclose(q[0], sc.start_xy_m) and np.allclose(q[-1], sc.end_xy_m)
         assert np.max(np.linalg.norm(np.diff(q, axis=0), axis=1)) <= sc.step_m + 1e-9
+
+
+def test_slot_distances_keep_the_module_functions_values():
+    """SlotDistances' kept terms are the module functions' values, bit for bit (LEH, NLEH)."""
+    from uavbc_ros.core import model
+    rng = np.random.default_rng(3)
+    for harvest in ('linear', 'nonlinear'):
+        sc = Scenario.from_config(Config.from_flat({'harvest.model': harvest,
+                                                    'radio.path_loss_exponent': 2.2}))
+        q = rng.uniform(-5.0, 25.0, (sc.num_slots + 1, 2))
+        eta = rng.uniform(0.0, sc.eta_max, sc.num_slots + 1)
+        d2 = model.squared_distances(sc, q)
+        d2s, d2d = d2
+        for _ in range(2):                    # computed, then taken from the memo
+            assert np.array_equal(d2.uplink_rate_bps(), model.uplink_rate_bps(sc, q))
+            assert np.array_equal(d2.harvest_power_w(), model.harvest_power_w(sc, q))
+            assert np.array_equal(d2.downlink_snr(eta), model.downlink_snr(sc, q, eta))
+            assert np.array_equal(model.downlink_snr_at(sc, q, eta, (d2s, d2d)),
+                                  model.downlink_snr(sc, q, eta))

@@ -262,6 +262,28 @@ def test_threaded_portfolio_gives_the_same_plan_as_serial(model):
     assert threaded.iterations == serial.iterations
 
 
+@pytest.mark.parametrize('model', ['linear', 'nonlinear'])
+def test_converged_tolerance_stops_at_once_without_changing_the_plan_much(model):
+    """solver.converged_tolerance ends a run at its first change below it.
+
+    With it (1e-6, the default) no run takes more iterations than without it (0), and the
+    plan differs by at most a few times that tolerance; every iteration it saves is one
+    whose objective change was below it.
+    """
+    sets = dict(SHORT, **{'harvest.model': model, 'solver.threads': 1})
+    planner = Planner()
+    full = plan_mission(cfg_with(**sets, **{'solver.converged_tolerance': 0.0}),
+                        planner=planner)
+    quick = plan_mission(cfg_with(**sets), planner=planner)
+    assert_true_constraints(quick)
+    assert quick.iterations <= full.iterations
+    assert quick.objective_bits == pytest.approx(full.objective_bits, rel=1e-5)
+    history = np.asarray(quick.history_bits)
+    changes = np.diff(history) / np.maximum(np.abs(history[1:]), 1e-300)
+    if quick.iterations < full.iterations:
+        assert changes[-1] < 1e-6
+
+
 def test_repeated_initial_paths_are_run_once():
     """d_sd <= 2 H: the best-rate point is the midpoint, so via_best_rate == via_midpoint.
 

@@ -127,6 +127,51 @@ def test_speed_limited_projection_matches_cvxpy():
     assert np.min(x[:, 2]) >= -3.0 - 1e-7
 
 
+def test_constraints_with_terms_in_the_previous_slot_match_cvxpy():
+    """A state kept by a convex inequality that reaches into the previous slot (qf).
+
+    min sum |x_n - a_n|^2 + 0.1 z_n^2 s.t. z_n - z_{n-1} <= x_n[0] - 0.05 x_n[1]^2
+    (z_{-1} = 0), z_n >= -3, |x_{n+1} - x_n| <= 1, ends fixed and no equality row: the form
+    of the joint step's energy state (joint_step.joint_qcqp), against cvxpy.
+    """
+    rng = np.random.default_rng(11)
+    n1 = 40
+    a = np.cumsum(rng.normal(0.0, 1.5, (n1, 2)), axis=0)
+    prob = slot_ipm.SlotQcqp.empty(n1, 3, 2)
+    prob.has_eq = False
+    prob.P[:, 0, 0] = prob.P[:, 1, 1] = 2.0
+    prob.P[:, 2, 2] = 0.2
+    prob.c[:, :2] = -2.0 * a
+    prob.qd[:, 0, 0, 1] = np.sqrt(0.05)
+    prob.qa[:, 0, 0] = -1.0
+    prob.qa[:, 0, 2] = 1.0
+    prob.qf[1:, 0, 2] = -1.0
+    prob.qa[:, 1, 2] = -1.0
+    prob.qb[:, 1] = -3.0
+    prob.active[:] = True
+    prob.step2 = 1.0
+    prob.x0[0, :2], prob.x0[-1, :2] = a[0], a[0] + np.array([5.0, 0.0])
+    prob.fixed[0, :2] = prob.fixed[-1, :2] = True
+    x, info = slot_ipm.solve(prob)
+    assert info['status'] in ('solved', 'almost solved')
+
+    xv, zv = cp.Variable((n1, 2)), cp.Variable(n1)
+    gain = xv[:, 0] - 0.05 * cp.square(xv[:, 1])
+    cons = [xv[0] == prob.x0[0, :2], xv[-1] == prob.x0[-1, :2], zv >= -3.0,
+            zv[0] <= gain[0], zv[1:] - zv[:-1] <= gain[1:],
+            cp.norm(xv[1:] - xv[:-1], 2, axis=1) <= 1.0]
+    ref = cp.Problem(cp.Minimize(cp.sum_squares(xv - a) + 0.1 * cp.sum_squares(zv)), cons)
+    ref.solve(solver=cp.CLARABEL)
+    value = np.sum((x[:, :2] - a) ** 2) + 0.1 * np.sum(x[:, 2] ** 2)
+    assert value == pytest.approx(ref.value, rel=1e-7)
+    step_gain = x[:, 0] - 0.05 * x[:, 1] ** 2
+    assert np.all(np.diff(np.concatenate([[0.0], x[:, 2]])) <= step_gain + 1e-7)
+    assert np.min(x[:, 2]) >= -3.0 - 1e-7
+    # 1e-6: the relative residual of an 'almost solved' answer (the planner's line search
+    # checks the true speed limit; the trajectory step also enforces it, enforce_speed)
+    assert np.max(np.linalg.norm(np.diff(x[:, :2], axis=0), axis=1)) <= 1.0 + 1e-6
+
+
 def test_no_convergence_falls_back_to_clarabel(monkeypatch, solves):
     """A slot solve that fails (here: one iteration allowed) is solved by Clarabel."""
     sc = Scenario.from_config(Config.from_flat(CASES['leh']))
