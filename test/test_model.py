@@ -91,7 +91,7 @@ def test_via_point_respects_speed_and_end_points():
 
 
 def test_slot_distances_keep_the_module_functions_values():
-    """SlotDistances' kept terms are the module functions' values, bit for bit (LEH, NLEH)."""
+    """The terms kept by SlotDistances are the module functions' values, bit for bit."""
     from uavbc_ros.core import model
     rng = np.random.default_rng(3)
     for harvest in ('linear', 'nonlinear'):
