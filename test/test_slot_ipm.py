@@ -83,6 +83,26 @@ def test_joint_step_matches_cvxpy(name, solves):
     assert ev.objective_bits >= before * (1 - 1e-7)
 
 
+def _projection(seed: int, constraints: int) -> tuple[slot_ipm.SlotQcqp, np.ndarray]:
+    """Build the projection both tests share, and its target a.
+
+    min sum |x_n - a_n|^2 + 0.1 z_n^2 over (x, z) per slot, |x_{n+1} - x_n| <= 1, the ends
+    fixed at a_0 and a_0 + (5, 0); a is a seeded random walk of 40 points.  The caller adds
+    ``constraints`` per-slot constraints and the state's rows.
+    """
+    rng = np.random.default_rng(seed)
+    n1 = 40
+    a = np.cumsum(rng.normal(0.0, 1.5, (n1, 2)), axis=0)
+    prob = slot_ipm.SlotQcqp.empty(n1, 3, constraints)
+    prob.P[:, 0, 0] = prob.P[:, 1, 1] = 2.0
+    prob.P[:, 2, 2] = 0.2
+    prob.c[:, :2] = -2.0 * a
+    prob.step2 = 1.0
+    prob.x0[0, :2], prob.x0[-1, :2] = a[0], a[0] + np.array([5.0, 0.0])
+    prob.fixed[0, :2] = prob.fixed[-1, :2] = True
+    return prob, a
+
+
 def test_speed_limited_projection_matches_cvxpy():
     """Nearest path to random points under the speed limit, ends fixed, with a state row.
 
@@ -91,22 +111,14 @@ def test_speed_limited_projection_matches_cvxpy():
     (coupled quadratic constraints, fixed variables, the equality recursion, bounds) against
     an independent conic model.
     """
-    rng = np.random.default_rng(7)
-    n1 = 40
-    a = np.cumsum(rng.normal(0.0, 1.5, (n1, 2)), axis=0)
-    prob = slot_ipm.SlotQcqp.empty(n1, 3, 1)
-    prob.P[:, 0, 0] = prob.P[:, 1, 1] = 2.0
-    prob.P[:, 2, 2] = 0.2
-    prob.c[:, :2] = -2.0 * a
+    prob, a = _projection(seed=7, constraints=1)
+    n1 = a.shape[0]
     prob.qa[:, 0, 2] = -1.0
     prob.qb[:, 0] = -3.0
     prob.active[:] = True
     prob.ee[:, 2] = 1.0
     prob.ee[:, 0] = -1.0
     prob.ef[1:, 2] = -1.0
-    prob.step2 = 1.0
-    prob.x0[0, :2], prob.x0[-1, :2] = a[0], a[0] + np.array([5.0, 0.0])
-    prob.fixed[0, :2] = prob.fixed[-1, :2] = True
     x, info = slot_ipm.solve(prob)
     # many speed constraints active at once: the reduced Newton systems lose digits near
     # the end, and the best iterate meets the reduced tolerance (slot_ipm.solve)
@@ -134,14 +146,9 @@ def test_constraints_with_terms_in_the_previous_slot_match_cvxpy():
     (z_{-1} = 0), z_n >= -3, |x_{n+1} - x_n| <= 1, ends fixed and no equality row: the form
     of the joint step's energy state (joint_step.joint_qcqp), against cvxpy.
     """
-    rng = np.random.default_rng(11)
-    n1 = 40
-    a = np.cumsum(rng.normal(0.0, 1.5, (n1, 2)), axis=0)
-    prob = slot_ipm.SlotQcqp.empty(n1, 3, 2)
+    prob, a = _projection(seed=11, constraints=2)
+    n1 = a.shape[0]
     prob.has_eq = False
-    prob.P[:, 0, 0] = prob.P[:, 1, 1] = 2.0
-    prob.P[:, 2, 2] = 0.2
-    prob.c[:, :2] = -2.0 * a
     prob.qd[:, 0, 0, 1] = np.sqrt(0.05)
     prob.qa[:, 0, 0] = -1.0
     prob.qa[:, 0, 2] = 1.0
@@ -149,9 +156,6 @@ def test_constraints_with_terms_in_the_previous_slot_match_cvxpy():
     prob.qa[:, 1, 2] = -1.0
     prob.qb[:, 1] = -3.0
     prob.active[:] = True
-    prob.step2 = 1.0
-    prob.x0[0, :2], prob.x0[-1, :2] = a[0], a[0] + np.array([5.0, 0.0])
-    prob.fixed[0, :2] = prob.fixed[-1, :2] = True
     x, info = slot_ipm.solve(prob)
     assert info['status'] in ('solved', 'almost solved')
 

@@ -520,16 +520,7 @@ class _BcdRun:
                 self.phase = 'bcd'
                 self.message = 'joint step failed ({}); continued with BCD'.format(err)
                 return
-            self.trajectory_s += time.perf_counter() - ts + solve_s
-            ts = time.perf_counter()
-            accepted = self._line_search(q_new)
-            self.tau_eta_s += time.perf_counter() - ts
-            if accepted is None:
-                self.history.append(self.ev.objective_bits)
-                self._converged()
-                return
-            if self._small_change(self._accept(accepted)):
-                self._converged()
+            self._step_taken(q_new, time.perf_counter() - ts + solve_s, '')
             return
         try:
             q_new = (step.complete(sc, self.q, data, x, opts.trust_region_m)
@@ -545,13 +536,22 @@ class _BcdRun:
                     self.status = PlanStatus.SOLVER_ERROR
                 self.done = True
                 return
-        self.trajectory_s += time.perf_counter() - ts + solve_s
+        self._step_taken(q_new, time.perf_counter() - ts + solve_s,
+                         'no improving trajectory step (local optimum)')
+
+    def _step_taken(self, q_new: np.ndarray, step_s: float, no_step_message: str) -> None:
+        """Line search towards the step's trajectory ``q_new``, then the stopping rule.
+
+        ``step_s`` is the step's time (for the timings); ``no_step_message`` the run's
+        message when no candidate improves (it has then converged).
+        """
+        self.trajectory_s += step_s
         ts = time.perf_counter()
         accepted = self._line_search(q_new)
         self.tau_eta_s += time.perf_counter() - ts
         if accepted is None:
             self.history.append(self.ev.objective_bits)
-            self._converged('no improving trajectory step (local optimum)')
+            self._converged(no_step_message)
             return
         if self._small_change(self._accept(accepted)):
             self._converged()
