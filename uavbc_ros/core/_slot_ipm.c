@@ -6,9 +6,10 @@
  * and whose constraints couple at most two neighbouring slots:
  *
  *   min   sum_n 1/2 x_n' P_n x_n + c_n' x_n
- *   s.t.  sum_{t<2} (d_nit' x_n + e_nit)^2 + a_ni' x_n + b_ni <= 0   (per slot, i < m)
+ *   s.t.  sum_{t<2} (d_nit' x_n + e_nit)^2 + a_ni' x_n + f_ni' x_{n-1} + b_ni <= 0
+ *                                                          (per slot, i < m; f_0i unused)
  *         (x_{n+1}[ix] - x_n[ix])^2 + (x_{n+1}[iy] - x_n[iy])^2 <= step2   (speed, eq. 1)
- *         ee_n' x_n + ef_n' x_{n-1} = eh_n                    (one row per slot: energy state)
+ *         ee_n' x_n + ef_n' x_{n-1} = eh_n      (has_eq: one row per slot, an energy state)
  *         x_n[i] = its start value where fixed[n, i]          (end points, eq. 2)
  *
  * Method: infeasible-start primal-dual interior point with slacks (g(x) + s = 0, s, lam > 0)
@@ -106,9 +107,10 @@ HOT void ldl_factor(double *a, int b, int nx, const double *diag)
     }
 }
 
-/* ldl_solve for r = e_j0 (the unit vector j0): the forward substitution skips the leading
- * zeros, whose terms are exact zeros (the same result as ldl_solve). */
-HOT void ldl_solve_unit(const double *f, int b, int j0, double *r)
+/* Solve (L D L') x = r in place with the factor of ldl_factor, where r[i] = 0 for i < j0:
+ * the forward substitution skips those leading zeros, whose terms are exact zeros (j0 = 0
+ * is the plain solve; the recursion solves for unit vectors e_j0). */
+HOT void ldl_solve_from(const double *f, int b, int j0, double *r)
 {
     for (int i = j0 + 1; i < b; i++)
         for (int p = j0; p < i; p++)
@@ -123,14 +125,7 @@ HOT void ldl_solve_unit(const double *f, int b, int j0, double *r)
 /* Solve (L D L') x = r in place with the factor of ldl_factor. */
 HOT void ldl_solve(const double *f, int b, double *r)
 {
-    for (int i = 0; i < b; i++)
-        for (int p = 0; p < i; p++)
-            r[i] -= f[i * b + p] * r[p];
-    for (int i = 0; i < b; i++)
-        r[i] *= f[i * b + i];
-    for (int i = b - 1; i >= 0; i--)
-        for (int p = i + 1; p < b; p++)
-            r[i] -= f[p * b + i] * r[p];
+    ldl_solve_from(f, b, 0, r);
 }
 
 typedef struct {
@@ -157,7 +152,7 @@ HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
             for (int c = 0; c < nc; c++) {
                 memset(col, 0, sizeof(double) * b);
                 col[K->cpl[c]] = 1.0;
-                ldl_solve_unit(Sp, b, K->cpl[c], col);
+                ldl_solve_from(Sp, b, K->cpl[c], col);
                 for (int r = 0; r < nc; r++)
                     Z[r * nc + c] = col[K->cpl[r]];
                 double *Mp = K->M + (size_t)(n - 1) * b * nc;
@@ -815,8 +810,10 @@ done:
     return status;
 }
 
-/* The exported solver: solve_body specialised for the trajectory step (k = 4, m = 3 or 4)
- * and the joint step (k = 7, m = 6), generic otherwise. */
+/* The exported solver: solve_body specialised for the trajectory step (k = 4, m = 3 or 4,
+ * with the equality row) and the joint step (k = 6, m = 6, its energy state in a
+ * constraint with a term in the previous slot), generic otherwise.  (The parameter list is
+ * solve_body's: the body is inlined into each specialisation.) */
 int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
                     const double *P, const double *c, const double *qd, const double *qe,
                     const double *qa, const double *qb, const double *qf,
