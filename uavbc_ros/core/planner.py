@@ -292,7 +292,8 @@ class Planner:
             for run, budget in zip(runs, budgets):
                 run.iterate(budget)
             return
-        pending = collections.deque(zip(runs, budgets))
+        # (a run without budget left takes no turn, as run.iterate(0) does nothing)
+        pending = collections.deque((run, left) for run, left in zip(runs, budgets) if left > 0)
         busy = [0]
         ready = threading.Condition()
 
