@@ -249,10 +249,14 @@ def test_long_mission_multi_start_runs_on_a_coarse_grid_and_refines(model):
         assert fine.objective_bits >= single.objective_bits * (1 - 1e-6), method
 
 
-@pytest.mark.parametrize('model', ['linear', 'nonlinear'])
-def test_threaded_portfolio_gives_the_same_plan_as_serial(model):
-    """solver.threads only changes where the runs are solved, never the plan."""
-    sets = dict(SHORT, **{'harvest.model': model})
+@pytest.mark.parametrize('model,limit', [('linear', 50), ('nonlinear', 50), ('nonlinear', 2)])
+def test_threaded_portfolio_gives_the_same_plan_as_serial(model, limit):
+    """solver.threads only changes where the runs are solved, never the plan.
+
+    With an iteration limit of 2 the runs stop at the limit and are then snapped: a run
+    without budget left must not take another iteration on the threads either.
+    """
+    sets = dict(SHORT, **{'harvest.model': model, 'solver.max_iterations': limit})
     serial = plan_mission(cfg_with(**sets, **{'solver.threads': 1}), planner=Planner())
     threaded = plan_mission(cfg_with(**sets, **{'solver.threads': 2}), planner=Planner())
     np.testing.assert_array_equal(threaded.q_xy_m, serial.q_xy_m)
