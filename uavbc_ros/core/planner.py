@@ -27,7 +27,6 @@ import time
 
 import numpy as np
 
-from . import slot_ipm
 from .config import Config
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
@@ -402,10 +401,6 @@ SNAP_MAX_SLOTS = 40
 SNAP_RUNS = 3
 
 
-#: What _BcdRun.prepare_iteration returns once the run has stopped.
-STOPPED = object()
-
-
 class _BcdRun:
     """State of one BCD run (Algorithm 1 / 2) that can be advanced a few iterations."""
 
@@ -450,83 +445,43 @@ class _BcdRun:
         self.done = True
 
     def iterate(self, budget: int) -> None:
-        """Advance by at most ``budget`` iterations (stops early on convergence).
-
-        Each iteration is :meth:`prepare_iteration`, the step's compiled solve, and
-        :meth:`complete_iteration`; :meth:`Planner._iterate_all` runs the same three parts
-        with the solves on other threads.
-        """
+        """Advance by at most ``budget`` iterations (stops early on convergence)."""
         for _ in range(max(budget, 0)):
-            prob = self.prepare_iteration()
-            if prob is STOPPED:
+            if not self._iterate_once():
                 return
-            ts = time.perf_counter()
-            x = slot_ipm.solve_x(prob) if prob is not None else None
-            self.complete_iteration(x, time.perf_counter() - ts)
 
-    def prepare_iteration(self):
-        """Start an iteration: the stopping checks and the step's program.
-
-        Returns the step's slot-structured program (solve it with
-        :func:`uavbc_ros.core.slot_ipm.solve_x`, on any thread, and pass the result to
-        :meth:`complete_iteration`), None when the step has none (Clarabel or cvxpy solve
-        it in :meth:`complete_iteration`), or STOPPED when the run has stopped.
-        """
+    def _iterate_once(self) -> bool:
+        """One BCD iteration; False when the run has stopped (done, cancelled, timed out)."""
         sc, opts = self.sc, self.opts
         self.begin()
         if self.done:
-            return STOPPED
+            return False
         if self.planner._cancel.is_set():
             self.status = PlanStatus.TIME_LIMIT
             self.message = 'cancelled'
             self.done = True
-            return STOPPED
+            return False
         if time.perf_counter() - self.t0 > opts.time_limit_s:
             self.status = PlanStatus.TIME_LIMIT
             self.message = 'time limit of {:g} s reached'.format(opts.time_limit_s)
             self.done = True
-            return STOPPED
+            return False
         self.iterations += 1
         ts = time.perf_counter()
         if self.phase == 'joint':
             step = self.planner._cache.joint(sc.num_slots, opts.backend)
-            data, prob = (step.prepare(sc, self.q, self.tau, self.eta)
-                          if isinstance(step, DirectJointStep) else (None, None))
-        else:
-            step = self.step
-            data, prob = (step.prepare(sc, self.q, self.tau, self.eta, opts.trust_region_m)
-                          if isinstance(step, DirectTrajectoryStep) else (None, None))
-        self._pending = (step, data)
-        self.trajectory_s += time.perf_counter() - ts
-        return prob
-
-    def complete_iteration(self, x: np.ndarray | None, solve_s: float = 0.0) -> None:
-        """Finish an iteration: new trajectory, line search and stopping rule.
-
-        The new trajectory comes from the solved program ``x`` (None: not solved, the
-        step's Clarabel / cvxpy path runs here); the line search runs the exact tau and eta
-        steps.  ``solve_s``: the time of the compiled solve, for the timings.
-        """
-        sc, opts = self.sc, self.opts
-        step, data = self._pending
-        self._pending = None
-        ts = time.perf_counter()
-        if self.phase == 'joint':
             try:
-                q_new = (step.complete(sc, data, x) if data is not None
-                         else step.solve(sc, self.q, self.tau, self.eta))[0]
+                q_new = step.solve(sc, self.q, self.tau, self.eta)[0]
             except SubproblemError as err:
                 # fall back to the paper's trajectory step for the rest of the run
                 self.iterations -= 1
                 self.phase = 'bcd'
                 self.message = 'joint step failed ({}); continued with BCD'.format(err)
-                return
-            self._step_taken(q_new, time.perf_counter() - ts + solve_s, '')
-            return
+                return True
+            self._step_taken(q_new, time.perf_counter() - ts, '')
+            return True
         try:
-            q_new = (step.complete(sc, self.q, data, x, opts.trust_region_m)
-                     if data is not None
-                     else step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m))
+            q_new = self.step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m)
         except SubproblemError as err:
             q_new = self.planner._fallback_step(sc, self.q, self.tau, self.eta,
                                                 opts.trust_region_m, opts, err)
@@ -536,9 +491,10 @@ class _BcdRun:
                 if self.iterations == 1 and not self.ev.feasible:
                     self.status = PlanStatus.SOLVER_ERROR
                 self.done = True
-                return
-        self._step_taken(q_new, time.perf_counter() - ts + solve_s,
+                return False
+        self._step_taken(q_new, time.perf_counter() - ts,
                          'no improving trajectory step (local optimum)')
+        return True
 
     def _step_taken(self, q_new: np.ndarray, step_s: float, no_step_message: str) -> None:
         """Line search towards the step's trajectory ``q_new``, then the stopping rule.
