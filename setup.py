@@ -17,10 +17,12 @@ NODE_ENTRY_POINTS = {
     'setpoint_bridge': 'uavbc_ros.nodes.setpoint_bridge:main',
 }
 
-# The structured interior-point solver of the SCA steps (uavbc_ros/core/slot_ipm.py loads
-# it with ctypes; plain C99, the Python API only for an empty module init).  Without a C
-# compiler the build still succeeds: the planner then falls back to Clarabel (optional).
-SLOT_IPM = Extension('uavbc_ros.core._slot_ipm', sources=['uavbc_ros/core/_slot_ipm.c'],
+# The structured interior-point solver of the SCA steps and the evaluation of line-search
+# candidates (uavbc_ros/core/slot_ipm.py and candidate.py load it with ctypes; plain C99,
+# the Python API only for an empty module init).  Without a C compiler the build still
+# succeeds: the planner then falls back to Clarabel and to numpy (optional).
+SLOT_IPM = Extension('uavbc_ros.core._slot_ipm',
+                     sources=['uavbc_ros/core/_slot_ipm.c', 'uavbc_ros/core/_plan_candidate.c'],
                      define_macros=[('SLOT_IPM_PYTHON_MODULE', '1')],
                      # -O3 without vectorisation measured fastest (3.2 ms per joint step
                      # against 3.7 at -O2 and 3.4 at -O3, docs/performance.md item 22); no

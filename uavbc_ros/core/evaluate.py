@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 
 import numpy as np
 
@@ -110,36 +111,64 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
     # without the dispatch (this runs for every line-search candidate of the planner)
     delivered = float(delivered_bits_per_slot(sc, q, tau, eta, d2).sum())
     uplink = float((tau * sc.slot_s * uplink_rate_at(sc, q, d2)).sum())
-    checks: dict[str, ConstraintCheck] = {}
-
     if n1 > 1:
         hop = q[1:] - q[:-1]
         step = np.sqrt(np.add.reduce(hop * hop, axis=1))     # np.linalg.norm(..., axis=1)
     else:
         step = np.zeros(0)
     speed_v = float((step - sc.step_m).max()) if step.size else 0.0
-    checks['speed'] = ConstraintCheck(speed_v <= POSITION_TOL_M, speed_v, 'm', 'P1:e / eq. 1')
     end_v = max(_norm(q[0] - sc.start_xy_m), _norm(q[-1] - sc.end_xy_m))
-    checks['endpoints'] = ConstraintCheck(end_v <= POSITION_TOL_M, end_v, 'm', 'P1:f / eq. 2')
-
     margin = energy_margin_j(sc, q, tau, d2s, harvest_power_at(sc, q, d2)
                              if isinstance(d2, SlotDistances) else None)
     used = float(tau.sum() * sc.slot_s * sc.circuit_power_w)
     energy_v = float((-margin).max())
-    checks['energy_causality'] = ConstraintCheck(
-        energy_v <= ENERGY_TOL_J + 1e-9 * used, energy_v, 'J',
-        'P1:d / P2:c / eq. 8, one per slot')
+    tau_v = float(max((-tau).max(), (tau - 1.0).max()))
+    eta_v = float(max((-eta).max(), (eta - sc.eta_max).max()))
+    return plan_verdicts(sc, PlanNumbers(delivered, uplink, speed_v, end_v, energy_v, used,
+                                         tau_v, eta_v), check_demand)
 
-    cache_v = delivered - (uplink + sc.cache_budget_bits)
+
+class PlanNumbers(typing.NamedTuple):
+    """The quantities the true-constraint verdicts of :func:`evaluate_plan` are made of.
+
+    ``delivered_bits`` (P1:a) and ``uplink_bits``; the largest violations ``speed_m`` (step
+    minus V_max delta_t, eq. 1), ``endpoints_m`` (eq. 2), ``energy_j`` (minus the smallest
+    energy margin, eq. 8), ``tau_bounds`` and ``eta_bounds``; ``circuit_energy_j`` the
+    energy the schedule uses (the scale of the energy tolerance).  Also computed compiled
+    for the planner's line-search candidates (:mod:`.candidate`).
+    """
+
+    delivered_bits: float
+    uplink_bits: float
+    speed_m: float
+    endpoints_m: float
+    energy_j: float
+    circuit_energy_j: float
+    tau_bounds: float
+    eta_bounds: float
+
+
+def plan_verdicts(sc: Scenario, x: PlanNumbers, check_demand: bool = True) -> PlanEvaluation:
+    """Objective and the verdict of every true constraint from a plan's numbers."""
+    delivered = x.delivered_bits
+    checks: dict[str, ConstraintCheck] = {}
+    checks['speed'] = ConstraintCheck(x.speed_m <= POSITION_TOL_M, x.speed_m, 'm',
+                                      'P1:e / eq. 1')
+    checks['endpoints'] = ConstraintCheck(x.endpoints_m <= POSITION_TOL_M, x.endpoints_m,
+                                          'm', 'P1:f / eq. 2')
+    checks['energy_causality'] = ConstraintCheck(
+        x.energy_j <= ENERGY_TOL_J + 1e-9 * x.circuit_energy_j, x.energy_j, 'J',
+        'P1:d / P2:c / eq. 8, one per slot')
+    cache_v = delivered - (x.uplink_bits + sc.cache_budget_bits)
     checks['caching'] = ConstraintCheck(cache_v <= BITS_TOL + 1e-9 * delivered, cache_v, 'bit',
                                         'P1:b')
     if check_demand:
         demand_v = sc.demand_bits - delivered
         checks['demand'] = ConstraintCheck(demand_v <= BITS_TOL + 1e-9 * sc.demand_bits,
                                            demand_v, 'bit', 'P1:c')
-    tau_v = float(max((-tau).max(), (tau - 1.0).max()))
-    checks['tau_bounds'] = ConstraintCheck(tau_v <= RATIO_TOL, tau_v, '', 'P1:g')
-    eta_v = float(max((-eta).max(), (eta - sc.eta_max).max()))
-    checks['eta_bounds'] = ConstraintCheck(eta_v <= RATIO_TOL, eta_v, '', 'P1:h')
+    checks['tau_bounds'] = ConstraintCheck(x.tau_bounds <= RATIO_TOL, x.tau_bounds, '',
+                                           'P1:g')
+    checks['eta_bounds'] = ConstraintCheck(x.eta_bounds <= RATIO_TOL, x.eta_bounds, '',
+                                           'P1:h')
     return PlanEvaluation(objective_bits=delivered, served_bits=delivered + sc.cached_bits,
-                          uplink_bits=uplink, constraints=checks)
+                          uplink_bits=x.uplink_bits, constraints=checks)

@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 
+from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
@@ -423,6 +424,8 @@ class _BcdRun:
         self.small_steps = 0
         self.phase = 'joint' if (opts.method == 'joint' and not fixed_tau
                                  and caching_implied(sc)) else 'bcd'
+        # the compiled evaluation of candidate paths, where it applies (candidate.py)
+        self.compiled = scenario_parameters(sc, opts.tau_method, opts.eta_method, fixed_tau)
 
     def begin(self) -> None:
         """Compute the exact tau and eta on the start path (once; by the first iterate)."""
@@ -432,11 +435,23 @@ class _BcdRun:
         n1 = sc.num_slots + 1
         tau = np.full(n1, FIXED_TAU) if self.fixed_tau else np.zeros(n1)
         ts = time.perf_counter()
-        self.tau, self.eta = self.planner._polish(sc, q, tau, np.full(n1, sc.eta_max),
-                                                  self.opts, self.fixed_tau)
+        self.tau, self.eta, self.ev = self._exact_blocks(q, tau, np.full(n1, sc.eta_max))
         self.tau_eta_s += time.perf_counter() - ts
-        self.ev = evaluate_plan(sc, q, self.tau, self.eta, check_demand=False)
         self.history.append(self.ev.objective_bits)
+
+    def _exact_blocks(self, q: np.ndarray, tau: np.ndarray, eta: np.ndarray):
+        """Exact tau and eta on path q from the run's (tau, eta), with their verdicts.
+
+        As Planner._polish followed by evaluate_plan without the demand: compiled
+        (candidate.py, the same bits) where that applies, else in numpy.
+        """
+        if self.compiled is not None:
+            found = evaluate_candidate(self.sc, self.compiled, q, eta)
+            if found is not None:
+                return found
+        d2 = squared_distances(self.sc, q)       # once for the steps and the check
+        tau, eta = self.planner._polish(self.sc, q, tau, eta, self.opts, self.fixed_tau, d2)
+        return tau, eta, evaluate_plan(self.sc, q, tau, eta, check_demand=False, d2=d2)
 
     def _converged(self, message: str = '') -> None:
         """Stop: converged, or no improving step."""
@@ -560,10 +575,7 @@ class _BcdRun:
             for neighbour in (n - 1, n + 1):
                 q_try = self.q.copy()
                 q_try[n] = q_try[neighbour]
-                d2 = squared_distances(sc, q_try)
-                tau, eta = self.planner._polish(sc, q_try, self.tau, self.eta, self.opts,
-                                                False, d2)
-                ev = evaluate_plan(sc, q_try, tau, eta, check_demand=False, d2=d2)
+                tau, eta, ev = self._exact_blocks(q_try, self.tau, self.eta)
                 if ev.feasible and ev.objective_bits > (best[3].objective_bits if best
                                                         else self.ev.objective_bits):
                     best = (q_try, tau, eta, ev)
@@ -601,10 +613,7 @@ class _BcdRun:
 
     def _try(self, q_try: np.ndarray):
         """Exact tau/eta on q_try; the candidate if feasible and no worse, else None."""
-        d2 = squared_distances(self.sc, q_try)       # once for the steps and the check
-        tau, eta = self.planner._polish(self.sc, q_try, self.tau, self.eta, self.opts,
-                                        self.fixed_tau, d2)
-        ev = evaluate_plan(self.sc, q_try, tau, eta, check_demand=False, d2=d2)
+        tau, eta, ev = self._exact_blocks(q_try, self.tau, self.eta)
         if ev.feasible and ev.objective_bits >= self.ev.objective_bits * (1.0 - 1e-12):
             return q_try, tau, eta, ev
         return None

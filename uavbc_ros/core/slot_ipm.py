@@ -47,7 +47,7 @@ def _load():
             try:
                 lib = ctypes.CDLL(str(path))
             except OSError:
-                return None, None
+                return None, None, None
             # raw pointers (c_void_p, from _pointer) rather than ndpointer argtypes: the
             # checks of ndpointer cost about 3 us per array, a few ms per default plan
             fn = lib.slot_qcqp_solve
@@ -60,11 +60,15 @@ def _load():
             greedy = ctypes.PyDLL(str(path)).tau_greedy_fill
             greedy.argtypes = [ctypes.c_int] + [ptr] * 5
             greedy.restype = None
-            return fn, greedy
-    return None, None
+            # one line-search candidate (_plan_candidate.c, tens of microseconds): GIL held
+            candidate = ctypes.PyDLL(str(path)).plan_candidate
+            candidate.argtypes = [ctypes.c_int] + [ptr] * 6
+            candidate.restype = ctypes.c_int
+            return fn, greedy, candidate
+    return None, None, None
 
 
-_SOLVE, _GREEDY = _load()
+_SOLVE, _GREEDY, PLAN_CANDIDATE = _load()
 
 
 def _contiguous(a: np.ndarray, dtype) -> np.ndarray:
