@@ -44,6 +44,12 @@ def test_bench_quick_writes_json_and_plot(tmp_path):
     assert ipopt and ipopt[0]['energy_form'] == 'state' and ipopt[0]['feasible']
     # IPOPT's local optimum at N = 200 (MODEL_NOTES 4: 12.1037 Mbit)
     assert abs(ipopt[0]['objective_bits'] - 12.1037e6) < 0.0005 * 12.1e6
+    # the BCD from IPOPT's own start (the default plan is the multi-start portfolio)
+    same = report['bcd_leh_same_start']
+    assert report['ipopt_start'] == 'straight' and same['feasible']
+    assert abs(same['objective_bits'] - 12.1037e6) < 0.0005 * 12.1e6
+    assert sum(row['name'].startswith('same start (straight)')
+               for row in report['targets']) == 2          # speed-up and objective gap
     replan = report['replan']
     assert replan['slots_left'] == 150 and replan['deviation_m'] == 2.0
     assert replan['feasible']

@@ -394,6 +394,7 @@ def build_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         leh['median_solve_time_s'])
     add('nleh_over_leh', 'NLEH / LEH median time', nleh['median_solve_time_s']
         / leh['median_solve_time_s'])
+    same = report.get('bcd_leh_same_start')
     for ip in report['ipopt']:
         if ip['harvest_model'] != 'linear':
             continue
@@ -402,6 +403,14 @@ def build_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         gap = 100.0 * (leh['objective_bits'] / ip['objective_bits'] - 1.0)
         add('objective_gap_pct', 'BCD objective vs IPOPT ({} form)'.format(ip['energy_form']),
             gap)
+        if same:
+            # both from the one start IPOPT uses (the rows above: the default multi-start)
+            add('speedup_vs_ipopt', 'same start ({}): speed-up vs IPOPT ({} form)'.format(
+                report['ipopt_start'], ip['energy_form']),
+                ip['solve_time_s'] / same['median_solve_time_s'])
+            add('objective_gap_pct', 'same start ({}): BCD objective vs IPOPT ({} form)'
+                .format(report['ipopt_start'], ip['energy_form']),
+                100.0 * (same['objective_bits'] / ip['objective_bits'] - 1.0))
     rp = report['replan']
     add('replan_s', 'replan, 2 m off, {} slots left, new horizon (wall)'.format(
         rp['slots_left']), rp['first_wall_s'])
@@ -443,6 +452,10 @@ def format_table(report: dict[str, Any]) -> str:
             '  (' + row['note'] + ')' if row['note'] else ''))
     lines += ['', 'objectives: BCD LEH {:.7g} bit, NLEH {:.7g} bit'.format(
         report['bcd_leh']['objective_bits'], report['bcd_nleh']['objective_bits'])]
+    same = report.get('bcd_leh_same_start')
+    if same:
+        lines.append('BCD LEH from {} alone: {:.7g} bit, median {:.4f} s'.format(
+            report['ipopt_start'], same['objective_bits'], same['median_solve_time_s']))
     for ip in report['ipopt']:
         lines.append('IPOPT {:<9} {:<10} form from {}: {:.7g} bit in {:.3f} s, {} iterations, '
                      '{}'.format(ip['harvest_model'], ip['energy_form'], ip['start'],
@@ -521,6 +534,12 @@ def format_markdown(report: dict[str, Any]) -> str:
         report['config']['solver']['initial_trajectory'],
         report['bcd_nleh']['objective_bits'], report['bcd_nleh']['median_solve_time_s'],
         report['bcd_nleh']['iterations'], report['bcd_nleh']['status']))
+    same = report.get('bcd_leh_same_start')
+    if same:
+        out.append('| BCD LEH N={} | median of {} | {} | {:.7g} | {:.4f} | {} | {} |'.format(
+            same['num_slots'], report['repeats'], report['ipopt_start'],
+            same['objective_bits'], same['median_solve_time_s'], same['iterations'],
+            same['status']))
     for ip in report['ipopt'] + report.get('ipopt_large', []):
         out.append('| IPOPT {} N={} | {} | {} | {:.7g} | {:.3f} | {} | {} |'.format(
             'LEH' if ip['harvest_model'] == 'linear' else 'NLEH', ip['num_slots'],
@@ -673,6 +692,12 @@ def collect(cfg: Config, quick: bool, repeats: int | None = None,
     start = leh_cfg.solver.initial_trajectory
     start = start if start in ('straight', 'via_midpoint') else 'straight'
     report['ipopt_start'] = start
+    # the BCD from that same single start too (the default plan is a multi-start portfolio)
+    report['bcd_leh_same_start'] = None
+    if leh_cfg.solver.initial_trajectory != start:
+        log('BCD LEH from the start IPOPT uses ({}) ...'.format(start))
+        report['bcd_leh_same_start'] = measure_bcd(
+            leh_cfg.updated({'solver.initial_trajectory': start}), planner, repeats)
     forms = ['state'] + (['cumulative'] if mode['literal_ipopt'] else [])
     report['ipopt'] = []
     for form in forms:
