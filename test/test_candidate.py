@@ -85,20 +85,39 @@ def test_compiled_candidate_equals_numpy_bit_for_bit(name, converged):
     assert scaled == declined == 0           # (P1:b) implied: eta_max, the greedy's tau
 
 
-@pytest.mark.parametrize('name', ['leh', 'alpha-2.5', 'energy-limited'])
+@pytest.mark.parametrize('name', ['leh', 'nleh', 'alpha-2.5', 'energy-limited'])
 def test_compiled_eta_bisection_equals_numpy(name, converged):
-    """A cache credit of minus the plan's surplus of uplink over delivered bits.
+    """(P1e:b) binding: eta is scaled by bisection, the same bits as numpy.
 
-    Candidates whose eta is below eta_max then get a tau that meets (P1t:b) but an eta
-    step at which (P1e:b) binds: eta is scaled by bisection, the same bits as numpy.  The
-    others break (P1t:b) with the greedy's tau and are declined (the LP decides).
+    Each candidate starts from eta = eta_max / 2, with a cache credit halfway between the
+    bits its greedy tau delivers at that eta and at eta_max (minus the uplink bits): that tau
+    meets (P1t:b), and the eta step at eta_max breaks (P1e:b), so it must scale eta.  The
+    second round of Planner._polish (eta was below eta_max) may then decline (None).
     """
     cfg, plan = converged[name]
-    ev0 = plan.evaluation
-    sc = Scenario.from_config(cfg).replace(
-        cache_credit_bits=ev0.objective_bits - ev0.uplink_bits)
-    scaled, declined = _compare(sc, cfg, plan, np.random.default_rng(7), 48)
-    assert scaled > 0 and declined > 0
+    base = Scenario.from_config(cfg)
+    opts = SolverOptions.from_config(cfg)
+    planner = Planner()
+    rng = np.random.default_rng(11)
+    half = np.full_like(plan.eta, base.eta_max / 2.0)
+    declined = 0
+    for q, _ in _candidates(base, plan, rng, 12):
+        prob = planner.tau_problem(base, q, half)
+        tau = tau_step.tau_exact(prob)
+        at_max = planner.tau_problem(base, q, np.full_like(half, base.eta_max))
+        uplink = float(prob.uplink_bits_per_tau @ tau)
+        credit = 0.5 * (prob.objective(tau) + at_max.objective(tau)) - uplink
+        sc = base.replace(cache_credit_bits=credit)
+        got = candidate.evaluate_candidate(sc, candidate.scenario_parameters(sc), q, half)
+        if got is None:
+            # the second round's greedy tau (at the scaled eta) broke (P1t:b): the LP decides
+            declined += 1
+            continue
+        want_tau, want_eta, want = _numpy_candidate(planner, sc, opts, q, plan.tau, half)
+        assert np.array_equal(got[0], want_tau) and np.array_equal(got[1], want_eta)
+        assert got[2] == want
+        assert (got[1] < sc.eta_max).all() and (got[1] > sc.eta_max / 2.0).all()
+    assert declined <= 8                     # at least 4 of the 12 compared
 
 
 def test_the_energy_repair_runs_in_the_compared_candidates(converged, monkeypatch):

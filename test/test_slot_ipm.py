@@ -27,9 +27,9 @@ def solves(monkeypatch):
     calls = []
     real = slot_ipm.solve
 
-    def recording(prob, max_iterations=None):
+    def recording(prob, max_iterations=None, verbose=False, warm=None):
         try:
-            out = real(prob, max_iterations)
+            out = real(prob, max_iterations, verbose, warm)
         except slot_ipm.SlotSolveError as err:
             calls.append(str(err))
             raise
@@ -215,3 +215,52 @@ def test_without_the_compiled_library_the_steps_use_clarabel(monkeypatch):
     np.testing.assert_array_equal(fallback.q_xy_m, clarabel.q_xy_m)
     np.testing.assert_array_equal(fallback.tau, clarabel.tau)
     assert fallback.objective_bits == clarabel.objective_bits
+
+
+def _joint_programs(name):
+    """Two consecutive joint-step programs of one SCA run (from the via-midpoint start)."""
+    sc = Scenario.from_config(Config.from_flat(CASES[name]))
+    q, tau, eta = start_plan(sc)
+    step = DirectJointStep(sc.num_slots, structured=True)
+    d, first = step.prepare(sc, q, tau, eta)
+    x, _ = slot_ipm.solve(first)
+    q1, tau1 = step.complete(sc, d, x)
+    return first, step.prepare(sc, q1, tau1, eta)[1]
+
+
+@pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2'])
+def test_warm_started_joint_step_reaches_the_cold_optimum_in_fewer_iterations(name):
+    """The next SCA step from the previous step's multipliers: same optimum, fewer steps."""
+    first, second = _joint_programs(name)
+    warm = slot_ipm.WarmStart()
+    _, info = slot_ipm.solve(first, warm=warm)
+    assert info['start'] == 'cold' and warm.lam is not None      # nothing to start from
+    x_cold, cold = slot_ipm.solve(second)
+    x_warm, hot = slot_ipm.solve(second, warm=warm)
+    assert hot['start'] == 'warm' and (warm.solves, warm.warm, warm.retried) == (2, 1, 0)
+    assert hot['status'] == 'solved' and cold['status'] == 'solved'
+    assert hot['objective'] == pytest.approx(cold['objective'], rel=1e-7)
+    # q and tau as closely as the cvxpy model's (the epigraph variables u_s, u_d of slots
+    # without weight are not unique)
+    np.testing.assert_allclose(x_warm[:, :2], x_cold[:, :2], atol=1e-3)
+    np.testing.assert_allclose(x_warm[:, 4], x_cold[:, 4], atol=1e-3)
+    assert hot['iterations'] < cold['iterations']
+
+
+def test_a_warm_start_that_fails_is_solved_again_cold():
+    """Absurd multipliers do not converge: the same program is solved from the cold start.
+
+    Multipliers of another size (another horizon) are not used at all.
+    """
+    first, second = _joint_programs('leh')
+    x_cold, cold = slot_ipm.solve(second)
+    warm = slot_ipm.WarmStart()
+    warm.lam = np.full(second.qb.size + second.x0.shape[0] - 1, 1e300)
+    x, info = slot_ipm.solve(second, warm=warm)
+    assert info['start'] == 'warm, retried cold' and warm.retried == 1
+    np.testing.assert_array_equal(x, x_cold)                  # the cold solve's x exactly
+    assert info['iterations'] > cold['iterations']            # both attempts counted
+    warm.lam = np.ones(3)
+    x, info = slot_ipm.solve(second, warm=warm)
+    assert info['start'] == 'cold'
+    np.testing.assert_array_equal(x, x_cold)

@@ -281,6 +281,9 @@ HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, dou
  *   x (n1, k) holds the start point on entry (fixed entries are kept) and the solution on
  *   return.  info[0] = iterations, info[1] = primal residual, info[2] = dual residual,
  *   info[3] = mean complementarity, info[4] = objective.
+ *   warm_lam (ncon = n1 m + speed constraints, or NULL): multipliers of a similar program
+ *   (the previous SCA step of the same run) to start from, with complementarity about
+ *   warm_mu (see the start below); out_lam (ncon, or NULL) receives the final ones.
  * Returns 0 when solved to the tolerances, 4 when only the reduced tolerance ALMOST was met
  * (the best iterate is returned), 1 at the iteration limit, 2 on a numerical failure
  * (non-finite values), 3 on bad sizes or no memory.  Residuals are relative: primal to
@@ -293,7 +296,8 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     const unsigned char *active,
                     const double *ee, const double *ef, const double *eh,
                     const unsigned char *fixed, double *x, int max_iter, double tol_feas,
-                    double tol_gap, int verbose, double *info)
+                    double tol_gap, int verbose, double *info, const double *warm_lam,
+                    double warm_mu, double *out_lam)
 {
     int b = k + (has_eq ? 1 : 0);
     if (n1 < 1 || k < 1 || k + 1 > MAXB || m < 0 || m > MAXC || b > MAXB)
@@ -455,6 +459,20 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
         int is_active = j >= n1 * m || active[j];
         s[j] = is_active ? fmax(-g[j], 1.0) : 1.0;
         lam[j] = is_active ? 1.0 / s[j] : 0.0;      /* s lam = 1: a centred start */
+    }
+    if (warm_lam) {
+        /* warm start: the slacks of x (at least sqrt(mu)), the multipliers of the previous
+         * program (at least mu / s), so that every pair has s lam >= mu.  Consecutive SCA
+         * steps differ little: about 40 % fewer iterations than from s lam = 1
+         * (docs/performance.md item 28) */
+        double floor_s = sqrt(warm_mu);
+        for (int j = 0; j < ncon; j++) {
+            if (!(j >= n1 * m || active[j]))
+                continue;
+            s[j] = -g[j] > floor_s ? -g[j] : floor_s;
+            double floor_l = warm_mu / s[j];
+            lam[j] = warm_lam[j] > floor_l ? warm_lam[j] : floor_l;
+        }
     }
     /* scales of the relative tolerances */
     double pscale = 1.0, dscale = 1.0;
@@ -798,6 +816,8 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
         pres = binfo[0]; dres = binfo[1]; mu = binfo[2]; fobj = binfo[3];
         status = 4;
     }
+    if (out_lam)
+        memcpy(out_lam, lam, sizeof(double) * ncon);
     info[0] = iter;
     info[1] = pres;
     info[2] = dres;
@@ -820,15 +840,38 @@ int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double ste
                     const unsigned char *active,
                     const double *ee, const double *ef, const double *eh,
                     const unsigned char *fixed, double *x, int max_iter, double tol_feas,
-                    double tol_gap, int verbose, double *info)
+                    double tol_gap, int verbose, double *info, const double *warm_lam,
+                    double warm_mu, double *out_lam)
 {
-#define SLOT_SOLVE(K_, M_, E_) solve_body(n1, K_, M_, E_, ix, iy, step2, P, c, qd, qe, qa, \
-                                          qb, qf, active, ee, ef, eh, fixed, x, max_iter,     \
-                                          tol_feas, tol_gap, verbose, info)
-    if (!has_eq && k == 6 && m == 6) return SLOT_SOLVE(6, 6, 0);
-    if (has_eq && k == 4 && m == 3) return SLOT_SOLVE(4, 3, 1);
-    if (has_eq && k == 4 && m == 4) return SLOT_SOLVE(4, 4, 1);
-    return SLOT_SOLVE(k, m, has_eq);
+#define SLOT_SOLVE(K_, M_, E_, W_) solve_body(n1, K_, M_, E_, ix, iy, step2, P, c, qd, qe, \
+                                              qa, qb, qf, active, ee, ef, eh, fixed, x,       \
+                                              max_iter, tol_feas, tol_gap, verbose, info,     \
+                                              W_, warm_mu, out_lam)
+#define SLOT_DISPATCH(W_)                                                                \
+    (!has_eq && k == 6 && m == 6 ? SLOT_SOLVE(6, 6, 0, W_)                               \
+     : has_eq && k == 4 && m == 3 ? SLOT_SOLVE(4, 3, 1, W_)                              \
+     : has_eq && k == 4 && m == 4 ? SLOT_SOLVE(4, 4, 1, W_) : SLOT_SOLVE(k, m, has_eq, W_))
+    if (!warm_lam)
+        return SLOT_DISPATCH(NULL);
+    /* a warm start that does not converge is retried from the cold start (the same x) */
+    size_t nx = (size_t)(n1 > 0 ? n1 : 0) * (size_t)(k > 0 ? k : 0);
+    double *x0 = malloc(sizeof(double) * (nx ? nx : 1));
+    if (!x0)
+        return 3;
+    memcpy(x0, x, sizeof(double) * nx);
+    int status = SLOT_DISPATCH(warm_lam);
+    if (status != 0 && status != 4) {
+        double used = info[0];
+        memcpy(x, x0, sizeof(double) * nx);
+        status = SLOT_DISPATCH(NULL);
+        info[0] += used;
+        info[5] = 2.0;          /* warm start failed, cold start used */
+    } else {
+        info[5] = 1.0;          /* warm start used */
+    }
+    free(x0);
+    return status;
+#undef SLOT_DISPATCH
 #undef SLOT_SOLVE
 }
 

@@ -116,16 +116,18 @@ class DirectJointStep:
         self.backend = 'slot_ipm' if self.structured else 'clarabel'
 
     def solve(self, sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray,
-              eta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              eta: np.ndarray, warm: slot_ipm.WarmStart | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
         """Solve the step of :meth:`JointStep.solve` (same result up to solver tolerance).
 
         With ``structured`` the slot-structured interior-point solver (:mod:`.slot_ipm`)
-        runs first; should it not converge, Clarabel solves the same program.  The same as
-        :meth:`prepare`, :func:`uavbc_ros.core.slot_ipm.solve_x` on its program, then
-        :meth:`complete` (which the planner runs on different threads).
+        runs first, warm-started from ``warm`` when given; should it not converge, Clarabel
+        solves the same program.  The same as :meth:`prepare`,
+        :func:`uavbc_ros.core.slot_ipm.solve_x` on its program, then :meth:`complete`.
         """
         d, prob = self.prepare(sc, q_prev, tau_prev, eta)
-        return self.complete(sc, d, slot_ipm.solve_x(prob) if prob is not None else None)
+        return self.complete(sc, d, slot_ipm.solve_x(prob, warm) if prob is not None
+                             else None)
 
     def prepare(self, sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray,
                 eta: np.ndarray) -> tuple[JointData, SlotQcqp | None]:

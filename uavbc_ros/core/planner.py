@@ -27,6 +27,7 @@ import time
 
 import numpy as np
 
+from . import slot_ipm
 from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config
 from .eta_step import eta_closed_form, eta_exact
@@ -426,6 +427,12 @@ class _BcdRun:
                                  and caching_implied(sc)) else 'bcd'
         # the compiled evaluation of candidate paths, where it applies (candidate.py)
         self.compiled = scenario_parameters(sc, opts.tau_method, opts.eta_method, fixed_tau)
+        # the slot solver's multipliers, kept from each joint step for the run's next one
+        # (the paper's q step is not warm-started: its optimum is not unique in slots
+        # without weight, and from warm starts the BCD runs took up to 2.5x as many
+        # iterations on the 33 reference scenarios, docs/performance.md item 28)
+        self.warm = ({'joint': slot_ipm.WarmStart(), 'bcd': None}
+                     if opts.backend in DIRECT_BACKENDS else None)
 
     def begin(self) -> None:
         """Compute the exact tau and eta on the start path (once; by the first iterate)."""
@@ -486,7 +493,8 @@ class _BcdRun:
         if self.phase == 'joint':
             step = self.planner._cache.joint(sc.num_slots, opts.backend)
             try:
-                q_new = step.solve(sc, self.q, self.tau, self.eta)[0]
+                q_new = step.solve(sc, self.q, self.tau, self.eta,
+                                   **self._warm_start('joint'))[0]
             except SubproblemError as err:
                 # fall back to the paper's trajectory step for the rest of the run
                 self.iterations -= 1
@@ -496,7 +504,8 @@ class _BcdRun:
             self._step_taken(q_new, time.perf_counter() - ts, '')
             return True
         try:
-            q_new = self.step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m)
+            q_new = self.step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m,
+                                    **self._warm_start('bcd'))
         except SubproblemError as err:
             q_new = self.planner._fallback_step(sc, self.q, self.tau, self.eta,
                                                 opts.trust_region_m, opts, err)
@@ -510,6 +519,11 @@ class _BcdRun:
         self._step_taken(q_new, time.perf_counter() - ts,
                          'no improving trajectory step (local optimum)')
         return True
+
+    def _warm_start(self, phase: str) -> dict:
+        """Keyword of the direct steps' solve: the run's warm start of that step kind."""
+        return {'warm': self.warm[phase]} if self.warm is not None and self.warm[phase] \
+            else {}
 
     def _step_taken(self, q_new: np.ndarray, step_s: float, no_step_message: str) -> None:
         """Line search towards the step's trajectory ``q_new``, then the stopping rule.

@@ -34,6 +34,10 @@ import numpy as np
 MAX_ITERATIONS = 80
 TOL_FEAS = 1e-8
 TOL_GAP = 1e-8
+#: Complementarity s lam of a warm start (WarmStart): measured on the default plan, 1e-4 to
+#: 1e-6 all took about 40 % fewer iterations than the cold start; 1e-3 and above more
+#: often failed to converge (then retried cold), docs/performance.md item 28.
+WARM_MU = 1e-4
 
 _STATUS = {0: 'solved', 1: 'iteration limit', 2: 'numerical failure', 3: 'bad sizes',
            4: 'almost solved'}
@@ -53,7 +57,8 @@ def _load():
             fn = lib.slot_qcqp_solve
             ptr = ctypes.c_void_p
             fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double] + [ptr] * 13
-                           + [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ptr])
+                           + [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ptr]
+                           + [ptr, ctypes.c_double, ptr])
             fn.restype = ctypes.c_int
             # the greedy takes microseconds: called with the GIL held (PyDLL), as releasing
             # it would hand the GIL to another planner thread for up to the switch interval
@@ -96,6 +101,21 @@ def describe_backend(backend: str) -> str:
             'at install time?): Clarabel, about 3x slower')
 
 
+class WarmStart:
+    """Multipliers kept from one solve to start the next similar one (one SCA run).
+
+    The steps of consecutive BCD iterations of a run differ little, so the multipliers of
+    the last solve are a good start for the next one (:data:`WARM_MU`).  One object per run
+    and step kind, used by one thread at a time; a program of another size starts cold.
+    ``solves`` / ``warm`` / ``retried`` count the solves, the warm-started ones and those
+    whose warm start did not converge and were solved again from the cold start.
+    """
+
+    def __init__(self):
+        self.lam: np.ndarray | None = None
+        self.solves = self.warm = self.retried = 0
+
+
 class SlotSolveError(RuntimeError):
     """The structured solver did not reach its tolerances (status in the message)."""
 
@@ -131,14 +151,16 @@ class SlotQcqp:
                    x0=z((n1, k)))
 
 
-def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = False
-          ) -> tuple[np.ndarray, dict]:
+def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = False,
+          warm: WarmStart | None = None) -> tuple[np.ndarray, dict]:
     """Solve ``prob``; returns (x of shape (n1, k), info) or raises SlotSolveError.
 
     ``max_iterations`` defaults to :data:`MAX_ITERATIONS`; ``verbose`` prints one line per
     iteration to stderr (residuals, step length and the constraint that limited it).
     Status ``almost solved``: the tight tolerances were not met but the best iterate meets
-    1e-6 (relative residuals).
+    1e-6 (relative residuals).  ``warm``: start from its multipliers when it has some of
+    this program's size (a warm start that does not converge is retried cold), and keep
+    the final ones in it.
     """
     if max_iterations is None:
         max_iterations = MAX_ITERATIONS
@@ -147,7 +169,15 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     n1, k = prob.x0.shape
     m = prob.qb.shape[1]
     x = np.array(prob.x0, dtype=np.float64, order='C')
-    info = np.zeros(5)
+    info = np.zeros(6)
+    ncon = n1 * m + (n1 - 1 if prob.step2 >= 0.0 and n1 > 1 else 0)
+    lam_in = lam_out = None
+    if warm is not None:
+        warm.solves += 1
+        if warm.lam is not None and warm.lam.shape == (ncon,):
+            lam_in = warm.lam
+            warm.warm += 1
+        lam_out = np.empty(ncon)
     keep = [_contiguous(a, np.float64)
             for a in (prob.P, prob.c, prob.qd, prob.qe, prob.qa, prob.qb, prob.qf)]
     keep.append(_contiguous(prob.active, np.uint8))
@@ -155,10 +185,16 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     keep.append(_contiguous(prob.fixed, np.uint8))
     status = _SOLVE(n1, k, m, int(prob.has_eq), 0, 1, float(prob.step2),
                     *[a.ctypes.data for a in keep], x.ctypes.data, int(max_iterations),
-                    TOL_FEAS, TOL_GAP, int(verbose), info.ctypes.data)
+                    TOL_FEAS, TOL_GAP, int(verbose), info.ctypes.data,
+                    lam_in.ctypes.data if lam_in is not None else None, WARM_MU,
+                    lam_out.ctypes.data if lam_out is not None else None)
+    if warm is not None:
+        warm.lam = lam_out if status in (0, 4) else None
+        warm.retried += int(info[5] == 2.0)
     out = {'status': _STATUS.get(status, str(status)), 'iterations': int(info[0]),
            'primal_residual': float(info[1]), 'dual_residual': float(info[2]),
-           'mean_complementarity': float(info[3]), 'objective': float(info[4])}
+           'mean_complementarity': float(info[3]), 'objective': float(info[4]),
+           'start': {0.0: 'cold', 1.0: 'warm', 2.0: 'warm, retried cold'}[float(info[5])]}
     if status not in (0, 4):
         raise SlotSolveError('slot IPM: {} after {} iterations (primal residual {:.2e}, '
                              'dual residual {:.2e})'.format(out['status'], out['iterations'],
@@ -167,14 +203,14 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     return x, out
 
 
-def solve_x(prob: SlotQcqp) -> np.ndarray | None:
+def solve_x(prob: SlotQcqp, warm: WarmStart | None = None) -> np.ndarray | None:
     """Solve ``prob``; its x (shape (n1, k)), or None when the solver did not converge.
 
     The caller then solves the same program with Clarabel.  The GIL is released while the
-    compiled solver runs.
+    compiled solver runs.  ``warm`` as for :func:`solve`.
     """
     try:
-        return solve(prob)[0]
+        return solve(prob, warm=warm)[0]
     except SlotSolveError:
         return None
 

@@ -137,17 +137,18 @@ class DirectTrajectoryStep:
         self.backend = 'slot_ipm' if self.structured else 'clarabel'
 
     def solve(self, sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
-              trust_radius_m: float = 0.0) -> np.ndarray:
+              trust_radius_m: float = 0.0, warm: slot_ipm.WarmStart | None = None
+              ) -> np.ndarray:
         """Solve the step of :meth:`TrajectoryStep.solve` (same result up to tolerance).
 
         With ``structured`` the slot-structured interior-point solver (:mod:`.slot_ipm`)
-        runs first; should it not converge, Clarabel solves the same program.  The same as
-        :meth:`prepare`, :func:`uavbc_ros.core.slot_ipm.solve_x` on its program, then
-        :meth:`complete` (which the planner runs on different threads).
+        runs first, warm-started from ``warm`` when given; should it not converge, Clarabel
+        solves the same program.  The same as :meth:`prepare`,
+        :func:`uavbc_ros.core.slot_ipm.solve_x` on its program, then :meth:`complete`.
         """
         data, prob = self.prepare(sc, q_prev, tau, eta, trust_radius_m)
-        return self.complete(sc, q_prev, data, slot_ipm.solve_x(prob) if prob is not None
-                             else None, trust_radius_m)
+        return self.complete(sc, q_prev, data, slot_ipm.solve_x(prob, warm)
+                             if prob is not None else None, trust_radius_m)
 
     def prepare(self, sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
                 trust_radius_m: float = 0.0) -> tuple[TrajectoryData, SlotQcqp | None]:
