@@ -96,7 +96,8 @@ def test_ament_index_manifest_and_config_installed(workspace):
 def test_sourced_workspace_uses_installed_package(workspace):
     """After ``source install/setup.bash`` the index and imports point into install/.
 
-    The installed copy also has the compiled step solver next to its Python modules.
+    The installed copy also has the compiled step solver (with the line search's candidate
+    evaluation) next to its Python modules.
     """
     install = workspace / 'install'
     script = (
@@ -104,7 +105,7 @@ def test_sourced_workspace_uses_installed_package(workspace):
         'import uavbc_ros, uavbc_ros.core.config; '
         'from uavbc_ros.core import slot_ipm; '
         'from ament_index_python.packages import get_package_share_directory as share; '
-        'print(slot_ipm.available()); '
+        'print(slot_ipm.available() and slot_ipm.PLAN_CANDIDATE is not None); '
         'print(uavbc_ros.__file__); print(share(\'uavbc_ros\'))"').format(
             install, sys.executable)
     env = _build_env(workspace)
@@ -112,7 +113,7 @@ def test_sourced_workspace_uses_installed_package(workspace):
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     compiled, module_file, share_dir = proc.stdout.split()[-3:]
-    assert compiled == 'True'       # colcon compiled the step solver (setup.py ext_modules)
+    assert compiled == 'True'       # colcon compiled both C files (setup.py ext_modules)
     assert Path(module_file).resolve().is_relative_to(install.resolve()), module_file
     assert Path(share_dir).resolve() == (install / 'share' / PACKAGE_NAME).resolve()
 

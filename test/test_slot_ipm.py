@@ -264,3 +264,30 @@ def test_a_warm_start_that_fails_is_solved_again_cold():
     x, info = slot_ipm.solve(second, warm=warm)
     assert info['start'] == 'cold'
     np.testing.assert_array_equal(x, x_cold)
+
+
+def test_the_planner_warm_starts_joint_steps_only_when_configured(monkeypatch):
+    """solver.warm_start: joint steps after a run's first start warm; off: all cold.
+
+    The paper's q steps always start cold (docs/performance.md, item 29); both settings
+    reach the same plan value.
+    """
+    from uavbc_ros.core.config import load_config
+    from uavbc_ros.core.planner import plan_mission
+    starts = []
+    real = slot_ipm.solve
+
+    def spying(prob, max_iterations=None, verbose=False, warm=None):
+        x, info = real(prob, max_iterations, verbose, warm)
+        starts.append((prob.x0.shape[1], info['start']))
+        return x, info
+    monkeypatch.setattr(slot_ipm, 'solve', spying)
+    sets = ['scenario.duration_s=20', 'solver.threads=1']
+    on = plan_mission(load_config(None, sets))
+    joint_on = [s for k, s in starts if k == 6]
+    assert 'warm' in joint_on and all(s == 'cold' for k, s in starts if k == 4)
+    starts.clear()
+    off = plan_mission(load_config(None, sets + ['solver.warm_start=false']))
+    assert starts and all(s == 'cold' for _, s in starts)
+    assert on.feasible and off.feasible
+    assert on.objective_bits == pytest.approx(off.objective_bits, rel=1e-6)

@@ -175,6 +175,9 @@ SCHEMA: dict[str, Field] = {
     'solver.threads': F('int', 2, 'threads on which the runs of a multi-start portfolio are '
                         'solved side by side (Clarabel releases the GIL); 1 runs them one '
                         'after another, with the same result', '', low=1, high=64),
+    'solver.warm_start': F('bool', True, 'start each joint step of the slot_ipm backend from '
+                           "the multipliers of the run's previous one (about 40 % fewer "
+                           'interior-point iterations); false starts every step cold', ''),
     # --- simulated channel (channel_sim node) ---
     'channel.fading': F('str', 'none', 'small-scale fading of the simulated channel: none '
                         '(Lemma 1 rates exactly) or rician (eq. 6)', '',

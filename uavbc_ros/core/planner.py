@@ -64,6 +64,7 @@ class SolverOptions:
     patience: int = 1
     converged_tolerance: float = 0.0
     threads: int = 1
+    warm_start: bool = False
 
     @classmethod
     def from_config(cls, cfg: Config) -> 'SolverOptions':
@@ -75,7 +76,7 @@ class SolverOptions:
                    method=s.method, backend=s.backend,
                    trust_region_m=s.trust_region_m, time_limit_s=s.time_limit_s,
                    patience=s.patience, converged_tolerance=s.converged_tolerance,
-                   threads=s.threads)
+                   threads=s.threads, warm_start=s.warm_start)
 
 
 class _StepCache:
@@ -432,7 +433,7 @@ class _BcdRun:
         # without weight, and from warm starts the BCD runs took up to 2.5x as many
         # iterations on the 33 reference scenarios, docs/performance.md item 28)
         self.warm = ({'joint': slot_ipm.WarmStart(), 'bcd': None}
-                     if opts.backend in DIRECT_BACKENDS else None)
+                     if opts.backend == 'slot_ipm' and opts.warm_start else None)
 
     def begin(self) -> None:
         """Compute the exact tau and eta on the start path (once; by the first iterate)."""
