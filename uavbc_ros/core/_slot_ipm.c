@@ -140,9 +140,8 @@ typedef struct {
 /* Factorise the block tridiagonal K in place: K->S holds the diagonal blocks on entry and
  * the LDL' factors of the Schur complements S_n = D_n - B_n S_{n-1}^-1 B_n' on return; only
  * the columns cpl of block n-1 couple into block n. */
-HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
+HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D, int nc, int nrow)
 {
-    int nc = K->ncpl;
     double X[MAXB * MAXB], Z[MAXB * MAXB], col[MAXB];
     for (int n = 0; n < K->n1; n++) {
         double *S = K->S + (size_t)n * b * b;
@@ -160,7 +159,7 @@ HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
                     Mp[i * nc + c] = col[i];
             }
             /* rows of B_n outside K->row are zero: their terms are exact zeros */
-            for (int ii = 0; ii < K->nrow; ii++) {
+            for (int ii = 0; ii < nrow; ii++) {
                 int i = K->row[ii];
                 for (int c = 0; c < nc; c++) {
                     double v = 0.0;
@@ -169,9 +168,9 @@ HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
                     X[i * nc + c] = v;
                 }
             }
-            for (int ii = 0; ii < K->nrow; ii++) {
+            for (int ii = 0; ii < nrow; ii++) {
                 int i = K->row[ii];
-                for (int jj = 0; jj < K->nrow; jj++) {
+                for (int jj = 0; jj < nrow; jj++) {
                     int j = K->row[jj];
                     if (j > i) continue;
                     double v = 0.0;
@@ -189,16 +188,15 @@ HOT void kkt_factor(kkt_t *K, int b, int nx, const double *D)
 }
 
 /* Solve K x = r (r: n1 * b, overwritten by x); w is workspace of n1 * b. */
-HOT void kkt_solve(const kkt_t *K, int b, double *r, double *w)
+HOT void kkt_solve(const kkt_t *K, int b, double *r, double *w, int nc, int nrow)
 {
-    int nc = K->ncpl;
     /* forward: z_n = r_n - B_n (S_{n-1}^-1 z_{n-1}); w_n = S_n^-1 z_n */
     for (int n = 0; n < K->n1; n++) {
         double *rn = r + (size_t)n * b;
         if (n > 0) {
             const double *Bn = K->B + (size_t)n * b * b;
             const double *wp = w + (size_t)(n - 1) * b;
-            for (int ii = 0; ii < K->nrow; ii++) {
+            for (int ii = 0; ii < nrow; ii++) {
                 int i = K->row[ii];
                 double v = 0.0;
                 for (int c = 0; c < nc; c++)
@@ -218,7 +216,7 @@ HOT void kkt_solve(const kkt_t *K, int b, double *r, double *w)
         double u[MAXB];
         for (int c = 0; c < nc; c++) {
             double v = 0.0;
-            for (int ii = 0; ii < K->nrow; ii++)
+            for (int ii = 0; ii < nrow; ii++)
                 v += Bq[K->row[ii] * b + K->cpl[c]] * xq[K->row[ii]];
             u[c] = v;
         }
@@ -238,9 +236,10 @@ HOT void kkt_solve(const kkt_t *K, int b, double *r, double *w)
 /* out = K v for the block tridiagonal K with diagonal blocks D (both triangles stored)
  * and couplings B (block n's rows, block n-1's columns, nonzero only in the columns
  * K->cpl). */
-HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, double *out)
+HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, double *out,
+                    int nc, int nrow)
 {
-    int n1 = K->n1, nc = K->ncpl;
+    int n1 = K->n1;
     const double *B = K->B;
     for (int n = 0; n < n1; n++) {
         const double *Dn = D + (size_t)n * b * b, *vn = v + (size_t)n * b;
@@ -253,7 +252,7 @@ HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, dou
         }
         if (n > 0) {
             const double *Bn = B + (size_t)n * b * b, *vp = v + (size_t)(n - 1) * b;
-            for (int ii = 0; ii < K->nrow; ii++) {
+            for (int ii = 0; ii < nrow; ii++) {
                 int i = K->row[ii];
                 double acc = 0.0;
                 for (int c = 0; c < nc; c++)
@@ -266,13 +265,23 @@ HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, dou
             for (int c = 0; c < nc; c++) {
                 int p = K->cpl[c];
                 double acc = 0.0;
-                for (int ii = 0; ii < K->nrow; ii++)
+                for (int ii = 0; ii < nrow; ii++)
                     acc += Bq[K->row[ii] * b + p] * vq[K->row[ii]];
                 on[p] += acc;
             }
         }
     }
 }
+
+/* Call a kkt_* function with the coupling sizes (K.ncpl, K.nrow) as constants for the
+ * patterns of the joint step (3 coupling columns, 5 rows) and the trajectory step (3, 3),
+ * so that its loops have constant trip counts once inlined (the same operations). */
+#define KKT_CALL(FN, ...)                                                              \
+    do {                                                                               \
+        if (K.ncpl == 3 && K.nrow == 5) FN(__VA_ARGS__, 3, 5);                         \
+        else if (K.ncpl == 3 && K.nrow == 3) FN(__VA_ARGS__, 3, 3);                    \
+        else FN(__VA_ARGS__, K.ncpl, K.nrow);                                          \
+    } while (0)
 
 /*
  * Solve the problem described above.  Arrays are C-contiguous, row-major:
@@ -671,7 +680,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
             if (has_eq)
                 Sn[k * b + k] -= STATIC_REG;
         }
-        kkt_factor(&K, b, k, D);
+        KKT_CALL(kkt_factor, &K, b, k, D);
 
         /* predictor (affine) and corrector */
         double alpha = 0.0;
@@ -727,14 +736,14 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                 for (int i = 0; i < k; i++)
                     if (fixed[(size_t)n * k + i]) rhs[(size_t)n * b + i] = 0.0;
             memcpy(sol, rhs, sizeof(double) * nb);
-            kkt_solve(&K, b, sol, w);
+            KKT_CALL(kkt_solve, &K, b, sol, w);
             /* iterative refinement against the unregularised matrix (D, Bk) */
             double rnorm0 = 0.0, rprev = INFINITY;
             for (size_t i = 0; i < nb; i++) rnorm0 = MAX_OF(rnorm0, fabs(rhs[i]));
             /* early on (mu large) the static regularisation's error does not matter */
             int refine = mu < REFINE_BELOW_MU ? REFINE_STEPS : 0;
             for (int rs = 0; rs < refine; rs++) {
-                kkt_matvec(&K, b, D, sol, res);
+                KKT_CALL(kkt_matvec, &K, b, D, sol, res);
                 double rn = 0.0;
                 for (size_t i = 0; i < nb; i++) {
                     res[i] = rhs[i] - res[i];
@@ -743,7 +752,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                 /* accurate enough, or no longer improving */
                 if (rn <= REFINE_TOL * (1.0 + rnorm0) || rn > 0.5 * rprev) break;
                 rprev = rn;
-                kkt_solve(&K, b, res, w);
+                KKT_CALL(kkt_solve, &K, b, res, w);
                 for (size_t i = 0; i < nb; i++) sol[i] += res[i];
             }
             /* ds = -rp - J dx ; dlam = (-rc - lam ds) / s */
