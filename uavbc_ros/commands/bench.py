@@ -592,7 +592,7 @@ def write_plot(report: dict[str, Any], path: Path) -> None:
     import matplotlib.pyplot as plt
     pts = [p for p in report['scaling']['points'] if p['ok']]
     ns = np.array([p['num_slots'] for p in pts], dtype=float)
-    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    fig, ax = plt.subplots(figsize=(8.6, 4.4))
     if pts:
         warm = np.array([p['warm_solve_time_s'] for p in pts])
         cold = np.array([p['cold_solve_time_s'] for p in pts])
@@ -617,7 +617,8 @@ def write_plot(report: dict[str, Any], path: Path) -> None:
     ax.set_ylabel('plan time [s]')
     ax.set_title('uavbc bench: plan time vs N (default scenario, LEH)')
     ax.grid(True, which='both', alpha=0.3)
-    ax.legend(fontsize=8)
+    # outside the axes: inside, it hid a target or an IPOPT point wherever it went
+    ax.legend(fontsize=8, loc='upper left', bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
