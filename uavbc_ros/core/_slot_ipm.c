@@ -473,7 +473,7 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
         /* warm start: the slacks of x (at least sqrt(mu)), the multipliers of the previous
          * program (at least mu / s), so that every pair has s lam >= mu.  Consecutive SCA
          * steps differ little: about 40 % fewer iterations than from s lam = 1
-         * (docs/performance.md item 28) */
+         * (docs/performance.md item 29) */
         double floor_s = sqrt(warm_mu);
         for (int j = 0; j < ncon; j++) {
             if (!(j >= n1 * m || active[j]))

@@ -6,7 +6,7 @@ polymatroid greedy of :func:`.tau_step.tau_greedy`), the exact eta step (P1^eta,
 33-35, :func:`.eta_step.eta_exact`), one or two rounds as :meth:`.planner.Planner._polish`
 decides, then :func:`.evaluate.evaluate_plan`.  ``_plan_candidate.c`` does all of it in one
 call with the same operations in the same order as that Python code (the same bits,
-test_candidate.py), about 15 instead of 250 microseconds per candidate at N = 200.
+test_candidate.py), about 60 instead of 250 microseconds per candidate at N = 200.
 
 It covers the planner's default case only: (P1:b) implied (:func:`.trajectory_step.
 caching_implied`), ``solver.tau_method`` and ``solver.eta_method`` both ``exact``, tau

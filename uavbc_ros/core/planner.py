@@ -431,7 +431,7 @@ class _BcdRun:
         # the slot solver's multipliers, kept from each joint step for the run's next one
         # (the paper's q step is not warm-started: its optimum is not unique in slots
         # without weight, and from warm starts the BCD runs took up to 2.5x as many
-        # iterations on the 33 reference scenarios, docs/performance.md item 28)
+        # iterations on some of the 33 reference scenarios, docs/performance.md item 29)
         self.warm = ({'joint': slot_ipm.WarmStart(), 'bcd': None}
                      if opts.backend == 'slot_ipm' and opts.warm_start else None)
 

@@ -36,7 +36,7 @@ TOL_FEAS = 1e-8
 TOL_GAP = 1e-8
 #: Complementarity s lam of a warm start (WarmStart): measured on the default plan, 1e-4 to
 #: 1e-6 all took about 40 % fewer iterations than the cold start; 1e-3 and above more
-#: often failed to converge (then retried cold), docs/performance.md item 28.
+#: often failed to converge (then retried cold), docs/performance.md item 29.
 WARM_MU = 1e-4
 
 _STATUS = {0: 'solved', 1: 'iteration limit', 2: 'numerical failure', 3: 'bad sizes',
@@ -65,8 +65,12 @@ def _load():
             greedy = ctypes.PyDLL(str(path)).tau_greedy_fill
             greedy.argtypes = [ctypes.c_int] + [ptr] * 5
             greedy.restype = None
-            # one line-search candidate (_plan_candidate.c, tens of microseconds): GIL held
-            candidate = ctypes.PyDLL(str(path)).plan_candidate
+            # one line-search candidate (_plan_candidate.c, tens of microseconds): GIL held;
+            # a library built before it existed lacks it (numpy then evaluates candidates)
+            try:
+                candidate = ctypes.PyDLL(str(path)).plan_candidate
+            except AttributeError:
+                return fn, greedy, None
             candidate.argtypes = [ctypes.c_int] + [ptr] * 6
             candidate.restype = ctypes.c_int
             return fn, greedy, candidate
