@@ -219,23 +219,6 @@ def solve_x(prob: SlotQcqp, warm: WarmStart | None = None) -> np.ndarray | None:
         return None
 
 
-def solve_path(prob: SlotQcqp, start_xy_m: np.ndarray, end_xy_m: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Solve a step whose first two variables per slot are q; (q, x) or None if it failed.
-
-    The end points of q are set exactly (the solver keeps them fixed, this removes any
-    doubt); None tells the caller to solve the same program with Clarabel.
-    """
-    try:
-        x, _ = solve(prob)
-    except SlotSolveError:
-        return None
-    q = x[:, :2].copy()
-    q[0] = start_xy_m
-    q[-1] = end_xy_m
-    return q, x
-
-
 def tau_greedy_fill(r: np.ndarray, w: np.ndarray, order: np.ndarray, slack: np.ndarray
                     ) -> np.ndarray | None:
     """Compiled loop of :func:`uavbc_ros.core.tau_step.tau_greedy`, or None if not built.
