@@ -156,8 +156,9 @@ def test_accepted_parameter_change_replans(ros, planner):
     assert values['last_replan_reason'].startswith('parameter change: scenario.altitude_m')
     assert wait_for(lambda: ros.received['plan'] and cv.path_to_plan(
         ros.received['plan'][-1]).altitude_m == 9.0, 10.0)
-    sched = cv.schedule_from_msg(ros.received['schedule'][-1])
-    assert sched.plan_id == 1
+    # The path and the schedule are two topics: neither's delivery waits for the other's.
+    assert wait_for(lambda: cv.schedule_from_msg(ros.received['schedule'][-1]).plan_id == 1,
+                    10.0), 'the schedule of plan 1 did not arrive'
 
 
 def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):
