@@ -173,10 +173,23 @@ def start_mission(tmp_path, procs, probe, planner_params=None):
     return planner, ctrl, io
 
 
-def check_follows(io, schedule, since):
+def received_since(io, since):
+    """Count what the probe received after ``since``, per topic, with times (s after since).
+
+    Tells a controller that stopped publishing (its every topic stops) from a probe that
+    stopped receiving (every topic stops, the planner's latched ones included).
+    """
+    out = {}
+    for topic, store in io.probe.got.items():
+        times = [round(t - since, 3) for t, _ in store if t > since]
+        out[topic] = (len(times), times[:3], times[-3:])
+    return out
+
+
+def check_follows(io, schedule, since, log=None):
     """Commands after ``since`` are those of ``schedule`` (eta, backscatter only if tau > 0)."""
     cmds = [c for t, c in io.commands if t > since]
-    assert len(cmds) > 20
+    assert len(cmds) > 20, (received_since(io, since), log() if log else None)
     slots = [c.slot_index for c in cmds]
     assert slots == sorted(slots) and slots[-1] > slots[0]
     back = [c for c in cmds if c.mode == cv.Mode.BACKSCATTER]
@@ -194,8 +207,11 @@ def test_planner_killed_and_restarted_mission_goes_on(tmp_path, procs, probe):
     assert planner.kill(signal.SIGKILL) == -signal.SIGKILL
     killed = time.monotonic()
     io.run(3.0)
-    # the controller keeps executing the last schedule
-    check_follows(io, before, killed)
+    # the controller keeps executing the last schedule (up to 10 s more for the 20 commands:
+    # once, in a CI run on 2 shared cores, the probe had received 1 in the first 3 s, and
+    # check_follows now prints what every topic delivered if that happens again)
+    io.until(lambda: len([t for t, _ in io.commands if t > killed]) > 20, 10.0)
+    check_follows(io, before, killed, ctrl.log)
     assert all(d['plan_id'] == str(before.plan_id) for d in io.controller(killed))
     assert ctrl.alive()
     # nothing but the controller holds the mission now: it re-offers the pair it executes
