@@ -76,7 +76,8 @@ def test_vehicle_channel_controller_execute_plan(processes):
     node = rclpy.create_node('mp_test', context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    got = {'energy_j': [], 'delivered_bits': [], 'pose': [], 'command': [], 'adopted': []}
+    got = {'energy_j': [], 'delivered_bits': [], 'pose': [], 'command': [], 'adopted': [],
+           'rate_bps': []}
 
     def now():
         return node.get_clock().now().nanoseconds * 1e-9
@@ -86,6 +87,8 @@ def test_vehicle_channel_controller_execute_plan(processes):
                              lambda m: got['delivered_bits'].append((now(), m.data)),
                              stream_qos())
     node.create_subscription(PoseStamped, 'pose', lambda m: got['pose'].append(m), sensor_qos())
+    node.create_subscription(Float64, 'rate_bps', lambda m: got['rate_bps'].append(m.data),
+                             stream_qos())
     node.create_subscription(Float64MultiArray, 'backscatter/command',
                              lambda m: got['command'].append((now(), cv.command_from_msg(m))),
                              stream_qos())
@@ -105,7 +108,10 @@ def test_vehicle_channel_controller_execute_plan(processes):
             executor.spin_once(timeout_sec=0.02)
         return predicate()
     try:
-        ready = spin_until(lambda: got['pose'] and got['energy_j'] and got['command'], 30.0)
+        # all three nodes up (the channel's rate too: a late channel would leave the
+        # controller integrating a rate of 0 in the first slots)
+        ready = spin_until(lambda: got['pose'] and got['energy_j'] and got['command'] and
+                           got['rate_bps'], 30.0)
         assert ready, 'nodes did not come up: ' + ', '.join(
             (log_dir / '{}.log'.format(n)).read_text() for n in
             ('vehicle_sim', 'channel_sim', 'backscatter_controller'))
@@ -130,7 +136,9 @@ def test_vehicle_channel_controller_execute_plan(processes):
     # bits grow while backscattering: compare the counter across backscatter periods
     back_times = [t for t, c in got['command'] if c.mode == cv.Mode.BACKSCATTER]
     assert back_times and back_times[0] >= start - 0.1
-    before = bits[bits[:, 0] <= back_times[0], 1]
+    # (received 0.1 s before the first backscatter command: the two topics' samples of one
+    # controller tick may arrive in either order)
+    before = bits[bits[:, 0] <= back_times[0] - 0.1, 1]
     assert (before[-1] if before.size else 0.0) == 0.0
     # 98.6 % in a run without lag: the plan evaluates slot n at q_n, the UB moves in it
     assert bits[-1, 1] > 0.95 * result.objective_bits, (

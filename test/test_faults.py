@@ -140,6 +140,7 @@ def test_pose_stream_stops_controller_falls_back_and_resumes(tmp_path, procs, pr
                                 for d in io.controller(stopped + 0.6)), 5.0)
     warn = [d for d in io.controller(stopped + 0.6) if 'fallback' in d['_message']][-1]
     assert warn['_level'] == b'\x01' and warn['pose_fresh'] == 'false'
+    io.run(0.3)   # bits sent before the fallback (another topic than the diagnostics)
     bits_held = io.bits[-1][1]
     io.run(1.0)
     assert all(c.mode == cv.Mode.HARVEST for t, c in io.commands if t > stopped + 1.5)
@@ -186,9 +187,18 @@ def received_since(io, since):
     return out
 
 
-def check_follows(io, schedule, since, log=None):
-    """Commands after ``since`` are those of ``schedule`` (eta, backscatter only if tau > 0)."""
-    cmds = [c for t, c in io.commands if t > since]
+def check_follows(io, schedule, since, log=None, wait_s=10.0):
+    """Commands after ``since`` are those of ``schedule`` (eta, backscatter only if tau > 0).
+
+    Spins up to ``wait_s`` for more than 20 commands with a backscatter one among them: a
+    fixed window was once too short in a CI run on 2 shared cores (the probe had received
+    1 command in 3 s); if it happens again, the assertion prints what every topic delivered.
+    """
+    def commands():
+        return [c for t, c in io.commands if t > since]
+    io.until(lambda: len(commands()) > 20 and any(c.mode == cv.Mode.BACKSCATTER
+                                                  for c in commands()), wait_s)
+    cmds = commands()
     assert len(cmds) > 20, (received_since(io, since), log() if log else None)
     slots = [c.slot_index for c in cmds]
     assert slots == sorted(slots) and slots[-1] > slots[0]
@@ -207,10 +217,7 @@ def test_planner_killed_and_restarted_mission_goes_on(tmp_path, procs, probe):
     assert planner.kill(signal.SIGKILL) == -signal.SIGKILL
     killed = time.monotonic()
     io.run(3.0)
-    # the controller keeps executing the last schedule (up to 10 s more for the 20 commands:
-    # once, in a CI run on 2 shared cores, the probe had received 1 in the first 3 s, and
-    # check_follows now prints what every topic delivered if that happens again)
-    io.until(lambda: len([t for t, _ in io.commands if t > killed]) > 20, 10.0)
+    # the controller keeps executing the last schedule
     check_follows(io, before, killed, ctrl.log)
     assert all(d['plan_id'] == str(before.plan_id) for d in io.controller(killed))
     assert ctrl.alive()
@@ -259,7 +266,7 @@ def test_controller_restart_starts_safe_and_rejoins(tmp_path, procs, probe):
     io.poses_on = True
     adopted = time.monotonic()
     io.run(2.0)
-    cmds = check_follows(io, io.last_schedule(), adopted)
+    cmds = check_follows(io, io.last_schedule(), adopted, ctrl.log)
     slot_now = int(math.floor((probe.now_s() - sched.start_time_s) / sched.slot_s))
     assert abs(cmds[-1].slot_index - slot_now) <= 1
     assert planner.alive() and ctrl.alive()
@@ -345,6 +352,12 @@ def test_clock_jumping_back_crashes_no_node(tmp_path, procs, probe):
     clock['t'] -= 30.0
     probe.publish_clock(clock['t'])
     probe.spin_until(lambda: False, 3.0, every=tick)
+    # what follows comes over three processes (clock -> vehicle -> controller): up to 15 s
+    # more on a loaded machine
+    probe.spin_until(lambda: 'ROS time jumped by -' in ctrl.log() and
+                     len(energy) > energy_count + 50 and
+                     any(d and d['pose_fresh'] == 'true' for t, d in diags if t > jumped + 1.5),
+                     15.0, every=tick)
     assert all(p.alive() for p in nodes), [p.name + ':\n' + p.log() for p in nodes
                                            if not p.alive()]
     assert 'ROS time jumped by -' in ctrl.log()

@@ -47,14 +47,22 @@ def test_stop_executor_waits_for_a_running_callback():
         rclpy.try_shutdown(context=context)
 
 
-@pytest.mark.parametrize('exe', ['planner', 'backscatter_controller', 'channel_sim',
-                                 'vehicle_sim', 'setpoint_bridge'])
+#: The line each executable logs once its node is up (after its SIGTERM handler is set: a
+#: fixed sleep instead raced the imports, which take seconds on a loaded 2-core machine).
+STARTED = {'planner': 'planning the mission',
+           'backscatter_controller': 'harvest-only until a valid schedule arrives',
+           'channel_sim': 'SIMULATED channel', 'vehicle_sim': 'SIMULATED vehicle',
+           'setpoint_bridge': 'setpoint stream'}
+
+
+@pytest.mark.parametrize('exe', sorted(STARTED))
 def test_node_exits_0_on_sigterm(tmp_path, exe):
     proc = NodeProcess(exe, tmp_path, {'scenario.duration_s': 10.0} if exe == 'planner'
                        else {})
     proc.start()
     try:
-        time.sleep(2.0)
+        proc.wait_log(STARTED[exe], timeout_s=60.0)
+        time.sleep(0.5)      # spinning, with its timers and subscriptions
         assert proc.alive(), proc.log()
     finally:
         code = proc.kill(signal.SIGTERM)

@@ -109,6 +109,10 @@ def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     assert sched.start_time_s == pytest.approx(plan.start_time_s, abs=1e-6)
     # Mission start = ROS (wall) time of the first publication.
     assert abs(sched.start_time_s - time.time()) < 30.0
+    # the diagnostics latched at the time of matching may be those of 'planning' (a slow
+    # initial solve publishes them in between): wait for the plan's
+    assert wait_for(lambda: 'feasible' in cv.diagnostic_values(
+        ros.received['diagnostics'][-1].status[0]), 15.0)
     status = ros.received['diagnostics'][-1].status[0]
     assert status.name == ros.namespace + '/planner'
     assert cv.diagnostic_level(status) == DiagnosticStatus.OK[0]
@@ -151,14 +155,15 @@ def test_accepted_parameter_change_replans(ros, planner):
     assert result.successful, result.reason
     assert planner.get_parameter('scenario.altitude_m').value == 9.0
     assert wait_for(lambda: planner.diagnostic_values()['plan_id'] == 1)
+    # the plan id is set before the replan count and reason: wait for those too
+    assert wait_for(lambda: planner.diagnostic_values()['replans'] == 1, 10.0)
     values = planner.diagnostic_values()
-    assert values['replans'] == 1
     assert values['last_replan_reason'].startswith('parameter change: scenario.altitude_m')
     assert wait_for(lambda: ros.received['plan'] and cv.path_to_plan(
         ros.received['plan'][-1]).altitude_m == 9.0, 10.0)
     # The path and the schedule are two topics: neither's delivery waits for the other's.
-    assert wait_for(lambda: cv.schedule_from_msg(ros.received['schedule'][-1]).plan_id == 1,
-                    10.0), 'the schedule of plan 1 did not arrive'
+    assert wait_for(lambda: ros.received['schedule'] and cv.schedule_from_msg(
+        ros.received['schedule'][-1]).plan_id == 1, 10.0), 'the schedule of plan 1 did not arrive'
 
 
 def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):
@@ -188,7 +193,7 @@ def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
     bad = [cv.pose_to_msg([math.nan, 0.0, 8.0], now),
            cv.pose_to_msg([0.0, 10.0, 8.0], now, frame_id='odom'),
            cv.pose_to_msg([0.0, 10.0, 8.0], now - 30.0)]
-    for _ in range(20):  # best effort: repeat until every kind arrived
+    for _ in range(200):  # best effort: repeat until every kind arrived
         for msg in bad:
             pub.publish(msg)
         if planner.diagnostic_values().get('rejected.pose', 0) >= 3:
@@ -203,13 +208,14 @@ def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
             break
         time.sleep(0.1)
     assert wait_for(lambda: planner.diagnostic_values()['plan_id'] >= 1, 30.0)
+    assert wait_for(lambda: planner.diagnostic_values()['last_replan_reason'].startswith(
+        'deviation'), 10.0), planner.diagnostic_values()['last_replan_reason']
     values = planner.diagnostic_values()
-    assert values['last_replan_reason'].startswith('deviation')
     assert values['max_deviation_m'] > 30.0
     # Out of order: older than the last accepted pose, but not stale.
     before = planner.diagnostic_values()['rejected.pose']
     last = time.time()
-    for _ in range(20):
+    for _ in range(200):
         pub.publish(cv.pose_to_msg([0.0, 50.0, 8.0], last))
         pub.publish(cv.pose_to_msg([0.0, 50.0, 8.0], last - 0.3))
         if planner.diagnostic_values()['rejected.pose'] > before:

@@ -23,6 +23,7 @@ from nav_msgs.msg import Path as PathMsg
 import numpy as np
 import pytest
 import rclpy
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -111,6 +112,10 @@ def recording(tmp_path_factory):
                                                                 ETA[0])))
         pubs['diagnostics'].publish(cv.diagnostic_array(START_S, [cv.diagnostic_status(
             'planner', 0, 'ok', {'objective_bits': 4321.0})]))
+        # the report counts the poses received after the plan: the plan is in first
+        for name in ('plan', 'schedule', 'diagnostics'):
+            assert pubs[name].wait_for_all_acked(Duration(seconds=10.0)), name
+        time.sleep(0.2)
         tick()
         for k in range(N_POSES):
             stamp = START_S + 0.1 * k
@@ -127,6 +132,10 @@ def recording(tmp_path_factory):
                 pubs['schedule'].publish(cv.schedule_to_msg(cv.Schedule(
                     START_S, SLOT_S, 1, TAU[1], ETA[1])))
             tick()
+        # every reliable sample acknowledged by the recorder, then time to write it
+        for name, pub in pubs.items():
+            if name != 'pose':     # best effort: never acknowledged
+                assert pub.wait_for_all_acked(Duration(seconds=10.0)), name
         time.sleep(1.0)
         proc.send_signal(signal.SIGINT)
         _out, err = proc.communicate(timeout=30)

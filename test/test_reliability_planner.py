@@ -103,12 +103,17 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
                                 30.0, every=bad_inputs), (diags[-1:], planner.log())
         assert 'rejected pose message' in planner.log()
         assert planner.alive()
-        # out of order: a good pose, then one stamped earlier
-        now = probe.now_s()
+        # out of order: a good pose, then one stamped earlier (best effort: the pair is sent
+        # again on every turn; the count is read once the bad inputs still in flight and
+        # their diagnostics, every 0.2 s, are in)
+        probe.spin_for(1.0)
         before = rejected('pose')
-        pose_pub.publish(cv.pose_to_msg((0.0, 10.0, 10.0), now))
-        pose_pub.publish(cv.pose_to_msg((0.0, 10.0, 10.0), now - 0.5))
-        assert probe.spin_until(lambda: rejected('pose') > before, 10.0)
+
+        def out_of_order():
+            now = probe.now_s()
+            pose_pub.publish(cv.pose_to_msg((0.0, 10.0, 10.0), now))
+            pose_pub.publish(cv.pose_to_msg((0.0, 10.0, 10.0), now - 0.5))
+        assert probe.spin_until(lambda: rejected('pose') > before, 10.0, every=out_of_order)
         # the latched plan is unchanged: a late subscriber gets plan 0
         late = Probe('late_probe')
         try:
