@@ -45,7 +45,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .pose_input import PoseInput
+from .pose_input import PoseInput, PoseRejections
 from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
@@ -80,7 +80,7 @@ NODE_PARAMETERS = {
 }
 
 
-class BackscatterController(Node):
+class BackscatterController(PoseRejections, Node):
     """Executes the latest valid schedule against the energy buffer (module docstring)."""
 
     def __init__(self, **kwargs):
@@ -162,16 +162,6 @@ class BackscatterController(Node):
     def last_rejection(self) -> str:
         """Reason of the last rejected message ('' if none)."""
         return self._last_rejection
-
-    @property
-    def pose_rejections(self) -> int:
-        """Return the number of rejected poses (frame, NaN, stale, future, out of order)."""
-        return self._pose_input.rejections
-
-    @property
-    def last_pose_rejection(self) -> str:
-        """Reason of the last rejected pose ('' if none)."""
-        return self._pose_input.last_rejection
 
     @property
     def pose_fresh(self) -> bool:

@@ -34,7 +34,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .pose_input import PoseInput
+from .pose_input import PoseInput, PoseRejections
 from .qos import POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters, install_config_validator
 from ..core.channel import ChannelSample, sample_channel
@@ -55,7 +55,7 @@ NODE_PARAMETERS = {
 }
 
 
-class ChannelSim(Node):
+class ChannelSim(PoseRejections, Node):
     """SIMULATED channel: pose + command -> harvested power and rates (module docstring)."""
 
     def __init__(self, **kwargs):
@@ -104,16 +104,6 @@ class ChannelSim(Node):
         accepted = self._pose_input.accept(msg, now_s(self))
         if accepted is not None:
             self._xyz = accepted[1]
-
-    @property
-    def pose_rejections(self) -> int:
-        """Return the number of rejected poses (frame, NaN, out of order)."""
-        return self._pose_input.rejections
-
-    @property
-    def last_pose_rejection(self) -> str:
-        """Reason of the last rejected pose ('' if none)."""
-        return self._pose_input.last_rejection
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:

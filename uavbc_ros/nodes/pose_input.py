@@ -48,3 +48,23 @@ class PoseInput:
         self.last_rejection = reason
         self._logger.warning('ignored pose: {}'.format(reason),
                              throttle_duration_sec=REJECTION_LOG_PERIOD_S)
+
+
+class PoseRejections:
+    """Mixin of the nodes that check their poses with a :class:`PoseInput` in ``_pose_input``.
+
+    Their pose rejections as properties (the tests and the diagnostics ``rejected_poses`` /
+    ``last_pose_rejection`` read them).
+    """
+
+    _pose_input: PoseInput
+
+    @property
+    def pose_rejections(self) -> int:
+        """Return the number of rejected poses (frame, NaN, and the node's stamp checks)."""
+        return self._pose_input.rejections
+
+    @property
+    def last_pose_rejection(self) -> str:
+        """Reason of the last rejected pose ('' if none)."""
+        return self._pose_input.last_rejection

@@ -33,7 +33,7 @@ from rclpy.node import Node
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .pose_input import PoseInput
+from .pose_input import PoseInput, PoseRejections
 from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Field
@@ -60,7 +60,7 @@ NODE_PARAMETERS = {
 }
 
 
-class SetpointBridge(Node):
+class SetpointBridge(PoseRejections, Node):
     """Plan -> setpoint/pose and setpoint/velocity stream (module docstring)."""
 
     def __init__(self, **kwargs):
@@ -122,16 +122,6 @@ class SetpointBridge(Node):
         if accepted is not None:
             self._pose_xyz = accepted[1]
             self._pose_rx_s = now
-
-    @property
-    def pose_rejections(self) -> int:
-        """Return the number of rejected poses (frame, NaN, stale, future, out of order)."""
-        return self._pose_input.rejections
-
-    @property
-    def last_pose_rejection(self) -> str:
-        """Reason of the last rejected pose ('' if none)."""
-        return self._pose_input.last_rejection
 
     def setpoint_enu(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Setpoint position (3,) and velocity (3,) in ENU at ``t_s`` (None without plan)."""
