@@ -21,22 +21,23 @@ from .trajectory_step import enforce_speed, trajectory_data
 SOLVERS = {'cvxpy_clarabel': cp.CLARABEL, 'cvxpy_ecos': cp.ECOS}
 
 
-class TrajectoryStep:
-    """Re-solvable SOCP of the trajectory step for a horizon of ``num_slots`` slots."""
+class _FlightModel:
+    """What both steps share: q, u_s, u_d, the end points and the speed limit.
 
-    def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel',
-                 trust_region: bool = False, capped: bool = False):
+    The squared distances u_s, u_d (eqs. 3-4), the end points (eq. 2) and the speed limit
+    (eq. 1), with the scenario's numbers as cvxpy parameters.
+    """
+
+    def __init__(self, num_slots: int, backend: str):
         n1 = num_slots + 1
         self.num_slots = num_slots
         self.backend = backend
-        self.capped = capped
         self.q = cp.Variable((n1, 2), name='q_xy_m')
         self.u_s = cp.Variable(n1, name='u_s_m2')
         self.u_d = cp.Variable(n1, name='u_d_m2')
-        self.c_s = cp.Parameter(n1, nonneg=True, name='c_s')
-        self.c_d = cp.Parameter(n1, nonneg=True, name='c_d')
-        self.e_coef = cp.Parameter(n1, nonneg=True, name='energy_coef')
-        self.e_rhs = cp.Parameter(n1, name='energy_rhs')
+
+    def _scenario_parameters(self) -> tuple[cp.Expression, cp.Expression]:
+        """Create the scenario's parameters; the squared horizontal distances to w_s, w_d."""
         self.w_s = cp.Parameter(2, name='w_s')
         self.w_d = cp.Parameter(2, name='w_d')
         self.h2 = cp.Parameter(nonneg=True, name='altitude_sq')
@@ -45,6 +46,62 @@ class TrajectoryStep:
         self.step_m = cp.Parameter(nonneg=True, name='step_m')
         d_s = cp.sum(cp.square(self.q - cp.reshape(self.w_s, (1, 2), order='C')), axis=1)
         d_d = cp.sum(cp.square(self.q - cp.reshape(self.w_d, (1, 2), order='C')), axis=1)
+        return d_s, d_d
+
+    def _distance_rows(self, d_s: cp.Expression, d_d: cp.Expression) -> list:
+        """u_s, u_d bound the squared 3-D distances from above (the SCA epigraphs)."""
+        return [d_s + self.h2 <= self.u_s, d_d + self.h2 <= self.u_d]
+
+    def _flight_rows(self) -> list:
+        """End points q_I, q_F (eq. 2) and the speed limit per slot (eq. 1)."""
+        n1 = self.num_slots + 1
+        rows = [self.q[0] == self.q_start, self.q[n1 - 1] == self.q_end]
+        if n1 > 1:
+            rows.append(cp.norm(self.q[1:] - self.q[:-1], 2, axis=1) <= self.step_m)
+        return rows
+
+    def _set_scenario(self, sc: Scenario) -> None:
+        """Give the scenario's parameters the values of ``sc``."""
+        self.w_s.value = sc.source_xy_m
+        self.w_d.value = sc.destination_xy_m
+        self.h2.value = sc.altitude_m ** 2
+        self.q_start.value = sc.start_xy_m
+        self.q_end.value = sc.end_xy_m
+        self.step_m.value = sc.step_m
+
+    def _solve_problem(self, label: str) -> None:
+        """Solve; :class:`SubproblemError` unless cvxpy reports an (inaccurate) optimum."""
+        try:
+            self.problem.solve(solver=SOLVERS[self.backend])
+        except cp.error.SolverError as err:
+            raise SubproblemError('{} ({}) failed: {}'.format(label, self.backend, err)
+                                  ) from None
+        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) \
+                or self.q.value is None:
+            raise SubproblemError('{} ({}) status {}'.format(
+                label, self.backend, self.problem.status))
+
+    def _solved_q(self, sc: Scenario) -> np.ndarray:
+        """Return the solution's q with the end points exact."""
+        q = np.array(self.q.value)
+        q[0] = sc.start_xy_m
+        q[-1] = sc.end_xy_m
+        return q
+
+
+class TrajectoryStep(_FlightModel):
+    """Re-solvable SOCP of the trajectory step for a horizon of ``num_slots`` slots."""
+
+    def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel',
+                 trust_region: bool = False, capped: bool = False):
+        super().__init__(num_slots, backend)
+        n1 = num_slots + 1
+        self.capped = capped
+        self.c_s = cp.Parameter(n1, nonneg=True, name='c_s')
+        self.c_d = cp.Parameter(n1, nonneg=True, name='c_d')
+        self.e_coef = cp.Parameter(n1, nonneg=True, name='energy_coef')
+        self.e_rhs = cp.Parameter(n1, name='energy_rhs')
+        d_s, d_d = self._scenario_parameters()
         cons = []
         if capped:
             # (P1:b) may bind: maximise min(delivered_lb, uplink_lb + cache budget), both
@@ -58,15 +115,9 @@ class TrajectoryStep:
                      self.t <= self.g0 - self.c_u @ self.u_s]
         else:
             objective = cp.Minimize(self.c_s @ self.u_s + self.c_d @ self.u_d)
-        cons += [
-            d_s + self.h2 <= self.u_s,
-            d_d + self.h2 <= self.u_d,
-            cp.cumsum(cp.multiply(self.e_coef, self.u_s)) <= self.e_rhs,
-            self.q[0] == self.q_start,
-            self.q[n1 - 1] == self.q_end,
-        ]
-        if n1 > 1:
-            cons.append(cp.norm(self.q[1:] - self.q[:-1], 2, axis=1) <= self.step_m)
+        cons += self._distance_rows(d_s, d_d)
+        cons.append(cp.cumsum(cp.multiply(self.e_coef, self.u_s)) <= self.e_rhs)
+        cons += self._flight_rows()
         self.radius = None
         self.q_prev = None
         if trust_region:
@@ -91,57 +142,30 @@ class TrajectoryStep:
         self.e_coef.value = data.e_coef
         self.e_rhs.value = data.e_rhs
         u_s0, u_d0 = data.u_s0, data.u_d0
-        self.w_s.value = sc.source_xy_m
-        self.w_d.value = sc.destination_xy_m
-        self.h2.value = sc.altitude_m ** 2
-        self.q_start.value = sc.start_xy_m
-        self.q_end.value = sc.end_xy_m
-        self.step_m.value = sc.step_m
+        self._set_scenario(sc)
         if self.radius is not None:
             self.radius.value = max(trust_radius_m, 1e-6)
             self.q_prev.value = q_prev
         self.q.value = q_prev
         self.u_s.value = u_s0
         self.u_d.value = u_d0
-        try:
-            self.problem.solve(solver=SOLVERS[self.backend])
-        except cp.error.SolverError as err:
-            raise SubproblemError('trajectory step ({}) failed: {}'.format(
-                self.backend, err)) from None
-        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) \
-                or self.q.value is None:
-            raise SubproblemError('trajectory step ({}) status {}'.format(
-                self.backend, self.problem.status))
-        q = np.array(self.q.value)
-        q[0] = sc.start_xy_m
-        q[-1] = sc.end_xy_m
-        return enforce_speed(q, sc.step_m)
+        self._solve_problem('trajectory step')
+        return enforce_speed(self._solved_q(sc), sc.step_m)
 
 
-class JointStep:
+class JointStep(_FlightModel):
     """Re-solvable joint SCA subproblem in (q, tau) for a horizon of ``num_slots`` slots."""
 
     def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel'):
+        super().__init__(num_slots, backend)
         n1 = num_slots + 1
-        self.num_slots = num_slots
-        self.backend = backend
-        self.q = cp.Variable((n1, 2), name='q_xy_m')
-        self.u_s = cp.Variable(n1, name='u_s_m2')
-        self.u_d = cp.Variable(n1, name='u_d_m2')
         self.tau = cp.Variable(n1, name='tau')
         self.v = cp.Variable(n1, name='energy_square')
         p = {name: cp.Parameter(n1, name=name) for name in (
             'obj_tau', 'obj_us', 'obj_ud', 'sq_a', 'sq_c', 'sq_us', 'sq_ud',
             'en_tau', 'en_us', 'en_b', 'en_c', 'en_hb', 'en_rhs')}
         self.p = p
-        self.w_s = cp.Parameter(2, name='w_s')
-        self.w_d = cp.Parameter(2, name='w_d')
-        self.h2 = cp.Parameter(nonneg=True, name='altitude_sq')
-        self.q_start = cp.Parameter(2, name='q_start')
-        self.q_end = cp.Parameter(2, name='q_end')
-        self.step_m = cp.Parameter(nonneg=True, name='step_m')
-        d_s = cp.sum(cp.square(self.q - cp.reshape(self.w_s, (1, 2), order='C')), axis=1)
-        d_d = cp.sum(cp.square(self.q - cp.reshape(self.w_d, (1, 2), order='C')), axis=1)
+        d_s, d_d = self._scenario_parameters()
         # objective minorant: linear part minus (a tau - y / a)^2 / 4 per slot
         square_arg = (cp.multiply(p['sq_a'], self.tau) + p['sq_c']
                       + cp.multiply(p['sq_us'], self.u_s) + cp.multiply(p['sq_ud'], self.u_d))
@@ -149,19 +173,13 @@ class JointStep:
                                 + p['obj_ud'] @ self.u_d - 0.25 * cp.sum_squares(square_arg))
         energy_arg = (cp.multiply(p['en_b'], self.tau) + p['en_c']
                       + cp.multiply(p['en_hb'], self.u_s))
-        cons = [
-            d_s + self.h2 <= self.u_s,
-            d_d + self.h2 <= self.u_d,
+        cons = self._distance_rows(d_s, d_d) + [
             cp.square(energy_arg) <= self.v,
             cp.cumsum(cp.multiply(p['en_tau'], self.tau) + cp.multiply(p['en_us'], self.u_s)
                       - 0.25 * self.v) >= p['en_rhs'],
             self.tau >= 0.0,
             self.tau <= 1.0,
-            self.q[0] == self.q_start,
-            self.q[n1 - 1] == self.q_end,
-        ]
-        if n1 > 1:
-            cons.append(cp.norm(self.q[1:] - self.q[:-1], 2, axis=1) <= self.step_m)
+        ] + self._flight_rows()
         self.problem = cp.Problem(objective, cons)
 
     def solve(self, sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray,
@@ -170,22 +188,6 @@ class JointStep:
         data = joint_data(sc, q_prev, tau_prev, eta)
         for name, param in self.p.items():
             param.value = getattr(data, name)
-        self.w_s.value = sc.source_xy_m
-        self.w_d.value = sc.destination_xy_m
-        self.h2.value = sc.altitude_m ** 2
-        self.q_start.value = sc.start_xy_m
-        self.q_end.value = sc.end_xy_m
-        self.step_m.value = sc.step_m
-        try:
-            self.problem.solve(solver=SOLVERS[self.backend])
-        except cp.error.SolverError as err:
-            raise SubproblemError('joint step ({}) failed: {}'.format(self.backend, err)
-                                  ) from None
-        if self.problem.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) \
-                or self.q.value is None:
-            raise SubproblemError('joint step ({}) status {}'.format(
-                self.backend, self.problem.status))
-        q = np.array(self.q.value)
-        q[0] = sc.start_xy_m
-        q[-1] = sc.end_xy_m
-        return q, np.clip(np.array(self.tau.value), 0.0, 1.0)
+        self._set_scenario(sc)
+        self._solve_problem('joint step')
+        return self._solved_q(sc), np.clip(np.array(self.tau.value), 0.0, 1.0)
