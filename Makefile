@@ -19,11 +19,14 @@ export ROS_DOMAIN_ID ?= 42
 venv: $(STAMP)
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml package.xml \
-		uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c
+		uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c \
+		scripts/build_interfaces.py $(wildcard interfaces/uavbc_interfaces/msg/*.msg) \
+		interfaces/uavbc_interfaces/CMakeLists.txt interfaces/uavbc_interfaces/package.xml
 	@test -x $(BIN)/python || { \
 	  test -n "$(PYTHON)" || { echo 'make: python3.11 or python3.12 is required' >&2; exit 1; }; \
 	  $(PYTHON) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet -c constraints.txt -r requirements.txt
+	$(BIN)/python scripts/build_interfaces.py --prefix $(VENV)
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
 	@touch $(STAMP)
 

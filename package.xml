@@ -22,6 +22,7 @@
   <depend>diagnostic_msgs</depend>
   <depend>rosgraph_msgs</depend>
   <depend>rcl_interfaces</depend>
+  <depend>uavbc_interfaces</depend>
 
   <!-- launch/uavbc.launch.py (ros2 launch); not on PyPI, so not in requirements.txt -->
   <exec_depend>launch</exec_depend>

@@ -1,8 +1,10 @@
 """Build the package with colcon, as on a ROS 2 Jazzy machine, and inspect the install tree.
 
 The package source is copied into ``<tmp>/src/uavbc_ros`` of a fresh workspace and built
-with ``colcon build --merge-install`` from the virtual environment (colcon-ros from PyPI;
-no ROS installation needs to be sourced).  The test then checks what ``ros2 run`` and
+with ``colcon build --merge-install --base-paths src src/uavbc_ros/interfaces`` (the
+README's command: the message package ``uavbc_interfaces`` lives inside the repository,
+where colcon does not look by default) from the virtual environment (colcon-ros from PyPI;
+the environment's prefix stands in for a sourced ROS installation).  The test then checks what ``ros2 run`` and
 ``ros2 launch`` rely on: the executables in ``install/lib/uavbc_ros``, the ament index
 marker, the package manifest and the configuration in ``install/share/uavbc_ros``, and that
 the sourced workspace imports the installed copy of the package.
@@ -43,6 +45,15 @@ def _build_env(tmp_path: Path) -> dict:
     return env
 
 
+def _ros_env(tmp_path: Path) -> dict:
+    """Build environment as after ``source /opt/ros/jazzy/setup.bash``: the venv is ROS."""
+    env = _build_env(tmp_path)
+    prefix = str(VENV_BIN.parent)
+    env['AMENT_PREFIX_PATH'] = prefix
+    env['CMAKE_PREFIX_PATH'] = prefix
+    return env
+
+
 @pytest.fixture(scope='module')
 def workspace(tmp_path_factory):
     """Return a workspace where ``colcon build --merge-install`` has succeeded."""
@@ -50,9 +61,12 @@ def workspace(tmp_path_factory):
     shutil.copytree(REPO_ROOT, tmp_path / 'src' / PACKAGE_NAME, ignore=_ignore)
     proc = subprocess.run(
         [str(VENV_BIN / 'colcon'), 'build', '--merge-install',
+         '--base-paths', 'src', 'src/{}/interfaces'.format(PACKAGE_NAME),
+         '--cmake-args', '-DBUILD_TESTING=OFF',
+         '-DPython3_EXECUTABLE={}'.format(sys.executable),
          '--event-handlers', 'console_direct+'],
-        cwd=tmp_path, env=_build_env(tmp_path), capture_output=True, text=True,
-        timeout=300)
+        cwd=tmp_path, env=_ros_env(tmp_path), capture_output=True, text=True,
+        timeout=900)
     assert proc.returncode == 0, 'colcon build failed:\n{}\n{}'.format(
         proc.stdout[-8000:], proc.stderr[-8000:])
     return tmp_path
@@ -106,14 +120,18 @@ def test_sourced_workspace_uses_installed_package(workspace):
         'from uavbc_ros.core import slot_ipm; '
         'from ament_index_python.packages import get_package_share_directory as share; '
         'print(slot_ipm.available() and slot_ipm.PLAN_CANDIDATE is not None); '
+        'from uavbc_interfaces.msg import Float64Stamped; '
+        'import uavbc_interfaces; print(uavbc_interfaces.__file__); '
         'print(uavbc_ros.__file__); print(share(\'uavbc_ros\'))"').format(
             install, sys.executable)
     env = _build_env(workspace)
     proc = subprocess.run(['bash', '-c', script], cwd=workspace, env=env,
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    compiled, module_file, share_dir = proc.stdout.split()[-3:]
+    compiled, interfaces_file, module_file, share_dir = proc.stdout.split()[-4:]
     assert compiled == 'True'       # colcon compiled both C files (setup.py ext_modules)
+    # the message package colcon built, not the copy that make venv put into the venv
+    assert Path(interfaces_file).resolve().is_relative_to(install.resolve()), interfaces_file
     assert Path(module_file).resolve().is_relative_to(install.resolve()), module_file
     assert Path(share_dir).resolve() == (install / 'share' / PACKAGE_NAME).resolve()
 

@@ -26,6 +26,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import get_typestore, Stores
 
+from .interface_types import register_uavbc_types
 from .topics import QosSpec
 
 #: Errors that rosbags and its storage plugins raise on broken files.
@@ -41,8 +42,10 @@ class BagError(Exception):
 
 
 def jazzy_typestore():
-    """Return the rosbags typestore with the standard ROS 2 Jazzy message types."""
-    return get_typestore(Stores.ROS2_JAZZY)
+    """Return the rosbags typestore: ROS 2 Jazzy's standard types and ``uavbc_interfaces``."""
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    register_uavbc_types(typestore)
+    return typestore
 
 
 @dataclasses.dataclass(frozen=True)
