@@ -56,6 +56,9 @@ solver:  # planner (Algorithms 1 and 2)
   threads: 2  # threads on which the runs of a multi-start portfolio are solved side by side (Clarabel releases the GIL); 1 runs them one after another, with the same result
   warm_start: true  # start each joint step of the slot_ipm backend from the multipliers of the run's previous one (about 40 % fewer interior-point iterations); false starts every step cold
 
+benchmark:  # benchmark schemes (Table II)
+  fixed_path: vmax_hover  # path of the fixed-trajectory benchmark (LFTra/NLFTra) via the source-destination midpoint: vmax_hover (fly at V_max, hover at the midpoint, fly back) or evenly_spaced (evenly spaced positions over (N - 1) / 2 slots per leg, no hover, as in the MATLAB code of this research line)
+
 channel:  # simulated channel (channel_sim only)
   fading: none  # small-scale fading of the simulated channel: none (Lemma 1 rates exactly) or rician (eq. 6)
   rician_k_db: 10.0  # Rician factor K of the simulated channel [dB]

@@ -178,6 +178,13 @@ SCHEMA: dict[str, Field] = {
     'solver.warm_start': F('bool', True, 'start each joint step of the slot_ipm backend from '
                            "the multipliers of the run's previous one (about 40 % fewer "
                            'interior-point iterations); false starts every step cold', ''),
+    # --- benchmark schemes (Table II) ---
+    'benchmark.fixed_path': F('str', 'vmax_hover', 'path of the fixed-trajectory benchmark '
+                              '(LFTra/NLFTra) via the source-destination midpoint: vmax_hover '
+                              '(fly at V_max, hover at the midpoint, fly back) or evenly_spaced '
+                              '(evenly spaced positions over (N - 1) / 2 slots per leg, no '
+                              'hover, as in the MATLAB code of this research line)', '',
+                              choices=('vmax_hover', 'evenly_spaced')),
     # --- simulated channel (channel_sim node) ---
     'channel.fading': F('str', 'none', 'small-scale fading of the simulated channel: none '
                         '(Lemma 1 rates exactly) or rician (eq. 6)', '',

@@ -369,6 +369,57 @@ def via_point(sc: Scenario, point_xy_m: np.ndarray) -> np.ndarray:
     return q
 
 
+#: choices of ``benchmark.fixed_path``, the path of the fixed-trajectory benchmark.
+FIXED_PATHS = ('vmax_hover', 'evenly_spaced')
+
+
+def evenly_spaced_via_point(sc: Scenario, point_xy_m: np.ndarray) -> np.ndarray:
+    """Evenly spaced positions q_I -> ``point`` -> q_F with no hover; shape (N + 1, 2).
+
+    The construction of the initial trajectory in the public MATLAB code of this research
+    line (td2510/Optimization-for-Multiple-UAV-Networks-Block-coordinate-descent-versus-
+    Genetic-algorithm-, ``DrawT-Traj-GA/Main_UB.m``): each leg is cut into steps of
+    1 / N_seg of its length with N_seg = (N - 1) / 2.  Position n <= m = ceil(N / 2) is
+    q_I + min(n / N_seg, 1) (point - q_I), position m + k is
+    point + min(k / N_seg, 1) (q_F - point).  For even N (the MATLAB case) the last step of
+    each leg is a half step; for odd N the UB spends one slot at ``point``.
+
+    When a step would exceed V_max delta_t (eq. 1), i.e. T is too short for this pace, the
+    V_max-and-hover path of :func:`via_point` is returned instead, which always respects it.
+    """
+    n = sc.num_slots
+    point = np.asarray(point_xy_m, dtype=float)
+    if n < 2:
+        return via_point(sc, point)
+    n_seg = 0.5 * (n - 1)
+    m = (n + 1) // 2
+    legs = (np.linalg.norm(point - sc.start_xy_m), np.linalg.norm(sc.end_xy_m - point))
+    if max(legs) / n_seg > sc.step_m * (1.0 + 1e-12):
+        return via_point(sc, point)
+    q = np.empty((n + 1, 2))
+    out = np.minimum(np.arange(m + 1) / n_seg, 1.0)[:, None]
+    q[:m + 1] = sc.start_xy_m + out * (point - sc.start_xy_m)
+    back = np.minimum(np.arange(1, n - m + 1) / n_seg, 1.0)[:, None]
+    q[m + 1:] = point + back * (sc.end_xy_m - point)
+    q[0], q[-1] = sc.start_xy_m, sc.end_xy_m
+    return q
+
+
+def fixed_trajectory(sc: Scenario, fixed_path: str = 'vmax_hover') -> np.ndarray:
+    """Path of the fixed-trajectory benchmark (LFTra/NLFTra, Table II): q_I -> midpoint -> q_F.
+
+    ``fixed_path`` is ``benchmark.fixed_path``: ``vmax_hover`` (:func:`via_point`: V_max
+    out, hover at the source-destination midpoint, V_max back) or ``evenly_spaced``
+    (:func:`evenly_spaced_via_point`, no hover).
+    """
+    if fixed_path == 'vmax_hover':
+        return via_point(sc, midpoint(sc))
+    if fixed_path == 'evenly_spaced':
+        return evenly_spaced_via_point(sc, midpoint(sc))
+    raise ValueError('fixed_path must be one of {}, got {!r}'.format(', '.join(FIXED_PATHS),
+                                                                     fixed_path))
+
+
 def midpoint(sc: Scenario) -> np.ndarray:
     """Horizontal midpoint of source and destination."""
     return 0.5 * (sc.source_xy_m + sc.destination_xy_m)

@@ -13,7 +13,8 @@ is the quantity the demand bounds from below, so a plan meets the demand exactly
 maximum found does.  Otherwise the result is ``infeasible`` with the best achievable value.
 
 Benchmarks of Table II: ``no-cache`` (sigma = 0), ``fixed-tau`` (tau_n = 0.5),
-``fixed-trajectory`` (start -> source-destination midpoint -> end at V_max).
+``fixed-trajectory`` (start -> source-destination midpoint -> end, the path of
+``benchmark.fixed_path``: :func:`.model.fixed_trajectory`).
 """
 
 from __future__ import annotations
@@ -33,9 +34,9 @@ from .config import Config
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import (downlink_snr, downlink_snr_at, harvest_power_at, midpoint, Scenario,
-                    squared_distances, straight_line, uplink_rate_at, uplink_rate_bps,
-                    via_point)
+from .model import (downlink_snr, downlink_snr_at, fixed_trajectory, harvest_power_at,
+                    midpoint, Scenario, squared_distances, straight_line, uplink_rate_at,
+                    uplink_rate_bps, via_point)
 from .result import PlanResult, PlanStatus
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
@@ -65,6 +66,7 @@ class SolverOptions:
     converged_tolerance: float = 0.0
     threads: int = 1
     warm_start: bool = False
+    fixed_path: str = 'vmax_hover'
 
     @classmethod
     def from_config(cls, cfg: Config) -> 'SolverOptions':
@@ -76,7 +78,8 @@ class SolverOptions:
                    method=s.method, backend=s.backend,
                    trust_region_m=s.trust_region_m, time_limit_s=s.time_limit_s,
                    patience=s.patience, converged_tolerance=s.converged_tolerance,
-                   threads=s.threads, warm_start=s.warm_start)
+                   threads=s.threads, warm_start=s.warm_start,
+                   fixed_path=cfg.benchmark.fixed_path)
 
 
 class _StepCache:
@@ -233,7 +236,7 @@ class Planner:
         """Run the BCD from every start of :meth:`plan`; the best run and all of them."""
         fixed_tau = scheme == 'fixed-tau'
         if scheme == 'fixed-trajectory':
-            starts = [via_point(sc, midpoint(sc))]
+            starts = [fixed_trajectory(sc, opts.fixed_path)]
         elif initial_q is not None:
             q = np.array(initial_q, dtype=float)
             q[0], q[-1] = sc.start_xy_m, sc.end_xy_m

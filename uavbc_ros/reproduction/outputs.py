@@ -1,10 +1,12 @@
 """CSV and PNG files of the reproduction, one set per figure.
 
 Sweep figures (4-8) write ``figN.csv`` (served Mbit: delivered + sigma S, the paper's
-plotted metric, MODEL_NOTES 3.2), ``figN_delivered.csv`` (Mbit over the backscatter link,
-the objective P1:a) and ``figN_status.csv`` (planner status per point: ``optimal``,
-``max_iterations``, ``time_limit``, or ``infeasible`` when a constraint, usually the demand
-S of (P1:c), cannot be met; the value is then the best achievable one).
+plotted metric), ``figN_delivered.csv`` (Mbit over the backscatter link, the objective
+P1:a), both with one ``<scheme>_Mbit`` column per scheme, and ``figN_status.csv`` (planner
+status per point: ``optimal``, ``max_iterations``, ``time_limit``, or ``infeasible`` when a
+constraint, usually the demand S of (P1:c), cannot be met; the value is then the best
+achievable one).  ``figN.png`` has the absolute values on top and, below, the gain of each
+proposed scheme over each of its benchmarks in %, where the absolute curves overlap.
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ from typing import Any, Sequence
 from matplotlib.figure import Figure
 import numpy as np
 
-from .figures import (HarvestFigure, LINEAR_COLUMNS, NONLINEAR_COLUMNS, SweepFigure,
-                      TrajectoryFigure)
+from .figures import (HarvestFigure, LINEAR_COLUMNS, NONLINEAR_COLUMNS, PROPOSED_OF,
+                      SweepFigure, TrajectoryFigure)
 from ..core.config import Config
 from ..core.model import harvest_power_from_input_w, Scenario
 
@@ -25,6 +27,8 @@ from ..core.model import harvest_power_from_input_w, Scenario
 STYLES = {'EH': ('tab:red', 'o', '-'), 'NC': ('tab:blue', 's', '--'),
           'FTau': ('tab:green', '^', '-.'), 'FTra': ('tab:purple', 'D', ':')}
 FEASIBLE_STATUSES = ('optimal', 'max_iterations', 'time_limit')
+#: unit suffix of the scheme columns of figN.csv and figN_delivered.csv.
+MBIT_SUFFIX = '_Mbit'
 
 
 def _style(column: str) -> tuple[str, str, str]:
@@ -78,10 +82,11 @@ def write_fig2(fig: HarvestFigure, base: Config, out_dir: Path) -> list[Path]:
                for p, a, b in zip(p_in_w, linear_j, nonlinear_j)])
     figure = Figure(figsize=(7.0, 4.2))
     ax = figure.subplots()
-    ax.plot(p_in_w * 1e3, linear_j * 1e3, 'r-', label='linear EH (eq. 7a), mu = {:g}'.format(
-        fig.fixed['harvest.efficiency']))
-    ax.plot(p_in_w * 1e3, nonlinear_j * 1e3, 'b--', label='non-linear EH (eq. 7b)')
-    ax.set_xlabel('input power P_s E[|h_su|^2] [mW]')
+    ax.plot(p_in_w * 1e3, linear_j * 1e3, 'r-', marker='o', markevery=10,
+            label=r'linear EH (eq. 7a), $\mu$ = {:g}'.format(fig.fixed['harvest.efficiency']))
+    ax.plot(p_in_w * 1e3, nonlinear_j * 1e3, 'b--', marker='s', markevery=10,
+            label='non-linear EH (eq. 7b)')
+    ax.set_xlabel(r'input power $P_s\,\mathbb{E}[|h_{su}|^2]$ [mW]')
     ax.set_ylabel('harvested energy [mJ]')
     ax.set_title('Fig. 2: ' + fig.caption, fontsize=9)
     ax.grid(True, alpha=0.3)
@@ -130,10 +135,11 @@ def write_fig3(fig: TrajectoryFigure, base: Config,
                 ax.annotate('{:.1f} s'.format(slots * slot_s), (x, y), color=color,
                             xytext=(0, 28 * text_dy), textcoords='offset points',
                             ha='center', fontsize=8)
-        ax.plot(*source, 'k^', markersize=11, label='source w_s')
-        ax.plot(*dest, 'kv', markersize=11, markerfacecolor='none', label='destination w_d')
-        ax.plot(*start, 'go', markersize=9, label='start q_I')
-        ax.plot(*end, 'g*', markersize=12, label='end q_F')
+        ax.plot(*source, 'k^', markersize=11, label='source $w_s$')
+        ax.plot(*dest, 'kv', markersize=11, markerfacecolor='none',
+                label='destination $w_d$')
+        ax.plot(*start, 'go', markersize=9, label='start $q_I$')
+        ax.plot(*end, 'g*', markersize=12, label='end $q_F$')
         ax.set_title('({}) T = {:g} s'.format(letter, duration_s))
         ax.set_xlabel('x [m]')
         ax.set_ylabel('y [m]')
@@ -175,7 +181,7 @@ def write_sweep(fig: SweepFigure, values: Sequence[float],
                 summaries: dict[tuple[float, str], dict[str, Any]], out_dir: Path
                 ) -> list[Path]:
     """``figN.csv``, ``figN_delivered.csv``, ``figN_status.csv`` and ``figN.png``."""
-    header = (fig.sweep_name,) + tuple(fig.columns)
+    header = (fig.sweep_name,) + tuple(c + MBIT_SUFFIX for c in fig.columns)
     served, delivered, status = [], [], []
     for value in values:
         row = [summaries[value, c] for c in fig.columns]
@@ -186,24 +192,36 @@ def write_sweep(fig: SweepFigure, values: Sequence[float],
              ('.csv', '_delivered.csv', '_status.csv', '.png')]
     write_csv(paths[0], header, served)
     write_csv(paths[1], header, delivered)
-    write_csv(paths[2], header, status)
-    figure = Figure(figsize=(12.0, 4.6))
-    axes = figure.subplots(1, 2, sharey=True)
+    write_csv(paths[2], (fig.sweep_name,) + tuple(fig.columns), status)
+    figure = Figure(figsize=(12.0, 7.2))
+    axes = figure.subplots(2, 2, sharex=True, gridspec_kw={'height_ratios': (2.0, 1.0)})
     x = np.asarray(values, dtype=float)
     any_infeasible = False
-    for ax, title, columns in ((axes[0], '(a) Linear EH model', LINEAR_COLUMNS),
-                               (axes[1], '(b) Non-linear EH model', NONLINEAR_COLUMNS)):
+
+    def served(column: str) -> np.ndarray:
+        return np.array([summaries[v, column]['served_bits'] / 1e6 for v in values])
+
+    for ax, gain_ax, title, columns in (
+            (axes[0, 0], axes[1, 0], '(a) Linear EH model', LINEAR_COLUMNS),
+            (axes[0, 1], axes[1, 1], '(b) Non-linear EH model', NONLINEAR_COLUMNS)):
         for column in (c for c in columns if c in fig.columns):
             color, marker, line = _style(column)
-            y = np.array([summaries[v, column]['served_bits'] / 1e6 for v in values])
+            y = served(column)
             ok = np.array([summaries[v, column]['status'] in FEASIBLE_STATUSES
                            for v in values])
-            ax.plot(x, y, color=color, linestyle=line, label=column)
-            ax.plot(x[ok], y[ok], color=color, marker=marker, linestyle='none')
+            # one handle with line and marker, markers only where the demand is met
+            ax.plot(x, y, color=color, linestyle=line, marker=marker,
+                    markevery=[int(i) for i in np.flatnonzero(ok)], label=column)
             if np.any(~ok):
                 any_infeasible = True
                 ax.plot(x[~ok], y[~ok], color=color, marker='x', markersize=9,
                         linestyle='none')
+            proposed = PROPOSED_OF[column]
+            if column != proposed and proposed in fig.columns:
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    gain = 100.0 * (served(proposed) / y - 1.0)
+                gain_ax.plot(x, gain, color=color, linestyle=line, marker=marker,
+                             label='{} over {}'.format(proposed, column))
         printed = [(v, c, m) for (v, c), m in fig.printed.items() if c in columns]
         for v, c, m in printed:
             ax.plot(v, m, marker='*', color=_style(c)[0], markeredgecolor='k',
@@ -213,10 +231,14 @@ def write_sweep(fig: SweepFigure, values: Sequence[float],
         if any_infeasible:
             ax.plot([], [], 'kx', label='infeasible (best achievable)')
         ax.set_title(title)
-        ax.set_xlabel(fig.axis_label)
-        ax.grid(True, alpha=0.3)
-        ax.legend(fontsize=8)
-    axes[0].set_ylabel('total throughput (delivered + sigma S) [Mbit]')
+        gain_ax.set_xlabel(fig.axis_label)
+        gain_ax.axhline(0.0, color='0.3', lw=0.8)
+        for a in (ax, gain_ax):
+            a.grid(True, alpha=0.3)
+            a.legend(fontsize=8)
+    axes[0, 1].sharey(axes[0, 0])
+    axes[0, 0].set_ylabel(r'total throughput (delivered + $\sigma S$) [Mbit]')
+    axes[1, 0].set_ylabel('gain of the proposed scheme [%]')
     figure.suptitle('Fig. {}: {}'.format(fig.number, fig.caption), fontsize=10)
     figure.tight_layout()
     figure.savefig(paths[3], dpi=110)

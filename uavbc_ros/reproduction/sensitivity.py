@@ -17,7 +17,7 @@ from typing import Any
 from .figures import COLUMN_SCHEMES, printed_points, SweepFigure
 from .outputs import write_csv
 from .runner import PointTask
-from ..core.config import Config
+from ..core.config import Config, SCHEMA
 
 ALPHAS = (2.0, 2.2, 2.5)
 NOISE_OPTIONS = (True, False)
@@ -36,6 +36,9 @@ def point_task(base: Config, fig: SweepFigure, value: float, column: str,
         overrides['radio.path_loss_exponent'] = alpha
     if noise is not None:
         overrides['radio.uplink_noise_normalised'] = noise
+    if scheme != 'fixed-trajectory':
+        # only that benchmark flies the fixed path: the others share one cache entry
+        overrides['benchmark.fixed_path'] = SCHEMA['benchmark.fixed_path'].default
     return PointTask.make(base.updated(overrides), scheme)
 
 
