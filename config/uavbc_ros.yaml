@@ -53,6 +53,8 @@
     solver.time_limit_s: 60.0  # wall-clock limit of one plan; the best plan so far is returned when it is reached [s]
     solver.threads: 2  # threads on which the runs of a multi-start portfolio are solved side by side (Clarabel releases the GIL); 1 runs them one after another, with the same result
     solver.warm_start: true  # start each joint step of the slot_ipm backend from the multipliers of the run's previous one (about 40 % fewer interior-point iterations); false starts every step cold
+    # --- benchmark ---
+    benchmark.fixed_path: vmax_hover  # path of the fixed-trajectory benchmark (LFTra/NLFTra) via the source-destination midpoint: vmax_hover (fly at V_max, hover at the midpoint, fly back) or evenly_spaced (evenly spaced positions over (N - 1) / 2 slots per leg, no hover, as in the MATLAB code of this research line)
     # --- channel ---
     channel.fading: none  # small-scale fading of the simulated channel: none (Lemma 1 rates exactly) or rician (eq. 6)
     channel.rician_k_db: 10.0  # Rician factor K of the simulated channel [dB]
