@@ -439,10 +439,13 @@ def test_interrupted_run_resumes_from_the_cache(tmp_path):
     """SIGINT in the middle of a run: exit 130; the rerun only plans what was missing.
 
     Fig 3 has 4 plans, the longest first; the run is interrupted after the first is stored.
+    The reference backend (cvxpy + Clarabel) takes seconds per plan (measured: 3-15 s, the
+    compiled one 0.2-1.5 s), so the other three are still being planned when the interrupt
+    arrives even if this process is descheduled for a while on a loaded machine.
     """
     out = tmp_path / 'resume'
     args = [str(VENV_BIN / 'uavbc'), 'reproduce', '--figure', '3', '--out', str(out),
-            '--jobs', '1', '--no-progress']
+            '--jobs', '1', '--no-progress', '--set', 'solver.backend=cvxpy_clarabel']
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
     deadline = time.monotonic() + 240

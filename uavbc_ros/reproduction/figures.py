@@ -1,13 +1,15 @@
 """One scenario per figure of Sec. V (Tran et al., arXiv 2011.07955).
 
-The fixed values come from the text of Sec. V and each figure's caption (MODEL_NOTES sec. 2);
-everything else is the project default (``config/default.yaml``: alpha = 2, sigma = 0.5,
-S = 2 Mbit, noise-normalised uplink SNR).  The paper's plots are not in its LaTeX source,
-so the sweep ranges are chosen to contain every value the text prints a number for.
+The fixed values come from the text of Sec. V and each figure's caption; the unstated inputs
+come from an assumption set (:data:`ASSUMPTION_SETS`: the values fitted to the printed numbers
+per figure group, or the project's alpha = 2); everything else is the project default
+(``config/default.yaml``: sigma = 0.5, S = 2 Mbit, noise-normalised uplink SNR).  The paper's
+plots are not in its LaTeX source, so the sweep ranges are chosen to contain every value the
+text prints a number for (docs/reproduction.md).
 
 Scheme columns (Table II of the paper): the proposed Algorithm 1 (LEH) or 2 (NLEH), without
 caching (LNC/NLNC), with tau_n = 0.5 fixed (LFTau/NLFTau) and with the fixed trajectory
-q_I -> source-destination midpoint -> q_F (LFTra/NLFTra).
+q_I -> source-destination midpoint -> q_F (LFTra/NLFTra, ``benchmark.fixed_path``).
 """
 
 from __future__ import annotations

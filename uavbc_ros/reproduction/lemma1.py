@@ -3,7 +3,7 @@
 Lemma 1 of the paper replaces the expected rates (eqs. 17 and 18) under Rician fading
 (eq. 6) by closed forms: R_u = B log2(1 + E[gamma_u]) (Jensen, an upper bound) and
 R_d = B log2(1 + e^{-E} E[gamma_d]) (Appendix A, eq. A5 uses the Rayleigh value of
-E[ln |h_su|^2]; neither a lower nor an upper bound, MODEL_NOTES 3.9).  This module
+E[ln |h_su|^2]; neither a lower nor an upper bound, docs/reproduction.md).  This module
 estimates B E[log2(1 + gamma)] by sampling the fading with
 :func:`uavbc_ros.core.model.rician_power_gain` and tabulates the relative error of Lemma 1.
 It also provides exact references for the estimator: the Rayleigh (K = 0) uplink rate

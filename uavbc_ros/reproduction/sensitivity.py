@@ -1,7 +1,7 @@
 """Re-plan the points whose values the paper prints under other assumptions.
 
 The paper does not give the path-loss exponent alpha, and its uplink SNR has no noise term
-(MODEL_NOTES 3.1).  For every printed number (Figs 4, 6 and 7) this module plans the same
+(docs/model.md).  For every printed number (Figs 4, 6 and 7) this module plans the same
 point for alpha in :data:`ALPHAS` and both settings of ``radio.uplink_noise_normalised``,
 and scores each assumption set by the mean absolute log ratio to the printed numbers
 (0 is a perfect match; 0.1 is about 10 % off on average).  A quick run re-plans only the
