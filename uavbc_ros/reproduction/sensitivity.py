@@ -1,7 +1,7 @@
 """Re-plan the points whose values the paper prints under other assumptions.
 
 The paper does not give the path-loss exponent alpha, and its uplink SNR has no noise term
-(MODEL_NOTES 3.1).  For every printed number (Figs 4, 6 and 7) this module plans the same
+(docs/model.md).  For every printed number (Figs 4, 6 and 7) this module plans the same
 point for alpha in :data:`ALPHAS` and both settings of ``radio.uplink_noise_normalised``,
 and scores each assumption set by the mean absolute log ratio to the printed numbers
 (0 is a perfect match; 0.1 is about 10 % off on average).  A quick run re-plans only the
@@ -17,7 +17,7 @@ from typing import Any
 from .figures import COLUMN_SCHEMES, printed_points, SweepFigure
 from .outputs import write_csv
 from .runner import PointTask
-from ..core.config import Config
+from ..core.config import Config, SCHEMA
 
 ALPHAS = (2.0, 2.2, 2.5)
 NOISE_OPTIONS = (True, False)
@@ -36,6 +36,9 @@ def point_task(base: Config, fig: SweepFigure, value: float, column: str,
         overrides['radio.path_loss_exponent'] = alpha
     if noise is not None:
         overrides['radio.uplink_noise_normalised'] = noise
+    if scheme != 'fixed-trajectory':
+        # only that benchmark flies the fixed path: the others share one cache entry
+        overrides['benchmark.fixed_path'] = SCHEMA['benchmark.fixed_path'].default
     return PointTask.make(base.updated(overrides), scheme)
 
 
