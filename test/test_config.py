@@ -5,16 +5,19 @@ Bad inputs live in ``test/fixtures/bad_config/*.yaml``; each fixture states in i
 and the allowed range).  Every rejection must be a ConfigError with a one-line message.
 """
 
+import array
 import copy
 import math
+import os
 from pathlib import Path
 import pickle
 import re
 
 import pytest
 from uavbc_ros.core.config import (coerce_value, Config, ConfigError, default_values,
-                                   default_yaml_text, Field, load_config, parse_set_options,
-                                   read_config_file, SCHEMA, SECTIONS)
+                                   default_yaml_text, Field, load_config, MAX_CONFIG_BYTES,
+                                   MAX_YAML_VALUES, parse_set_options, read_config_file,
+                                   SCHEMA, SECTIONS, short_repr)
 import yaml
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -299,7 +302,7 @@ def test_range_text_examples():
     assert SCHEMA['harvest.model'].range_text() == 'one of linear, nonlinear'
     assert SCHEMA['radio.uplink_noise_normalised'].range_text() == 'true or false'
     assert SCHEMA['scenario.start_xy_m'].range_text() == \
-        'a list [x, y] of two finite numbers'
+        'a list [x, y] of two finite numbers, each >= -1e+06 and <= 1e+06'
 
 
 def test_paper_ranges_of_key_parameters():
@@ -376,3 +379,165 @@ def test_from_flat_rejects_unknown_keys():
     with pytest.raises(ConfigError) as err:
         Config.from_flat({'caches.sigma': 1.0})
     _assert_one_line_error(err, "'caches.sigma'", 'known sections: ' + ', '.join(SECTIONS))
+
+
+# --- hostile files and values: bounded size, bounded messages ------------------------------
+
+def _shared_nesting(depth: int) -> list:
+    """[x] * 9 nested ``depth`` times over one shared list: 9^depth leaves in a few KB."""
+    value = [1.0] * 9
+    for _ in range(depth):
+        value = [value] * 9
+    return value
+
+
+@pytest.mark.parametrize('key', ['scenario.start_xy_m', 'scenario.altitude_m',
+                                 'solver.max_iterations', 'harvest.model',
+                                 'radio.uplink_noise_normalised'])
+def test_error_message_of_a_huge_value_is_short(key):
+    """Coerce_value prints a bounded repr: 9^6 shared leaves (a 25 MB repr) give < 300 chars.
+
+    Before the bound the message held the whole repr (an alias bomb of a YAML file is such
+    a value, with far more leaves, and hung ``uavbc plan``).
+    """
+    with pytest.raises(ConfigError) as err:
+        coerce_value(key, _shared_nesting(6))
+    message = _assert_one_line_error(err, key + ' must be')
+    assert len(message) < 300, len(message)
+    with pytest.raises(ConfigError) as err:
+        coerce_value(key, 'x' * 10 ** 6)
+    assert len(str(err.value)) < 300
+    with pytest.raises(ConfigError) as err:
+        coerce_value('scenario.' + 'y' * 10 ** 5, 1.0)
+    assert len(str(err.value)) < 400
+
+
+def test_short_repr_bounds_any_value():
+    """Short_repr never fails and never grows with the value."""
+    loop: list = [1.0]
+    loop.append(loop)
+    for value in (_shared_nesting(8), loop, 'x' * 10 ** 5, 10 ** 4000, {i: i for i in range(99)},
+                  array.array('d', range(1000))):
+        assert len(short_repr(value)) < 200
+    assert short_repr([0.0, 10.0, 5.0]) == '[0.0, 10.0, 5.0]'
+    assert short_repr('ten') == "'ten'"
+
+
+def test_alias_bomb_set_option_is_refused_quickly():
+    """A --set value with nested aliases is refused with a short line, not printed whole."""
+    bomb = '[&a [1,1,1,1,1,1,1,1,1], &b [*a,*a,*a,*a,*a,*a,*a,*a,*a], ' + ', '.join(
+        '&{} [{}]'.format(c, ','.join(['*' + p] * 9)) for p, c in zip('bcdefg', 'cdefgh')) + \
+        ', [' + ','.join(['*h'] * 9) + ']]'
+    with pytest.raises(ConfigError) as err:
+        load_config(sets=['scenario.start_xy_m=' + bomb])
+    message = _assert_one_line_error(err, 'scenario.start_xy_m must be a list [x, y]')
+    assert len(message) < 300
+
+
+def test_recursive_and_deep_yaml_rejected(tmp_path):
+    """A value that contains itself and 5000 nested lists are one-line errors."""
+    path = _write(tmp_path, 'scenario:\n  start_xy_m: ' + '[' * 5000 + ']' * 5000 + '\n')
+    with pytest.raises(ConfigError) as err:
+        read_config_file(path)
+    _assert_one_line_error(err, str(path))
+
+
+def test_yaml_value_limit_counts_aliases(tmp_path):
+    """Up to MAX_YAML_VALUES values with aliases expanded are read; one more is refused."""
+    # one mapping + one key + one list of n items: n + 3 values
+    n = MAX_YAML_VALUES - 3
+    ok = _write(tmp_path, 'cache:\n  sigma: &s 0.5\nscenario:\n  start_xy_m: [*s, *s]\n')
+    assert read_config_file(ok)['scenario.start_xy_m'] == [0.5, 0.5]
+    exact = _write(tmp_path, 'scenario: [' + ', '.join(['0'] * (n - 2)) + ']\n', 'exact.yaml')
+    with pytest.raises(ConfigError) as err:        # within the limit: the mapping error
+        read_config_file(exact)
+    _assert_one_line_error(err, "section 'scenario' must be a mapping")
+    over = _write(tmp_path, 'scenario: &x [' + ', '.join(['0'] * (n - 2)) + ']\nz: *x\n',
+                  'over.yaml')
+    with pytest.raises(ConfigError) as err:
+        read_config_file(over)
+    _assert_one_line_error(err, 'more than {} values'.format(MAX_YAML_VALUES))
+
+
+def test_duplicate_keys_and_sections_rejected_with_their_lines(tmp_path):
+    """A repeated key or section names the dotted key and both lines; merge keys still work."""
+    path = _write(tmp_path, 'scenario:\n  slot_s: 0.5\n  slot_s: 0.25\n')
+    with pytest.raises(ConfigError) as err:
+        read_config_file(path)
+    _assert_one_line_error(err, str(path), "key 'scenario.slot_s' is given twice (lines 2 and 3)")
+    path = _write(tmp_path, 'cache: {sigma: 0.1}\ncache: {demand_bits: 1.0}\n')
+    with pytest.raises(ConfigError) as err:
+        read_config_file(path)
+    _assert_one_line_error(err, "section 'cache' is given twice (lines 1 and 2)")
+    path = _write(tmp_path, 'scenario:\n  altitude_m: 5.0\n  "altitude_m": 6.0\n')
+    with pytest.raises(ConfigError) as err:
+        read_config_file(path)
+    _assert_one_line_error(err, "'scenario.altitude_m' is given twice")
+    merged = _write(tmp_path, 'cache: &c {sigma: 0.1}\nbuffer: {capacity_j: 2.0}\n'
+                    'x.y: {<<: *c, sigma: 0.2}\n')
+    assert read_config_file(merged)['x.y'] == {'sigma': 0.2}
+
+
+@pytest.mark.parametrize('device', ['/dev/zero', '/dev/urandom', '/dev/null'])
+def test_device_files_rejected_before_reading(device):
+    """Character devices are refused from their file type (no byte is read)."""
+    if not os.path.exists(device):
+        pytest.skip('{} does not exist on this system'.format(device))
+    with pytest.raises(ConfigError) as err:
+        read_config_file(device)
+    _assert_one_line_error(err, 'cannot read config file ' + device, 'not a regular file',
+                           str(MAX_CONFIG_BYTES))
+
+
+def test_fifo_rejected_without_blocking(tmp_path):
+    """A named pipe with no writer is refused at once (opening it does not block)."""
+    fifo = tmp_path / 'cfg.yaml'
+    os.mkfifo(fifo)
+    with pytest.raises(ConfigError) as err:
+        read_config_file(fifo)
+    _assert_one_line_error(err, str(fifo), 'not a regular file')
+
+
+def test_config_file_size_limit(tmp_path):
+    """A file of MAX_CONFIG_BYTES is read; one byte more is refused, naming both sizes."""
+    body = 'scenario:\n  altitude_m: 12.0\n'
+    exact = _write(tmp_path, body + '#' * (MAX_CONFIG_BYTES - len(body) - 1) + '\n')
+    assert exact.stat().st_size == MAX_CONFIG_BYTES
+    assert read_config_file(exact) == {'scenario.altitude_m': 12.0}
+    big = _write(tmp_path, body + '#' * (MAX_CONFIG_BYTES - len(body)) + '\n', 'big.yaml')
+    with pytest.raises(ConfigError) as err:
+        read_config_file(big)
+    _assert_one_line_error(err, str(big), '{} bytes'.format(MAX_CONFIG_BYTES + 1),
+                           'at most {}'.format(MAX_CONFIG_BYTES))
+
+
+@pytest.mark.parametrize('key', sorted(k for k, f in SCHEMA.items() if f.kind == 'xy'))
+def test_xy_keys_have_a_range(key):
+    """x and y within +-1e6 m; 1e155 (which overflowed the model to a traceback) is refused."""
+    assert coerce_value(key, [-1.0e6, 1.0e6]) == [-1.0e6, 1.0e6]
+    for bad in ([1e155, 0.0], [0.0, -1.0e6 - 1.0], '[1e155, 0]', [10 ** 400, 0]):
+        with pytest.raises(ConfigError) as err:
+            coerce_value(key, bad)
+        _assert_one_line_error(err, key + ' must be a list [x, y] of two finite numbers, each '
+                               '>= -1e+06 and <= 1e+06')
+
+
+def test_xy_keys_accept_array_array():
+    """Double arrays from rclpy come as array.array('d'): accepted like a list."""
+    assert coerce_value('scenario.end_xy_m', array.array('d', [20.0, 12.0])) == [20.0, 12.0]
+    assert Config.from_flat({'scenario.start_xy_m': array.array('q', [1, 2])}).get(
+        'scenario.start_xy_m') == [1.0, 2.0]
+    with pytest.raises(ConfigError) as err:
+        coerce_value('scenario.end_xy_m', array.array('d', [1.0, 2.0, 3.0]))
+    _assert_one_line_error(err, "got array('d', [1.0, 2.0, 3.0])")
+
+
+@pytest.mark.parametrize('value', [object(), b'\x00' * 10, {1, 2}, complex(1, 2),
+                                   array.array('d', [1.0]), [[1.0], [2.0]], range(2)])
+def test_wrong_types_are_one_line(value):
+    """Any Python type for any key kind gives one ConfigError line, never another exception."""
+    for key in ('scenario.altitude_m', 'solver.max_iterations', 'scenario.start_xy_m',
+                'harvest.model', 'radio.uplink_noise_normalised'):
+        with pytest.raises(ConfigError) as err:
+            coerce_value(key, value)
+        _assert_one_line_error(err, key + ' must be')

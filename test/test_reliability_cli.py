@@ -48,6 +48,9 @@ BAD_SETS = [
     ('scenario.duration_s=10.3', ['whole number']),
     ('solver.max_iterations=2.5', ['solver.max_iterations must be']),
     ('scenario.start_xy_m=1', ['scenario.start_xy_m']),
+    ('scenario.source_xy_m=[1e155,0]', ['scenario.source_xy_m must be a list [x, y] of two '
+                                        'finite numbers, each >= -1e+06 and <= 1e+06']),
+    ('scenario.end_xy_m=[0,-1e7]', ['scenario.end_xy_m must be', '<= 1e+06']),
 ]
 
 
@@ -106,6 +109,28 @@ def test_missing_and_unreadable_config_file(command, tmp_path, capsys):
     code = main([command, '--config', str(binary)])
     captured = capsys.readouterr()
     check_one_line(code, captured.out, captured.err, ['binary.yaml'])
+
+
+@pytest.mark.parametrize('command', ['plan', 'mission'])
+@pytest.mark.parametrize('device', ['/dev/zero', '/dev/urandom'])
+def test_device_as_config_file_exits_2_at_once(command, device, capsys):
+    """``--config /dev/zero`` (read 7.5 GB) and ``/dev/urandom`` (hung): refused unread."""
+    code = main([command, '--config', device])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, [device, 'not a regular file'])
+
+
+@pytest.mark.parametrize('command', ['plan', 'mission'])
+def test_oversized_config_file_exits_2(command, tmp_path, capsys):
+    """A 50 MB YAML file (not parsed in 300 s) is refused from its size."""
+    big = tmp_path / 'big.yaml'
+    with big.open('w') as stream:
+        stream.write('scenario:\n')
+        stream.truncate(50 * 1024 * 1024)
+    code = main([command, '--config', str(big)])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, [str(big), '52428800 bytes',
+                                                      'at most 65536'])
 
 
 def test_python_object_tags_are_not_executed(tmp_path, capsys):

@@ -15,12 +15,26 @@ the allowed range, e.g. ``scenario.altitude_m must be > 0, got -3``.
 
 from __future__ import annotations
 
+import array
 import dataclasses
 import math
+import os
 from pathlib import Path
+import reprlib
+import stat
 from typing import Any, Mapping
 
 import yaml
+
+#: Largest configuration file read [bytes].  The pure-Python YAML parser needs about 0.5 s
+#: for 64 KiB; config/default.yaml, every key with its comment, is about 5 KB.
+MAX_CONFIG_BYTES = 64 * 1024
+#: Largest number of YAML values (scalars, lists, mappings) of one document, counted with
+#: every alias expanded: a few aliases nested in each other (an "alias bomb") stand for
+#: billions of values, and any code that walks or prints the result would not finish.
+MAX_YAML_VALUES = 10000
+#: Horizontal positions (``xy`` keys) must lie within +-this [m].
+XY_LIMIT_M = 1.0e6
 
 
 class ConfigError(ValueError):
@@ -59,6 +73,8 @@ class Field:
             parts.append(('< ' if self.high_open else '<= ') + _num(self.high))
         base = {'float': 'a finite number', 'int': 'an integer', 'str': 'a string',
                 'xy': 'a list [x, y] of two finite numbers'}[self.kind]
+        if self.kind == 'xy' and parts:
+            base += ', each'
         return base + (' ' + ' and '.join(parts) if parts else '')
 
 
@@ -71,11 +87,14 @@ F = Field
 SCHEMA: dict[str, Field] = {
     # --- geometry and flight (Sec. II, Sec. V) ---
     'scenario.source_xy_m': F('xy', [5.0, 0.0], 'horizontal position w_s of the source',
-                              'm'),
+                              'm', low=-XY_LIMIT_M, high=XY_LIMIT_M),
     'scenario.destination_xy_m': F('xy', [15.0, 0.0],
-                                   'horizontal position w_d of the destination', 'm'),
-    'scenario.start_xy_m': F('xy', [0.0, 10.0], 'initial UB position q_I (eq. 2)', 'm'),
-    'scenario.end_xy_m': F('xy', [20.0, 10.0], 'final UB position q_F (eq. 2)', 'm'),
+                                   'horizontal position w_d of the destination', 'm',
+                                   low=-XY_LIMIT_M, high=XY_LIMIT_M),
+    'scenario.start_xy_m': F('xy', [0.0, 10.0], 'initial UB position q_I (eq. 2)', 'm',
+                             low=-XY_LIMIT_M, high=XY_LIMIT_M),
+    'scenario.end_xy_m': F('xy', [20.0, 10.0], 'final UB position q_F (eq. 2)', 'm',
+                           low=-XY_LIMIT_M, high=XY_LIMIT_M),
     'scenario.altitude_m': F('float', 10.0, 'flight altitude H', 'm', low=0.0, low_open=True,
                              high=10000.0),
     'scenario.duration_s': F('float', 100.0, 'flight time T = N * slot_s', 's', low=0.0,
@@ -201,6 +220,33 @@ def _copy(value: Any) -> Any:
         if isinstance(value, list) else value
 
 
+_SHORT = reprlib.Repr()
+_SHORT.maxlevel, _SHORT.maxlist, _SHORT.maxtuple, _SHORT.maxarray = 2, 4, 4, 4
+_SHORT.maxdict, _SHORT.maxset, _SHORT.maxstring, _SHORT.maxother = 4, 4, 60, 40
+_SHORT.maxlong = 40
+#: Longest repr put into a message [characters].
+SHORT_REPR_CHARS = 100
+
+
+def short_repr(value: Any) -> str:
+    """Return the repr of ``value`` cut to a few dozen characters, for one-line error messages.
+
+    The whole repr is never built: a value of a YAML document can be a list nested in
+    itself through aliases, whose full repr would not fit in memory (``reprlib`` stops at
+    a fixed depth and length).
+    """
+    try:
+        text = _SHORT.repr(value)
+    except Exception:  # noqa: BLE001 - any repr failure (e.g. int too long to print)
+        return '<{} value>'.format(type(value).__name__)
+    return text if len(text) <= SHORT_REPR_CHARS else text[:SHORT_REPR_CHARS - 3] + '...'
+
+
+#: Sequence types accepted for ``xy`` keys; rclpy passes double-array parameters as
+#: ``array.array('d', ...)``.
+_SEQUENCES = (list, tuple, array.array)
+
+
 def coerce_value(key: str, value: Any) -> Any:
     """Convert ``value`` to the schema type of ``key`` and check its range.
 
@@ -213,62 +259,69 @@ def coerce_value(key: str, value: Any) -> Any:
     if key not in SCHEMA:
         section = key.split('.')[0] if isinstance(key, str) else None
         if section in SECTIONS:
-            raise ConfigError('unknown configuration key {!r} (keys of section {}: {})'.format(
-                key, section, ', '.join(k.split('.', 1)[1] for k in SCHEMA
-                                        if k.startswith(section + '.'))))
-        raise ConfigError('unknown configuration key {!r} (known sections: {})'.format(
-            key, ', '.join(SECTIONS)))
+            raise ConfigError('unknown configuration key {} (keys of section {}: {})'.format(
+                short_repr(key), section, ', '.join(k.split('.', 1)[1] for k in SCHEMA
+                                                    if k.startswith(section + '.'))))
+        raise ConfigError('unknown configuration key {} (known sections: {})'.format(
+            short_repr(key), ', '.join(SECTIONS)))
     field = SCHEMA[key]
-    bad = ConfigError('{} must be {}, got {!r}'.format(key, field.range_text(), value))
+
+    def bad() -> ConfigError:
+        return ConfigError('{} must be {}, got {}'.format(
+            key, field.range_text(), short_repr(value)))
     if field.kind == 'bool':
         if isinstance(value, bool):
             return value
         if isinstance(value, str) and value.lower() in ('true', 'false'):
             return value.lower() == 'true'
-        raise bad
+        raise bad()
     if field.kind == 'str':
         if not isinstance(value, str) or (field.choices and value not in field.choices):
-            raise bad
+            raise bad()
         return value
     if field.kind == 'int':
         if isinstance(value, bool):
-            raise bad
+            raise bad()
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         if isinstance(value, str):
             try:
                 value = int(value)
             except ValueError:
-                raise bad from None
+                raise bad() from None
         if not isinstance(value, int):
-            raise bad
+            raise bad()
         try:
             _check_range(key, field, float(value), value)
         except OverflowError:
-            raise bad from None
+            raise bad() from None
         return value
     if field.kind == 'float':
         number = _to_float(value)
         if number is None:
-            raise bad
+            raise bad()
         _check_range(key, field, number, value)
         return number
     if field.kind == 'xy':
         if isinstance(value, str):
             value = _parse_list(value)
-        if not isinstance(value, (list, tuple)) or len(value) != 2:
-            raise bad
+        if not isinstance(value, _SEQUENCES) or len(value) != 2:
+            raise bad()
         pair = [_to_float(v) for v in value]
         if any(v is None for v in pair):
-            raise bad
+            raise bad()
+        for number in pair:
+            _check_range(key, field, number, value)
         return pair
     raise AssertionError('unhandled kind ' + field.kind)  # pragma: no cover
 
 
 def _parse_list(text: str) -> Any:
+    if len(text) > 1000:    # "[x, y]" of two numbers; anything longer is not one
+        return None
     try:
         return yaml.safe_load(text)
-    except yaml.YAMLError:
+    except (yaml.YAMLError, ValueError, RecursionError):
         return None
 
 
@@ -296,7 +349,8 @@ def _check_range(key: str, field: Field, number: float, raw: Any) -> None:
     if field.high is not None:
         ok &= number < field.high if field.high_open else number <= field.high
     if not ok:
-        raise ConfigError('{} must be {}, got {!r}'.format(key, field.range_text(), raw))
+        raise ConfigError('{} must be {}, got {}'.format(key, field.range_text(),
+                                                         short_repr(raw)))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -440,33 +494,173 @@ def _flatten(data: Any, source: str) -> dict[str, Any]:
             flat[section] = body
             continue
         if section not in SECTIONS:
-            raise ConfigError('{}: unknown configuration section {!r} (known: {})'.format(
-                source, section, ', '.join(SECTIONS)))
+            raise ConfigError('{}: unknown configuration section {} (known: {})'.format(
+                source, short_repr(section), ', '.join(SECTIONS)))
         if body is None:
             continue  # a section whose keys are all commented out
         if not isinstance(body, dict):
-            raise ConfigError('{}: section {!r} must be a mapping of keys, got {!r}'.format(
-                source, section, body))
+            raise ConfigError('{}: section {!r} must be a mapping of keys, got {}'.format(
+                source, section, short_repr(body)))
         for name, value in body.items():
             flat['{}.{}'.format(section, name)] = value
     return flat
 
 
-def read_config_file(path: str | Path) -> dict[str, Any]:
-    """Read a YAML config file (any subset of keys) into a flat dict, not yet validated."""
-    path = Path(path)
+class _ConfigLoader(yaml.SafeLoader):
+    """yaml.SafeLoader (no tags beyond the YAML core schema, nothing is run).
+
+    :func:`load_yaml_document` composes the document with it, checks the node graph
+    (:func:`_check_nodes`) and only then constructs Python objects.
+    """
+
+
+class _YamlLimit(Exception):
+    """A YAML document breaks a limit of :func:`_check_nodes`; the message says which."""
+
+
+_MERGE_TAG = 'tag:yaml.org,2002:merge'
+
+
+def _check_nodes(root: yaml.Node) -> None:
+    """Refuse duplicate mapping keys and documents that expand to too many values.
+
+    Counts every node as often as aliases make it appear (a node reached through k aliases
+    counts k times) and stops at :data:`MAX_YAML_VALUES`; a node that contains itself
+    (``&a [*a]``) is refused.  A key given twice in one mapping is named with its dotted
+    path and both lines (PyYAML would keep the last one silently; a duplicated section
+    would drop the first one's keys).
+    """
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+
+    def size(node: yaml.Node, path: str) -> int:
+        ident = id(node)
+        if ident in sizes:
+            return sizes[ident]
+        if ident in active:
+            raise _YamlLimit('an alias refers to a value that contains it')
+        active.add(ident)
+        total = 1
+        if isinstance(node, yaml.SequenceNode):
+            for item in node.value:
+                total += size(item, path)
+                if total > MAX_YAML_VALUES:
+                    break
+        elif isinstance(node, yaml.MappingNode):
+            seen: dict[str, int] = {}
+            for key_node, value_node in node.value:
+                name = None
+                if isinstance(key_node, yaml.ScalarNode) and key_node.tag != _MERGE_TAG:
+                    name = key_node.value
+                    line = key_node.start_mark.line + 1
+                    if name in seen:
+                        what = 'section' if not path else 'key'
+                        raise _YamlLimit('{} {} is given twice (lines {} and {})'.format(
+                            what, short_repr(path + name), seen[name], line))
+                    seen[name] = line
+                child = path + (name + '.' if name is not None else '?.')
+                total += size(key_node, child) + size(value_node, child)
+                if total > MAX_YAML_VALUES:
+                    break
+        active.discard(ident)
+        if total > MAX_YAML_VALUES:
+            raise _YamlLimit('more than {} values with its aliases expanded'.format(
+                MAX_YAML_VALUES))
+        sizes[ident] = total
+        return total
+
+    size(root, '')
+
+
+def load_yaml_document(text: str, source: str) -> Any:
+    """Parse one YAML document of a configuration (safe schema, bounded, no duplicates).
+
+    Raises
+    ------
+    ConfigError
+        naming ``source`` (and the line, the duplicate key or the limit) when the text is
+        not valid YAML, repeats a key, or expands beyond :data:`MAX_YAML_VALUES` values.
+
+    """
+    loader = _ConfigLoader(text)
     try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError('config file {} does not exist'.format(path)) from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ConfigError('cannot read config file {}: {}'.format(path, err)) from None
-    try:
-        data = yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_nodes(node)
+        return loader.construct_document(node)
     except yaml.YAMLError as err:
         mark = getattr(err, 'problem_mark', None)
         where = ' at line {}'.format(mark.line + 1) if mark is not None else ''
-        raise ConfigError('config file {} is not valid YAML{}'.format(path, where)) from None
+        raise ConfigError('{} is not valid YAML{}'.format(source, where)) from None
+    except _YamlLimit as err:
+        raise ConfigError('{}: {}'.format(source, err)) from None
+    except RecursionError:
+        raise ConfigError('{}: values nested too deeply'.format(source)) from None
+    except ValueError as err:       # e.g. an integer of more than 4300 digits
+        raise ConfigError('{}: {}'.format(source, short_repr(str(err))[1:-1])) from None
+    finally:
+        loader.dispose()
+
+
+def _read_bounded(path: Path) -> bytes:
+    """Content of the regular file ``path``, at most :data:`MAX_CONFIG_BYTES` bytes.
+
+    Opened non-blocking, so a FIFO cannot hang the open; devices (``/dev/zero``,
+    ``/dev/urandom``), directories and other non-regular files are refused before a
+    byte is read.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, 'O_CLOEXEC', 0))
+    except FileNotFoundError:
+        raise ConfigError('config file {} does not exist'.format(path)) from None
+    except OSError as err:
+        raise ConfigError('cannot read config file {}: {}'.format(
+            path, err.strerror or err)) from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = 'a directory' if stat.S_ISDIR(info.st_mode) else 'not a regular file'
+            raise ConfigError('cannot read config file {}: {} (a config file must be a '
+                              'regular file of at most {} bytes)'.format(
+                                  path, kind, MAX_CONFIG_BYTES))
+        if info.st_size > MAX_CONFIG_BYTES:
+            raise ConfigError('cannot read config file {}: {} bytes, at most {} are '
+                              'allowed'.format(path, info.st_size, MAX_CONFIG_BYTES))
+        chunks, left = [], MAX_CONFIG_BYTES + 1
+        while left > 0:
+            chunk = os.read(fd, left)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            left -= len(chunk)
+    except OSError as err:
+        raise ConfigError('cannot read config file {}: {}'.format(
+            path, err.strerror or err)) from None
+    finally:
+        os.close(fd)
+    data = b''.join(chunks)
+    if len(data) > MAX_CONFIG_BYTES:     # the file grew while it was read
+        raise ConfigError('cannot read config file {}: more than {} bytes, at most {} are '
+                          'allowed'.format(path, MAX_CONFIG_BYTES, MAX_CONFIG_BYTES))
+    return data
+
+
+def read_config_file(path: str | Path) -> dict[str, Any]:
+    """Read a YAML config file (any subset of keys) into a flat dict, not yet validated.
+
+    The file must be a regular file of at most :data:`MAX_CONFIG_BYTES` bytes of UTF-8
+    (other files are refused before they are read); the YAML must not repeat a key and
+    must not expand beyond :data:`MAX_YAML_VALUES` values.
+    """
+    path = Path(path)
+    raw = _read_bounded(path)
+    try:
+        text = raw.decode('utf-8')
+    except UnicodeDecodeError as err:
+        raise ConfigError('cannot read config file {}: not UTF-8 text ({})'.format(
+            path, err.reason)) from None
+    data = load_yaml_document(text, 'config file {}'.format(path))
     return _flatten(data, str(path))
 
 
