@@ -43,9 +43,16 @@ def expected_planned_bits(source_xy, destination_xy) -> float:
     return total
 
 
-def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = '/ub1'
-                      ) -> dict:
-    """Write the synthetic mission bag at ``path``; return the expected summary values."""
+def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = '/ub1',
+                      hostile: dict | None = None) -> dict:
+    """Write the synthetic mission bag at ``path``; return the expected summary values.
+
+    ``hostile`` replaces parts of the replan (the second plan and schedules) to build bad
+    bags: ``plan_b`` (positions (5, 2) or (5, 3)), ``tau_b``, ``eta_b``, ``slot_s_b`` (the
+    schedule's slot length), ``config_text`` (the stored configuration); the expected
+    values are then those of the unchanged bag.
+    """
+    hostile = dict(hostile or {})
     ts = get_typestore(Stores.ROS2_JAZZY)
     types = ts.types
     Time = types['builtin_interfaces/msg/Time']
@@ -70,15 +77,18 @@ def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = 
             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
 
     def plan(q) -> object:
+        q = np.asarray(q, dtype=float)
+        if q.shape[1] == 2:
+            q = np.column_stack([q, np.full(q.shape[0], ALTITUDE_M)])
         return PathMsg(header=header(START_S), poses=[
-            pose(START_S + n * SLOT_S, (x, y, ALTITUDE_M)) for n, (x, y) in enumerate(q)])
+            pose(START_S + n * SLOT_S, xyz) for n, xyz in enumerate(q)])
 
-    def schedule(plan_id: int, tau, eta) -> object:
+    def schedule(plan_id: int, tau, eta, slot_s: float = SLOT_S) -> object:
         n1 = len(tau)
         return Array(layout=Layout(dim=[Dim(label='tau_eta', size=2, stride=2 * n1),
                                         Dim(label='slot', size=n1, stride=n1)],
                                    data_offset=3),
-                     data=np.array([START_S, SLOT_S, float(plan_id)] + list(tau) + list(eta)))
+                     data=np.array([START_S, slot_s, float(plan_id)] + list(tau) + list(eta)))
 
     def command(mode: int, eta: float, slot: int) -> object:
         return Array(layout=Layout(dim=[Dim(label='mode_eta_slot', size=3, stride=3)],
@@ -90,11 +100,14 @@ def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = 
     msgs.append((pre + 'plan', 'nav_msgs/msg/Path', 99.9, plan(PLAN_A)))
     msgs.append((pre + 'schedule', 'std_msgs/msg/Float64MultiArray', 99.9,
                  schedule(0, TAU_A, ETA_A)))
-    msgs.append((pre + 'plan', 'nav_msgs/msg/Path', 101.05, plan(PLAN_B)))
+    msgs.append((pre + 'plan', 'nav_msgs/msg/Path', 101.05,
+                 plan(hostile.get('plan_b', PLAN_B))))
+    replan = (1, hostile.get('tau_b', TAU_B), hostile.get('eta_b', ETA_B),
+              hostile.get('slot_s_b', SLOT_S))
     msgs.append((pre + 'schedule', 'std_msgs/msg/Float64MultiArray', 101.05,
-                 schedule(1, TAU_B, ETA_B)))
+                 schedule(*replan)))
     msgs.append((pre + 'schedule', 'std_msgs/msg/Float64MultiArray', 101.5,
-                 schedule(1, TAU_B, ETA_B)))
+                 schedule(*replan)))
     # Poses: the plan in force (A before its replacement at 101.05 s, then B) at the stamp
     # plus a known offset in y; one pose before the mission start and one after its end with
     # large offsets, which the report must leave out.
@@ -135,6 +148,8 @@ def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = 
     msgs.append(('/chatter', 'std_msgs/msg/String', 100.2, String(data='not a mission topic')))
 
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        if 'config_text' in hostile:
+            writer.set_custom_data('uavbc_ros.config', hostile['config_text'])
         conns = {}
         for topic, msgtype, _t, _m in msgs:
             if topic not in conns:

@@ -173,3 +173,60 @@ def test_infeasible_problem_exits_3_with_best_value(sets, fragments, capsys):
     captured = capsys.readouterr()
     check_one_line(code, '', captured.err, fragments, status=3)
     assert 'VIOLATED' in captured.out
+
+
+# --- output paths are checked before any work (a mission is not flown for nothing) --------
+
+@pytest.mark.parametrize('make, fragments', [
+    (lambda tmp: tmp, ['is a directory']),
+    (lambda tmp: tmp / 'nodir' / 'out.json', ['does not exist']),
+    (lambda tmp: tmp / 'afile' / 'out.json', ['is not a directory']),
+], ids=['directory', 'missing_parent', 'file_parent'])
+@pytest.mark.parametrize('command, option', [('plan', '--out'),
+                                             ('mission', '--summary-json')])
+def test_bad_output_file_exits_2_before_any_work(command, option, make, fragments, tmp_path,
+                                                 capsys):
+    """An output file that cannot be written: exit 2 before planning or flying.
+
+    Before the check, ``uavbc mission --summary-json DIR`` flew the whole mission and lost
+    the summary to an IsADirectoryError traceback.
+    """
+    (tmp_path / 'afile').write_text('x')
+    path = make(tmp_path)
+    code = main([command, *SHORT, option, str(path)])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, [option, str(path), *fragments])
+    assert captured.out == ''       # nothing was planned or flown
+
+
+@pytest.mark.parametrize('command, option', [('mission', '--bag'), ('report', '--out')])
+def test_bad_output_directory_exits_2_before_any_work(command, option, tmp_path, capsys):
+    """An output directory that is a file, or below one: exit 2, nothing read or flown."""
+    afile = tmp_path / 'afile'
+    afile.write_text('x')
+    head = [command, *SHORT] if command == 'mission' else [command, str(tmp_path / 'nobag')]
+    for path, fragment in ((afile, 'exists and is not a directory'),
+                           (afile / 'sub', 'is not a directory')):
+        code = main([*head, option, str(path)])
+        captured = capsys.readouterr()
+        check_one_line(code, captured.out, captured.err, [option, str(path), fragment])
+        assert captured.out == ''
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason='root may write into a read-only-mode '
+                    'directory, so the check cannot be observed as root')
+def test_unwritable_output_directory_exits_2(tmp_path, capsys):
+    """A directory without write permission is refused for every output option."""
+    locked = tmp_path / 'locked'
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        for argv, option in ((['plan', *SHORT, '--out', str(locked / 'p.json')], '--out'),
+                             (['mission', *SHORT, '--summary-json', str(locked / 's.json')],
+                              '--summary-json'),
+                             (['report', str(tmp_path), '--out', str(locked / 'r')], '--out')):
+            code = main(argv)
+            captured = capsys.readouterr()
+            check_one_line(code, captured.out, captured.err, [option, 'not writable'])
+    finally:
+        locked.chmod(0o700)

@@ -18,22 +18,30 @@ import contextlib
 import dataclasses
 import importlib
 from pathlib import Path
-import struct
 from typing import Any, Iterable, Iterator
 
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
                                 QosTime)
-from rosbags.rosbag2 import Reader, ReaderError
+from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 
 from .topics import QosSpec
 
-#: Errors that rosbags and its storage plugins raise on broken files.
-_READ_ERRORS = (ReaderError, OSError, ValueError, KeyError, IndexError, TypeError, ArithmeticError,
-                struct.error, EOFError, UnicodeDecodeError)
+#: Errors raised while rosbags reads a bag.  A hostile file can fail in any library below
+#: rosbags, each with its own exception class: ReaderError (metadata, MCAP records),
+#: SerdeError (CDR: string or sequence lengths beyond the message, encapsulation 7),
+#: ZstdError (a plain file whose metadata claims zstd), struct.error, KeyError,
+#: TypeError, MemoryError, ...  So every Exception raised inside the reader is a damaged
+#: bag, reported as one line naming it.
+_READ_ERRORS = (Exception,)
 
 #: rmw's "infinite" duration, as Jazzy writes it into metadata.yaml.
 INFINITE_TIME = QosTime(9223372036, 854775807)
+#: The infinite durations of the Foxy rmw implementations (Fast DDS, Connext; Cyclone's is
+#: INFINITE_TIME), which rosbag2's reader maps to INFINITE_TIME (rosbag2_storage qos.cpp).
+FOXY_INFINITE_TIMES = (QosTime(0x7FFFFFFF, 0xFFFFFFFF), QosTime(0x7FFFFFFF, 0x7FFFFFFF))
+#: Largest metadata.yaml read [bytes] (a mission of a few hours writes a few KB).
+MAX_METADATA_BYTES = 16 * 1024 * 1024
 
 
 class BagError(Exception):
@@ -71,7 +79,17 @@ class BagInfo:
 def _reason(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     first = text[0] if text else type(err).__name__
+    if len(first) > 200:
+        first = first[:197] + '...'
     return first.rstrip('.')
+
+
+def _count(value: Any, what: str, path: Path) -> int:
+    """Check a message count or timestamp of the metadata: an integer >= 0, else BagError."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise BagError('bag {}: metadata gives {} = {!r}, expected an integer >= 0'.format(
+            path, what, value if not isinstance(value, str) else value[:40]))
+    return value
 
 
 def _check_path(path: Path) -> None:
@@ -79,6 +97,13 @@ def _check_path(path: Path) -> None:
         raise BagError('bag {} does not exist'.format(path))
     if path.is_dir() and not (path / 'metadata.yaml').exists():
         raise BagError('{} is not a rosbag2 bag (no metadata.yaml)'.format(path))
+    if path.is_dir():
+        meta = path / 'metadata.yaml'
+        if not meta.is_file():
+            raise BagError('bag {}: metadata.yaml is not a regular file'.format(path))
+        if meta.stat().st_size > MAX_METADATA_BYTES:
+            raise BagError('bag {}: metadata.yaml has {} bytes, at most {} are read'.format(
+                path, meta.stat().st_size, MAX_METADATA_BYTES))
     if path.is_file() and path.suffix not in ('.mcap', '.db3'):
         raise BagError('{} is not a rosbag2 bag (expected a bag directory, .mcap or .db3 '
                        'file)'.format(path))
@@ -101,11 +126,21 @@ def open_bag(path: str | Path) -> Iterator[Reader]:
             reader.close()
 
 
+def normalized_qos(qos: Qos) -> Qos:
+    """Return ``qos`` with the Foxy encodings of an infinite duration as INFINITE_TIME."""
+    changes = {name: INFINITE_TIME for name in ('deadline', 'lifespan',
+                                                'liveliness_lease_duration')
+               if getattr(qos, name) in FOXY_INFINITE_TIMES}
+    return dataclasses.replace(qos, **changes) if changes else qos
+
+
 def _info_from_reader(path: Path, reader: Reader) -> BagInfo:
     topics: dict[str, TopicInfo] = {}
     for conn in reader.connections:
+        _count(conn.msgcount, 'message_count of topic {}'.format(conn.topic), path)
         previous = topics.get(conn.topic)
-        qos = tuple(getattr(conn.ext, 'offered_qos_profiles', ()) or ())
+        qos = tuple(normalized_qos(q) for q in getattr(conn.ext, 'offered_qos_profiles', ())
+                    or ())
         if previous is not None:
             if previous.msgtype != conn.msgtype:
                 raise BagError('bag {}: topic {} is recorded with two types, {} and {}'.format(
@@ -117,10 +152,13 @@ def _info_from_reader(path: Path, reader: Reader) -> BagInfo:
             topics[conn.topic] = TopicInfo(conn.topic, conn.msgtype, conn.msgcount, qos,
                                            conn.digest or '')
     custom = getattr(getattr(reader.storage, 'metadata', None), 'custom', None) or {}
-    count = reader.message_count
+    if not isinstance(custom, dict):
+        raise BagError('bag {}: metadata custom_data must be a mapping, got {}'.format(
+            path, type(custom).__name__))
+    count = _count(reader.message_count, 'message_count', path)
     return BagInfo(path=path, topics=topics, message_count=count,
-                   start_ns=reader.start_time if count else 0,
-                   end_ns=reader.end_time if count else 0,
+                   start_ns=_count(reader.start_time, 'starting_time', path) if count else 0,
+                   end_ns=_count(reader.end_time, 'the end time', path) if count else 0,
                    custom_data={str(k): str(v) for k, v in dict(custom).items()})
 
 
@@ -130,6 +168,8 @@ def read_info(path: str | Path, require_messages: bool = True) -> BagInfo:
     with open_bag(path) as reader:
         try:
             info = _info_from_reader(path, reader)
+        except BagError:
+            raise
         except _READ_ERRORS as err:
             raise BagError('cannot read bag {}: {}'.format(path, _reason(err))) from None
     if require_messages and info.message_count == 0:
@@ -150,10 +190,11 @@ def iter_raw(path: str | Path, topics: Iterable[str] | None = None
         conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
         if not conns:
             return
-        expected = sum(int(c.msgcount) for c in conns)
+        expected = sum(_count(c.msgcount, 'message_count of topic ' + c.topic, path)
+                       for c in conns)
         count = 0
         try:
-            for conn, timestamp, raw in reader.messages(connections=conns):
+            for conn, timestamp, raw in _paired_messages(reader, conns):
                 count += 1
                 yield conn.topic, conn.msgtype, int(timestamp), bytes(raw)
         except _READ_ERRORS as err:
@@ -161,6 +202,43 @@ def iter_raw(path: str | Path, topics: Iterable[str] | None = None
         if count != expected:
             raise BagError('bag {} is damaged: its storage yields {} of the {} messages its '
                            'metadata lists'.format(path, count, expected))
+
+
+def _paired_messages(reader: Reader, conns: list) -> Iterator[tuple[Any, int, bytes]]:
+    """Messages of the metadata connections ``conns``, paired with storage by topic name.
+
+    rosbags pairs a metadata.yaml topic with a storage channel only when type, format and
+    the parsed offered QoS profiles are identical; bags of older rosbag2 versions (the
+    version 4 metadata of rosbag2's own ``talker`` test bag) store Foxy's infinite
+    durations in the file and 0 in metadata.yaml, so no message would be read.  rosbag2
+    pairs by topic name (and type), which is what is done here for bag directories.
+    """
+    storage = reader.storage
+    storages = getattr(storage, 'storages', None)
+    metadata = getattr(storage, 'metadata', None)
+    if storages is None or metadata is None:     # a single .mcap/.db3 file: one source
+        yield from reader.messages(connections=conns)
+        return
+    wanted = {(c.topic, c.msgtype): c for c in conns}
+    per_message = getattr(metadata, 'compression_mode', None) == 'message'
+    for part in storages:
+        pairs = {c.id: wanted[(c.topic, c.msgtype)] for c in part.connections
+                 if (c.topic, c.msgtype) in wanted}
+        chosen = [c for c in part.connections if c.id in pairs]
+        if not chosen:
+            continue
+        for conn, timestamp, raw in part.messages(chosen):
+            if per_message:
+                raw = _zstd_decompress(raw)
+            yield pairs[conn.id], timestamp, raw
+
+
+def _zstd_decompress(raw: bytes) -> bytes:
+    try:
+        from compression import zstd           # Python >= 3.14
+    except ImportError:
+        from backports import zstd             # what rosbags uses before 3.14
+    return zstd.decompress(raw)
 
 
 def iter_messages(path: str | Path, topics: Iterable[str] | None = None, typestore=None
@@ -171,13 +249,35 @@ def iter_messages(path: str | Path, topics: Iterable[str] | None = None, typesto
         if msgtype not in typestore.types:
             raise BagError('bag {}: topic {} has message type {}, unknown to the ROS 2 Jazzy '
                            'typestore'.format(path, topic, msgtype))
-        try:
-            msg = typestore.deserialize_cdr(raw, msgtype)
-        except _READ_ERRORS + (AssertionError,) as err:
-            raise BagError('bag {}: a message on {} at t = {} ns cannot be decoded as {} '
-                           '({})'.format(path, topic, timestamp, msgtype, _reason(err))
-                           ) from None
-        yield topic, msgtype, timestamp, msg
+        yield topic, msgtype, timestamp, _decode(typestore, path, topic, msgtype, timestamp,
+                                                 raw)
+
+
+def check_decodable(path: str | Path, topics: Iterable[str] | None = None, typestore=None
+                    ) -> int:
+    """Read every message of ``topics`` and decode those of the Jazzy types; return the count.
+
+    Raises :class:`BagError` naming the bag, topic and time of the first message that
+    cannot be read or decoded (a string or sequence length beyond the message, an unknown
+    CDR encapsulation), so that a replay refuses a hostile bag before publishing anything.
+    Messages of types the typestore does not know are read but not decoded.
+    """
+    typestore = typestore if typestore is not None else jazzy_typestore()
+    count = 0
+    for topic, msgtype, timestamp, raw in iter_raw(path, topics):
+        if msgtype in typestore.types:
+            _decode(typestore, path, topic, msgtype, timestamp, raw)
+        count += 1
+    return count
+
+
+def _decode(typestore, path, topic: str, msgtype: str, timestamp: int, raw: bytes) -> Any:
+    try:
+        return typestore.deserialize_cdr(raw, msgtype)
+    except _READ_ERRORS as err:
+        raise BagError('bag {}: a message on {} at t = {} ns cannot be decoded as {} '
+                       '({})'.format(path, topic, timestamp, msgtype, _reason(err))
+                       ) from None
 
 
 # --- QoS ----------------------------------------------------------------------------------

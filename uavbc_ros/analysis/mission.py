@@ -26,7 +26,7 @@ import numpy as np
 
 from .bag import BagError, BagInfo, iter_messages, read_info
 from .topics import MISSION_TOPIC_SPECS, MISSION_TOPICS, relative_name
-from ..core.config import Config
+from ..core.config import Config, ConfigError, SCHEMA
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import energy_margin_j, Scenario
 
@@ -35,6 +35,10 @@ CONFIG_CUSTOM_KEY = 'uavbc_ros.config'
 #: Float64 topics read as time series.
 SERIES_TOPICS = ('energy_j', 'delivered_bits', 'harvested_power_w', 'rate_bps',
                  'uplink_rate_bps')
+#: Mission topics the rows of the report are computed from; a bag without one of them gets
+#: a warning that names it (its rows are n/a).
+REPORT_TOPICS = ('plan', 'schedule', 'pose', 'energy_j', 'delivered_bits',
+                 'backscatter/command', 'diagnostics')
 _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?')
 
 
@@ -140,6 +144,15 @@ def _time_s(stamp: Any) -> float:
     return float(stamp.sec) + float(stamp.nanosec) * 1e-9
 
 
+#: Plan positions and poses farther than this from the origin horizontally are not
+#: interpreted (the range of the ``*_xy_m`` configuration keys) [m].
+XY_LIMIT_M = SCHEMA['scenario.start_xy_m'].high
+#: Plan altitudes must be in (0, this] (the range of ``scenario.altitude_m``) [m].
+ALTITUDE_LIMIT_M = SCHEMA['scenario.altitude_m'].high
+#: A schedule's slot length must be in (0, this] (the range of ``scenario.slot_s``) [s].
+SLOT_LIMIT_S = SCHEMA['scenario.slot_s'].high
+
+
 def _parse_schedule(msg: Any, t_s: float) -> ScheduleRecord:
     data = np.asarray(msg.data, dtype=float)
     dims = list(msg.layout.dim)
@@ -148,9 +161,31 @@ def _parse_schedule(msg: Any, t_s: float) -> ScheduleRecord:
     if n1 < 1 or data.size != offset + 2 * n1 or not np.all(np.isfinite(data)):
         raise ValueError('schedule with {} values does not match its layout (N + 1 = {})'
                          .format(data.size, n1))
-    return ScheduleRecord(t_s=t_s, start_s=float(data[0]), slot_s=float(data[1]),
-                          plan_id=int(round(data[2])), tau=data[offset:offset + n1].copy(),
-                          eta=data[offset + n1:offset + 2 * n1].copy())
+    start_s, slot_s = float(data[0]), float(data[1])
+    tau, eta = data[offset:offset + n1].copy(), data[offset + n1:offset + 2 * n1].copy()
+    if not 0.0 < slot_s <= SLOT_LIMIT_S:
+        raise ValueError('schedule slot_s = {:g} s is outside (0, {:g}] s'.format(
+            slot_s, SLOT_LIMIT_S))
+    if start_s < 0.0:
+        raise ValueError('schedule start t0 = {:g} s is negative'.format(start_s))
+    if tau.min() < 0.0 or tau.max() > 1.0:
+        raise ValueError('schedule tau outside [0, 1] (min {:g}, max {:g})'.format(
+            tau.min(), tau.max()))
+    if eta.min() < 0.0 or eta.max() >= 1.0:
+        raise ValueError('schedule eta outside [0, 1) (min {:g}, max {:g})'.format(
+            eta.min(), eta.max()))
+    return ScheduleRecord(t_s=t_s, start_s=start_s, slot_s=slot_s,
+                          plan_id=int(round(data[2])), tau=tau, eta=eta)
+
+
+def _check_position(xyz: np.ndarray, what: str) -> None:
+    """Positions (..., 3) must be finite, within XY_LIMIT_M, altitude within limits."""
+    if not np.all(np.isfinite(xyz)):
+        raise ValueError('{} positions must be finite'.format(what))
+    if np.abs(xyz[..., :2]).max() > XY_LIMIT_M or np.abs(xyz[..., 2]).max() > \
+            ALTITUDE_LIMIT_M:
+        raise ValueError('{} positions must be within +-{:g} m horizontally and {:g} m '
+                         'vertically'.format(what, XY_LIMIT_M, ALTITUDE_LIMIT_M))
 
 
 def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
@@ -178,13 +213,25 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
     poses: list[tuple[float, float, float, float, float]] = []
     series: dict[str, list[tuple[float, float]]] = {name: [] for name in SERIES_TOPICS}
     commands: list[tuple[float, float, float]] = []
+    missing = [name for name in REPORT_TOPICS
+               if not any(rel == name and info.topics[t].message_count > 0
+                          for t, rel in wanted.items())]
+    if missing:
+        data.warnings.append('bag {} has no messages on the mission topics {} (namespace {}): '
+                             'what they report is n/a'.format(bag, ', '.join(missing),
+                                                              ns or '/'))
+    skipped: dict[str, list] = {}       # topic -> [count, first time, first reason]
     for topic, _msgtype, stamp_ns, msg in iter_messages(bag, wanted):
         rel = wanted[topic]
         t_s = stamp_ns * 1e-9
         try:
             _add_message(data, rel, t_s, msg, poses, series, commands)
-        except (ValueError, IndexError, TypeError) as err:
-            data.warnings.append('{} at t = {:.3f} s skipped: {}'.format(topic, t_s, err))
+        except (ValueError, IndexError, TypeError, OverflowError) as err:
+            entry = skipped.setdefault(topic, [0, t_s, str(err)])
+            entry[0] += 1
+    for topic, (count, first_s, reason) in skipped.items():
+        data.warnings.append('{} message{} on {} skipped (first at t = {:.3f} s: {})'.format(
+            count, 's' if count > 1 else '', topic, first_s, reason))
     if poses:
         arr = np.asarray(poses, dtype=float)
         data.pose_t_s, data.pose_stamp_s, data.pose_xyz_m = arr[:, 0], arr[:, 1], arr[:, 2:]
@@ -206,18 +253,29 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
         stamps = np.array([_time_s(p.header.stamp) for p in msg.poses])
         xyz = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                         for p in msg.poses], dtype=float)
+        _check_position(xyz, 'plan')
+        if np.any(xyz[:, 2] <= 0.0):
+            raise ValueError('plan altitudes must be > 0')
+        if np.any(np.diff(stamps) <= 0.0):
+            raise ValueError('plan pose stamps must increase')
         data.plans.append(PlanRecord(t_s=t_s, stamps_s=stamps, xyz_m=xyz))
     elif rel == 'schedule':
         data.schedules.append(_parse_schedule(msg, t_s))
     elif rel == 'pose':
         p = msg.pose.position
+        _check_position(np.array([p.x, p.y, p.z], dtype=float), 'pose')
         poses.append((t_s, _time_s(msg.header.stamp), p.x, p.y, p.z))
     elif rel in series:
-        series[rel].append((t_s, float(msg.data)))
+        value = float(msg.data)
+        if not math.isfinite(value):
+            raise ValueError('{} must be finite, got {!r}'.format(rel, value))
+        series[rel].append((t_s, value))
     elif rel == 'backscatter/command':
         values = np.asarray(msg.data, dtype=float)
         if values.size != 3:
             raise ValueError('command has {} values, expected 3'.format(values.size))
+        if not np.all(np.isfinite(values)):
+            raise ValueError('command values must be finite')
         commands.append((t_s, values[0], values[1]))
     elif rel == 'diagnostics':
         for status in msg.status:
@@ -228,15 +286,29 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
 
 # --- configuration and positions ------------------------------------------------------------
 def config_from_bag(info: BagInfo) -> Config | None:
-    """Return the configuration the recorder stored in the bag's custom data, if any."""
+    """Return the configuration the recorder stored in the bag's custom data, if any.
+
+    Raises :class:`BagError` naming the bag when the stored text is not JSON, not a mapping
+    of configuration keys, or not a valid configuration (``--config`` / ``--set`` of
+    ``uavbc report`` replace it).
+    """
     text = info.custom_data.get(CONFIG_CUSTOM_KEY)
     if not text:
         return None
+    where = 'bag {}: the stored configuration (custom_data {})'.format(
+        info.path, CONFIG_CUSTOM_KEY)
+    hint = '; give --config or --set to report with another'
     try:
         flat = json.loads(text)
-    except json.JSONDecodeError:
-        return None
-    return Config.from_flat(flat)
+    except (ValueError, RecursionError):
+        raise BagError(where + ' is not valid JSON' + hint) from None
+    if not isinstance(flat, dict):
+        raise BagError('{} must be a mapping of configuration keys, got {}{}'.format(
+            where, type(flat).__name__, hint))
+    try:
+        return Config.from_flat(flat)
+    except ConfigError as err:
+        raise BagError('{} is invalid: {}{}'.format(where, err, hint)) from None
 
 
 def _xy_from_text(text: str) -> np.ndarray | None:

@@ -39,7 +39,8 @@ import threading
 import time
 from typing import Any
 
-from uavbc_ros.commands.common import add_config_arguments, config_from_args, fail
+from uavbc_ros.commands.common import (add_config_arguments, config_from_args, fail,
+                                       output_path_error)
 from uavbc_ros.core.config import Config, ConfigError, parse_set_options, SCHEMA
 import yaml
 
@@ -120,6 +121,10 @@ class MissionOptions:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``uavbc mission``; returns the exit status."""
+    bad_output = output_path_error(files={'--summary-json': args.summary_json},
+                                   dirs={'--bag': args.bag, '--log-dir': args.log_dir})
+    if bad_output:
+        return fail(bad_output)
     try:
         cfg = config_from_args(args)
         options = options_from_args(args)

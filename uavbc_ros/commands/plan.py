@@ -12,7 +12,8 @@ import json
 from pathlib import Path
 import sys
 
-from uavbc_ros.commands.common import add_config_arguments, config_from_args, ConfigError, fail
+from uavbc_ros.commands.common import (add_config_arguments, config_from_args, ConfigError,
+                                       fail, output_path_error)
 from uavbc_ros.core.planner import plan_mission, SCHEMES
 from uavbc_ros.core.result import PlanStatus
 from uavbc_ros.core.slot_ipm import describe_backend
@@ -56,9 +57,10 @@ def run(args: argparse.Namespace) -> int:
         cfg = config_from_args(args)
     except ConfigError as err:
         return fail(err, EXIT_USAGE)
+    bad_output = output_path_error(files={'--out': args.out})
+    if bad_output:
+        return fail(bad_output, EXIT_USAGE)
     out = Path(args.out) if args.out else None
-    if out is not None and out.parent and not out.parent.exists():
-        return fail('--out: directory {} does not exist'.format(out.parent), EXIT_USAGE)
     try:
         result = plan_mission(cfg, args.scheme)
     except SubproblemError as err:   # a subproblem no backend could solve: no plan at all

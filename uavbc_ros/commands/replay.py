@@ -6,22 +6,35 @@ player does), at bag-time offsets divided by ``--rate``.  ``--clock`` also publi
 ``/clock`` (rosgraph_msgs/Clock) with the bag time, at ``--clock-hz`` and just before each
 message, for nodes running with ``use_sim_time``.  ``--loop`` starts over at the end.
 Progress goes to stderr once a second; Ctrl-C (or SIGTERM) stops cleanly with status 0.
-Bad bags, unknown ``--topics`` and message types that are not installed exit with status 2
-and one line on stderr, before anything is published.
+Bad bags (every message is read and decoded first), unknown ``--topics`` and a bag none
+of whose message types is installed exit with status 2 and one line on stderr, before
+anything is published; a topic whose type is not installed is ignored with one line, as
+rosbag2's player does.  The bag is opened, and each publisher has matched the
+subscriptions that discovery reports (up to :data:`MATCH_TIMEOUT_S`), before the clock of
+a pass starts.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
+import math
 import signal
 import sys
 import time
 from typing import Any
 
-from ..analysis.bag import BagError, effective_offer, iter_raw, message_class, read_info
+from ..analysis.bag import (BagError, check_decodable, effective_offer, iter_raw,
+                            message_class, read_info)
 
 EXIT_OK = 0
 EXIT_USAGE = 2
+#: How long [s] the replay waits, after --delay, for its publishers to match every
+#: compatible subscription that discovery has reported (reliable samples published before
+#: the match are not delivered to that subscriber).
+MATCH_TIMEOUT_S = 5.0
+#: Largest --delay, --wait-for-subscribers [s] and --clock-hz [Hz] accepted.
+MAX_WAIT_S = 3600.0
 #: rmw's infinite duration (sec part); anything this large means "no limit".
 _INFINITE_SEC = 2 ** 31 - 1
 
@@ -177,10 +190,38 @@ class _Player:
             (bag_ns - bag0) * 1e-9, (self.info.end_ns - 1 - bag0) * 1e-9, self.published),
             file=sys.stderr, flush=True)
 
+    def wait_for_matching(self, timeout_s: float) -> list[str]:
+        """Wait until each publisher has matched every compatible subscription in the graph.
+
+        Discovery reports a subscription (graph) before its reader and the replay's writer
+        have matched; reliable samples published in between are lost.  Returns the topics
+        still unmatched after ``timeout_s``.
+        """
+        from rclpy.qos import qos_check_compatible, QoSCompatibility
+        deadline = time.monotonic() + timeout_s
+        while True:
+            waiting = []
+            for topic, pub in self.pubs.items():
+                wanted = 0
+                for info in self.node.get_subscriptions_info_by_topic(topic):
+                    compatible, _reason = qos_check_compatible(pub.qos_profile,
+                                                               info.qos_profile)
+                    wanted += compatible != QoSCompatibility.ERROR
+                if pub.get_subscription_count() < wanted:
+                    waiting.append(topic)
+            if not waiting or time.monotonic() >= deadline:
+                return waiting
+            self.wait_until(time.monotonic() + 0.02, None, self.info.start_ns)
+
     def play_once(self) -> None:
         bag0 = self.info.start_ns
+        # Open the bag and read its first message before the clock of the pass starts, so
+        # that the first message is on time (opening takes 0.1-0.2 s).
+        stream = iter_raw(self.info.path, self.topics)
+        first = next(stream, None)
         wall0 = time.monotonic()
-        for topic, _msgtype, stamp_ns, raw in iter_raw(self.info.path, self.topics):
+        for topic, _msgtype, stamp_ns, raw in itertools.chain(
+                [first] if first is not None else [], stream):
             due = wall0 + (stamp_ns - bag0) * 1e-9 / self.args.rate
             self.wait_until(due, wall0, bag0)
             self.publish_clock(stamp_ns)
@@ -200,10 +241,13 @@ def run(args: argparse.Namespace) -> int:
     SIGINT and SIGTERM raise KeyboardInterrupt from the start (also when the parent shell
     ignores SIGINT), so every stop is clean; the previous handlers are restored at the end.
     """
-    if not args.rate > 0.0:
-        return _error('--rate must be > 0, got {!r}'.format(args.rate))
-    if args.delay < 0.0:
-        return _error('--delay must be >= 0, got {!r}'.format(args.delay))
+    if not (math.isfinite(args.rate) and args.rate > 0.0):
+        return _error('--rate must be a finite number > 0, got {!r}'.format(args.rate))
+    for option, value in (('--delay', args.delay), ('--clock-hz', args.clock_hz),
+                          ('--wait-for-subscribers', args.wait_for_subscribers)):
+        if not (math.isfinite(value) and 0.0 <= value <= MAX_WAIT_S):
+            return _error('{} must be a finite number >= 0 and <= {:g}, got {!r}'.format(
+                option, MAX_WAIT_S, value))
     previous = {sig: signal.signal(sig, _raise_interrupt)
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -222,16 +266,22 @@ def _checked_replay(args: argparse.Namespace) -> int:
         topics = _select_topics(info, args.topics)
         if not topics:
             raise BagError('bag {} has no messages to replay'.format(info.path))
-        missing = sorted({info.topics[t].msgtype for t in topics
-                          if message_class(info.topics[t].msgtype) is None})
-        if missing:
+        # As rosbag2's player: a topic whose type is not installed is ignored with a
+        # warning, the others are played; only when none is left is it an error.
+        ignored = {t: info.topics[t].msgtype for t in topics
+                   if message_class(info.topics[t].msgtype) is None}
+        if len(ignored) == len(topics):
             raise BagError('message type(s) {} of bag {} are not installed here'.format(
-                ', '.join(missing), info.path))
-        # Read the storage once so that a truncated or corrupt file fails now, not mid-replay.
-        for _item in iter_raw(info.path, topics):
-            pass
+                ', '.join(sorted(set(ignored.values()))), info.path))
+        topics = [t for t in topics if t not in ignored]
+        # Read (and decode) the storage once so that a truncated, corrupt or hostile file
+        # fails now, not mid-replay.
+        check_decodable(info.path, topics)
     except BagError as err:
         return _error(str(err))
+    for topic, msgtype in sorted(ignored.items()):
+        print('replay: ignoring a topic {}, reason: message type {} is not installed '
+              'here'.format(topic, msgtype), file=sys.stderr, flush=True)
 
     import rclpy
     from rclpy.signals import SignalHandlerOptions
@@ -248,6 +298,11 @@ def _checked_replay(args: argparse.Namespace) -> int:
         if args.wait_for_subscribers > 0.0:
             player.wait_for_subscribers(args.wait_for_subscribers)
         player.wait_until(time.monotonic() + args.delay, None, info.start_ns)
+        unmatched = player.wait_for_matching(MATCH_TIMEOUT_S)
+        if unmatched:
+            print('replay: after {:g} s some subscribers of {} are still not matched; '
+                  'playing anyway'.format(MATCH_TIMEOUT_S, ', '.join(unmatched)),
+                  file=sys.stderr, flush=True)
         while True:
             player.play_once()
             if not args.loop:

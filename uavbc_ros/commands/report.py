@@ -18,6 +18,7 @@ import sys
 from ..analysis.bag import BagError
 from ..analysis.mission import (config_from_bag, format_table, load_mission, planned_curves,
                                 scenario_for, summarize)
+from ..commands.common import collected_warnings, output_path_error
 from ..core.config import ConfigError, load_config
 
 EXIT_OK = 0
@@ -46,6 +47,9 @@ def _error(text: str) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Run the report; returns the exit status."""
+    bad_output = output_path_error(dirs={'--out': args.out})
+    if bad_output:
+        return _error(bad_output)
     try:
         data = load_mission(args.bag, args.namespace)
     except BagError as err:
@@ -60,17 +64,22 @@ def run(args: argparse.Namespace) -> int:
             if cfg is None:
                 cfg = load_config()
                 source = 'defaults (config/default.yaml)'
-    except ConfigError as err:
+    except (ConfigError, BagError) as err:
         return _error(str(err))
-    summary = summarize(data, cfg, source)
     out = Path(args.out)
+    with collected_warnings() as numeric_warnings:
+        summary = summarize(data, cfg, source)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            if not args.no_plots:
+                sc, positions_source = scenario_for(data, cfg)
+                from ..analysis.plots import write_plots
+                paths = write_plots(data, sc, planned_curves(data, sc), positions_source, out)
+                summary['plots'] = [p.name for p in paths]
+        except OSError as err:
+            return _error('cannot write to {}: {}'.format(out, err.strerror or err))
+    summary['warnings'] = summary.get('warnings', []) + list(numeric_warnings)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        if not args.no_plots:
-            sc, positions_source = scenario_for(data, cfg)
-            from ..analysis.plots import write_plots
-            paths = write_plots(data, sc, planned_curves(data, sc), positions_source, out)
-            summary['plots'] = [p.name for p in paths]
         (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     except OSError as err:
         return _error('cannot write to {}: {}'.format(out, err.strerror or err))
