@@ -513,7 +513,7 @@ def test_config_file_size_limit(tmp_path):
 
 @pytest.mark.parametrize('key', sorted(k for k, f in SCHEMA.items() if f.kind == 'xy'))
 def test_xy_keys_have_a_range(key):
-    """x and y within +-1e6 m; 1e155 (which overflowed the model to a traceback) is refused."""
+    """Coordinates within +-1e6 m; 1e155 (which overflowed the model to a traceback) fails."""
     assert coerce_value(key, [-1.0e6, 1.0e6]) == [-1.0e6, 1.0e6]
     for bad in ([1e155, 0.0], [0.0, -1.0e6 - 1.0], '[1e155, 0]', [10 ** 400, 0]):
         with pytest.raises(ConfigError) as err:

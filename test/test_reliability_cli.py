@@ -10,6 +10,7 @@ Geometry that cannot be flown in time and demand that cannot be met exit 3 with
 "infeasible" and the best achievable value.
 """
 
+import json
 import os
 from pathlib import Path
 import subprocess
@@ -230,3 +231,42 @@ def test_unwritable_output_directory_exits_2(tmp_path, capsys):
             check_one_line(code, captured.out, captured.err, [option, 'not writable'])
     finally:
         locked.chmod(0o700)
+
+
+def test_solver_warnings_are_one_line_each_and_in_the_json(tmp_path, capsys):
+    """The RuntimeWarnings of a solve are one stdout line each and the JSON ``warnings``.
+
+    ``radio.ref_gain_db=-200`` overflows the joint step's matrices (the problem is then
+    infeasible, exit 3); before, four lines of warning text and source went to stderr
+    beside the one ``infeasible`` line.
+    """
+    out = tmp_path / 'plan.json'
+    code = main(['plan', '--set', 'scenario.duration_s=10', '--set', 'radio.ref_gain_db=-200',
+                 '--out', str(out)])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, ['infeasible'], status=3)
+    data = json.loads(out.read_text())
+    assert data['warnings'], data.get('warnings')
+    for line in data['warnings']:
+        assert line.startswith('RuntimeWarning: overflow encountered') and '\n' not in line
+        assert '  warning         ' + line in captured.out
+
+
+def test_collected_warnings_records_other_threads_and_counts_repeats():
+    """The helper records warnings of solver threads too and merges repeats into one line."""
+    import threading
+    import warnings
+
+    from uavbc_ros.commands.common import collected_warnings
+
+    def warn():
+        warnings.warn('Solution may be inaccurate.\nTry another solver.', UserWarning)
+    with collected_warnings() as log:
+        workers = [threading.Thread(target=warn) for _ in range(3)]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+    assert len(log) == 1, log
+    assert log[0].startswith('UserWarning: Solution may be inaccurate. (test_reliability_cli')
+    assert log[0].endswith(', 3 times)')

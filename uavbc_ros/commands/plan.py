@@ -12,8 +12,8 @@ import json
 from pathlib import Path
 import sys
 
-from uavbc_ros.commands.common import (add_config_arguments, config_from_args, ConfigError,
-                                       fail, output_path_error)
+from uavbc_ros.commands.common import (add_config_arguments, collected_warnings,
+                                       config_from_args, ConfigError, fail, output_path_error)
 from uavbc_ros.core.planner import plan_mission, SCHEMES
 from uavbc_ros.core.result import PlanStatus
 from uavbc_ros.core.slot_ipm import describe_backend
@@ -62,13 +62,17 @@ def run(args: argparse.Namespace) -> int:
         return fail(bad_output, EXIT_USAGE)
     out = Path(args.out) if args.out else None
     try:
-        result = plan_mission(cfg, args.scheme)
+        with collected_warnings() as solver_warnings:   # one line each, not stderr text
+            result = plan_mission(cfg, args.scheme)
     except SubproblemError as err:   # a subproblem no backend could solve: no plan at all
         return fail('solver failure: {}'.format(err), EXIT_FAILED)
     print('\n'.join(summary_lines(result, cfg)))
+    for line in solver_warnings:
+        print('  warning         ' + line)
     if out is not None:
         data = result.to_json_dict()
         data['config'] = cfg.nested()
+        data['warnings'] = list(solver_warnings)
         try:
             out.write_text(json.dumps(data, indent=1) + '\n')
         except OSError as err:

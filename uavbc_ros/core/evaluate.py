@@ -21,6 +21,16 @@ POSITION_TOL_M = 1e-6
 ENERGY_TOL_J = 1e-12
 BITS_TOL = 1e-3
 RATIO_TOL = 1e-9
+#: Energy causality (eq. 8) also tolerates, at slot n, this many machine epsilons of
+#: sum_{i<=n} delta_t (P_h,i + P_c): the energy a slot could harvest or use.  A schedule's
+#: tau is a float: near 1 its spacing is eps / 2, so the energy (1 - tau_i) delta_t P_h,i
+#: of a slot is defined only to eps / 2 of delta_t P_h,i.  Close to the source at a
+#: micro-metre altitude P_h is 4.5e9 W, one such step is 2.5e-7 J, and no schedule can be
+#: exact to ENERGY_TOL_J; at ordinary geometry (10 m altitude) the term is below 1e-19 J
+#: per slot and the judge is unchanged.  Margins short by more than what the schedule's
+#: floats can express stay violations.
+ENERGY_EPS_TOL = 4.0
+_EPS = float(np.finfo(float).eps)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,14 +128,17 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
         step = np.zeros(0)
     speed_v = float((step - sc.step_m).max()) if step.size else 0.0
     end_v = max(_norm(q[0] - sc.start_xy_m), _norm(q[-1] - sc.end_xy_m))
-    margin = energy_margin_j(sc, q, tau, d2s, harvest_power_at(sc, q, d2)
-                             if isinstance(d2, SlotDistances) else None)
+    power = harvest_power_at(sc, q, d2)
+    margin = energy_margin_j(sc, q, tau, d2s, power)
     used = float(tau.sum() * sc.slot_s * sc.circuit_power_w)
     energy_v = float((-margin).max())
+    resolution = (ENERGY_EPS_TOL * _EPS * sc.slot_s) * np.cumsum(
+        power + sc.circuit_power_w)
+    energy_beyond = float((-margin - resolution).max())
     tau_v = float(max((-tau).max(), (tau - 1.0).max()))
     eta_v = float(max((-eta).max(), (eta - sc.eta_max).max()))
     return plan_verdicts(sc, PlanNumbers(delivered, uplink, speed_v, end_v, energy_v, used,
-                                         tau_v, eta_v), check_demand)
+                                         tau_v, eta_v), check_demand, energy_beyond)
 
 
 class PlanNumbers(typing.NamedTuple):
@@ -148,16 +161,24 @@ class PlanNumbers(typing.NamedTuple):
     eta_bounds: float
 
 
-def plan_verdicts(sc: Scenario, x: PlanNumbers, check_demand: bool = True) -> PlanEvaluation:
-    """Objective and the verdict of every true constraint from a plan's numbers."""
+def plan_verdicts(sc: Scenario, x: PlanNumbers, check_demand: bool = True,
+                  energy_beyond_j: float | None = None) -> PlanEvaluation:
+    """Objective and the verdict of every true constraint from a plan's numbers.
+
+    ``energy_beyond_j`` is the largest energy shortfall beyond the float resolution of the
+    schedule (:data:`ENERGY_EPS_TOL`), computed by :func:`evaluate_plan`; without it
+    (the compiled line-search candidates) the raw shortfall ``x.energy_j`` is judged,
+    which is never more lenient.  ``max_violation`` is always the raw shortfall.
+    """
     delivered = x.delivered_bits
+    beyond = x.energy_j if energy_beyond_j is None else energy_beyond_j
     checks: dict[str, ConstraintCheck] = {}
     checks['speed'] = ConstraintCheck(x.speed_m <= POSITION_TOL_M, x.speed_m, 'm',
                                       'P1:e / eq. 1')
     checks['endpoints'] = ConstraintCheck(x.endpoints_m <= POSITION_TOL_M, x.endpoints_m,
                                           'm', 'P1:f / eq. 2')
     checks['energy_causality'] = ConstraintCheck(
-        x.energy_j <= ENERGY_TOL_J + 1e-9 * x.circuit_energy_j, x.energy_j, 'J',
+        beyond <= ENERGY_TOL_J + 1e-9 * x.circuit_energy_j, x.energy_j, 'J',
         'P1:d / P2:c / eq. 8, one per slot')
     cache_v = delivered - (x.uplink_bits + sc.cache_budget_bits)
     checks['caching'] = ConstraintCheck(cache_v <= BITS_TOL + 1e-9 * delivered, cache_v, 'bit',
