@@ -131,7 +131,7 @@ def normalized_qos(qos: Qos) -> Qos:
     changes = {name: INFINITE_TIME for name in ('deadline', 'lifespan',
                                                 'liveliness_lease_duration')
                if getattr(qos, name) in FOXY_INFINITE_TIMES}
-    return dataclasses.replace(qos, **changes) if changes else qos
+    return qos._replace(**changes) if changes else qos    # Qos is a NamedTuple
 
 
 def _info_from_reader(path: Path, reader: Reader) -> BagInfo:

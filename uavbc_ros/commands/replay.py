@@ -29,6 +29,10 @@ from ..analysis.bag import (BagError, check_decodable, effective_offer, iter_raw
 
 EXIT_OK = 0
 EXIT_USAGE = 2
+#: Default of --wait-for-subscribers [s].  Subscribers that exist before the replay starts
+#: can take a Fast DDS discovery repair period (about 3 s) to be discovered on a loaded
+#: machine; reliable samples published before are lost to them.
+DEFAULT_SUBSCRIBER_WAIT_S = 3.0
 #: How long [s] the replay waits, after --delay, for its publishers to match every
 #: compatible subscription that discovery has reported (reliable samples published before
 #: the match are not delivered to that subscriber).
@@ -54,9 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--delay', type=float, default=1.0,
                         help='wall time to wait after creating the publishers, for DDS '
                         'discovery, before the first message [s] (default 1)')
-    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='TIMEOUT_S',
+    parser.add_argument('--wait-for-subscribers', type=float,
+                        default=DEFAULT_SUBSCRIBER_WAIT_S, metavar='TIMEOUT_S',
                         help='before playing, wait up to this long [s] until every replayed '
-                        'topic has a matched subscriber (default 0: do not wait)')
+                        'topic has a matched subscriber (default {:g}, about one DDS '
+                        'discovery repair period; 0: do not wait)'.format(
+                            DEFAULT_SUBSCRIBER_WAIT_S))
 
 
 def _error(text: str) -> int:
