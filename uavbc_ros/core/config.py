@@ -418,7 +418,7 @@ class Config:
     def get(self, key: str) -> Any:
         """Value of a dotted key."""
         if key not in self._flat:
-            raise ConfigError('unknown configuration key {!r}'.format(key))
+            raise ConfigError('unknown configuration key {}'.format(short_repr(key)))
         return _copy(self._flat[key])
 
     def flat(self) -> dict[str, Any]:
@@ -488,8 +488,8 @@ def _flatten(data: Any, source: str) -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for section, body in data.items():
         if not isinstance(section, str):
-            raise ConfigError('{}: section names must be strings, got {!r}'.format(
-                source, section))
+            raise ConfigError('{}: section names must be strings, got {}'.format(
+                source, short_repr(section)))
         if '.' in section:
             flat[section] = body
             continue
@@ -669,7 +669,7 @@ def parse_set_options(items: list[str] | None) -> dict[str, Any]:
     flat: dict[str, Any] = {}
     for item in items or []:
         if '=' not in item:
-            raise ConfigError('--set expects KEY=VALUE, got {!r}'.format(item))
+            raise ConfigError('--set expects KEY=VALUE, got {}'.format(short_repr(item)))
         key, text = item.split('=', 1)
         key = key.strip()
         try:
