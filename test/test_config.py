@@ -541,3 +541,21 @@ def test_wrong_types_are_one_line(value):
         with pytest.raises(ConfigError) as err:
             coerce_value(key, value)
         _assert_one_line_error(err, key + ' must be')
+
+
+def test_ros_param_set_of_a_double_array_is_accepted():
+    """``ros2 param set /planner scenario.end_xy_m [20.0,12.0]``: the value rclpy builds.
+
+    The parameter service hands the node ``array.array('d', ...)``; it was refused with
+    "must be a list [x, y] of two finite numbers, got array('d', [20.0, 12.0])".
+    """
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+    from rclpy.parameter import Parameter
+
+    from uavbc_ros.nodes.ros_params import config_with_parameters
+    msg = ParameterMsg(name='scenario.end_xy_m', value=ParameterValue(
+        type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[20.0, 12.0]))
+    param = Parameter.from_parameter_msg(msg)
+    assert isinstance(param.value, array.array)
+    cfg = config_with_parameters(Config.from_flat(), [param])
+    assert cfg.get('scenario.end_xy_m') == [20.0, 12.0]
