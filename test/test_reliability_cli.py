@@ -10,6 +10,7 @@ Geometry that cannot be flown in time and demand that cannot be met exit 3 with
 "infeasible" and the best achievable value.
 """
 
+import json
 import os
 from pathlib import Path
 import subprocess
@@ -48,6 +49,9 @@ BAD_SETS = [
     ('scenario.duration_s=10.3', ['whole number']),
     ('solver.max_iterations=2.5', ['solver.max_iterations must be']),
     ('scenario.start_xy_m=1', ['scenario.start_xy_m']),
+    ('scenario.source_xy_m=[1e155,0]', ['scenario.source_xy_m must be a list [x, y] of two '
+                                        'finite numbers, each >= -1e+06 and <= 1e+06']),
+    ('scenario.end_xy_m=[0,-1e7]', ['scenario.end_xy_m must be', '<= 1e+06']),
 ]
 
 
@@ -108,6 +112,28 @@ def test_missing_and_unreadable_config_file(command, tmp_path, capsys):
     check_one_line(code, captured.out, captured.err, ['binary.yaml'])
 
 
+@pytest.mark.parametrize('command', ['plan', 'mission'])
+@pytest.mark.parametrize('device', ['/dev/zero', '/dev/urandom'])
+def test_device_as_config_file_exits_2_at_once(command, device, capsys):
+    """``--config /dev/zero`` (read 7.5 GB) and ``/dev/urandom`` (hung): refused unread."""
+    code = main([command, '--config', device])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, [device, 'not a regular file'])
+
+
+@pytest.mark.parametrize('command', ['plan', 'mission'])
+def test_oversized_config_file_exits_2(command, tmp_path, capsys):
+    """A 50 MB YAML file (not parsed in 300 s) is refused from its size."""
+    big = tmp_path / 'big.yaml'
+    with big.open('w') as stream:
+        stream.write('scenario:\n')
+        stream.truncate(50 * 1024 * 1024)
+    code = main([command, '--config', str(big)])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, [str(big), '52428800 bytes',
+                                                      'at most 65536'])
+
+
 def test_python_object_tags_are_not_executed(tmp_path, capsys):
     """YAML is read with safe_load: a !!python tag is an error, never code run."""
     marker = tmp_path / 'executed'
@@ -148,3 +174,99 @@ def test_infeasible_problem_exits_3_with_best_value(sets, fragments, capsys):
     captured = capsys.readouterr()
     check_one_line(code, '', captured.err, fragments, status=3)
     assert 'VIOLATED' in captured.out
+
+
+# --- output paths are checked before any work (a mission is not flown for nothing) --------
+
+@pytest.mark.parametrize('make, fragments', [
+    (lambda tmp: tmp, ['is a directory']),
+    (lambda tmp: tmp / 'nodir' / 'out.json', ['does not exist']),
+    (lambda tmp: tmp / 'afile' / 'out.json', ['is not a directory']),
+], ids=['directory', 'missing_parent', 'file_parent'])
+@pytest.mark.parametrize('command, option', [('plan', '--out'),
+                                             ('mission', '--summary-json')])
+def test_bad_output_file_exits_2_before_any_work(command, option, make, fragments, tmp_path,
+                                                 capsys):
+    """An output file that cannot be written: exit 2 before planning or flying.
+
+    Before the check, ``uavbc mission --summary-json DIR`` flew the whole mission and lost
+    the summary to an IsADirectoryError traceback.
+    """
+    (tmp_path / 'afile').write_text('x')
+    path = make(tmp_path)
+    code = main([command, *SHORT, option, str(path)])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, [option, str(path), *fragments])
+    assert captured.out == ''       # nothing was planned or flown
+
+
+@pytest.mark.parametrize('command, option', [('mission', '--bag'), ('report', '--out')])
+def test_bad_output_directory_exits_2_before_any_work(command, option, tmp_path, capsys):
+    """An output directory that is a file, or below one: exit 2, nothing read or flown."""
+    afile = tmp_path / 'afile'
+    afile.write_text('x')
+    head = [command, *SHORT] if command == 'mission' else [command, str(tmp_path / 'nobag')]
+    for path, fragment in ((afile, 'exists and is not a directory'),
+                           (afile / 'sub', 'is not a directory')):
+        code = main([*head, option, str(path)])
+        captured = capsys.readouterr()
+        check_one_line(code, captured.out, captured.err, [option, str(path), fragment])
+        assert captured.out == ''
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason='root may write into a read-only-mode '
+                    'directory, so the check cannot be observed as root')
+def test_unwritable_output_directory_exits_2(tmp_path, capsys):
+    """A directory without write permission is refused for every output option."""
+    locked = tmp_path / 'locked'
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        for argv, option in ((['plan', *SHORT, '--out', str(locked / 'p.json')], '--out'),
+                             (['mission', *SHORT, '--summary-json', str(locked / 's.json')],
+                              '--summary-json'),
+                             (['report', str(tmp_path), '--out', str(locked / 'r')], '--out')):
+            code = main(argv)
+            captured = capsys.readouterr()
+            check_one_line(code, captured.out, captured.err, [option, 'not writable'])
+    finally:
+        locked.chmod(0o700)
+
+
+def test_solver_warnings_are_one_line_each_and_in_the_json(tmp_path, capsys):
+    """The RuntimeWarnings of a solve are one stdout line each and the JSON ``warnings``.
+
+    ``radio.ref_gain_db=-200`` overflows the joint step's matrices (the problem is then
+    infeasible, exit 3); before, four lines of warning text and source went to stderr
+    beside the one ``infeasible`` line.
+    """
+    out = tmp_path / 'plan.json'
+    code = main(['plan', '--set', 'scenario.duration_s=10', '--set', 'radio.ref_gain_db=-200',
+                 '--out', str(out)])
+    captured = capsys.readouterr()
+    check_one_line(code, captured.out, captured.err, ['infeasible'], status=3)
+    data = json.loads(out.read_text())
+    assert data['warnings'], data.get('warnings')
+    for line in data['warnings']:
+        assert line.startswith('RuntimeWarning: overflow encountered') and '\n' not in line
+        assert '  warning         ' + line in captured.out
+
+
+def test_collected_warnings_records_other_threads_and_counts_repeats():
+    """The helper records warnings of solver threads too and merges repeats into one line."""
+    import threading
+    import warnings
+
+    from uavbc_ros.commands.common import collected_warnings
+
+    def warn():
+        warnings.warn('Solution may be inaccurate.\nTry another solver.', UserWarning)
+    with collected_warnings() as log:
+        workers = [threading.Thread(target=warn) for _ in range(3)]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+    assert len(log) == 1, log
+    assert log[0].startswith('UserWarning: Solution may be inaccurate. (test_reliability_cli')
+    assert log[0].endswith(', 3 times)')
