@@ -85,6 +85,8 @@ POSE_QOS = {
 FLYABLE_CONSTRAINTS = ('speed', 'endpoints', 'energy_causality', 'tau_bounds', 'eta_bounds')
 SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
 LOG_THROTTLE_S = 5.0
+#: Reason of the solve requested by the ``start`` service.
+START_REASON = 'start service'
 #: How long shutdown waits for a running solve before abandoning it (daemon thread).
 WORKER_JOIN_S = 2.0
 
@@ -122,6 +124,16 @@ NODE_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'mission.start_time_s': (0.0, _double(
         'mission start (ROS time); 0 = when the first plan is published [s]', 0.0, 1e12,
         read_only=True)),
+    'mission.auto_start': (True, ParameterDescriptor(
+        description='true: the mission starts with the first plan; false: a preview plan is '
+        'published on plan/preview and the mission waits for the start service',
+        read_only=True)),
+    'mission.start_lead_s': (2.0, _double(
+        'time from the start service call to the mission start t0 [s]', 0.0, 3600.0,
+        read_only=True)),
+    'pose_frame_id': ('map', ParameterDescriptor(
+        description='frame_id of the accepted poses, ENU axes with the plan origin '
+        '(ArduPilot DDS labels its local ENU pose base_link)', read_only=True)),
     'resume.wait_s': (0.5, _double(
         'wall time to listen for a latched schedule of a running mission before starting '
         'a new one [s]', 0.0, 60.0, read_only=True)),
@@ -193,6 +205,8 @@ class PlannerNode(Node):
         install_config_validator(self, on_accepted=self._on_config_changed,
                                  extra_validator=self._check_node_parameters, base=base)
         self._frame_id = self.get_parameter('frame_id').value
+        self._pose_frame_id = self.get_parameter('pose_frame_id').value
+        self._auto_start = bool(self.get_parameter('mission.auto_start').value)
         self._planner = Planner()
 
         # --- state (touched only from the default callback group unless under _lock) ---
@@ -228,6 +242,11 @@ class PlannerNode(Node):
         self._pending: str | None = None
         self._served: list[tuple[int, bool, str]] = []
         self._last_pose_now = -math.inf
+        # --- mission start (mission.auto_start false) ---
+        self._start_cfg: Config | None = None
+        self._start_t0_s: float | None = None
+        self._start_requested = False
+        self._preview: PlanResult | None = None
 
         self._pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
         self._pub_schedule = self.create_publisher(Float64MultiArray, 'schedule', LATCHED_QOS)
@@ -254,6 +273,11 @@ class PlannerNode(Node):
         self._srv_group = MutuallyExclusiveCallbackGroup()
         self.create_service(Trigger, 'replan', self._on_replan_service,
                             callback_group=self._srv_group)
+        self._pub_preview = None
+        if not self._auto_start:
+            self._pub_preview = self.create_publisher(Path, 'plan/preview', LATCHED_QOS)
+            self.create_service(Trigger, 'start', self._on_start_service,
+                                callback_group=MutuallyExclusiveCallbackGroup())
         self._kick = self.create_guard_condition(self._on_kick)
         self._decide_timer = self.create_timer(0.05, self._try_decide, clock=self._steady)
         self.create_timer(self.get_parameter('diagnostics_period_s').value,
@@ -296,8 +320,8 @@ class PlannerNode(Node):
             if param.name == 'scheme' and param.value not in SCHEMES:
                 return 'scheme must be one of {}, got {!r}'.format(
                     ', '.join(SCHEMES), param.value)
-            if param.name == 'frame_id' and not param.value:
-                return 'frame_id must not be empty'
+            if param.name in ('frame_id', 'pose_frame_id') and not param.value:
+                return '{} must not be empty'.format(param.name)
         return None
 
     def _on_config_changed(self, cfg: Config, keys: list[str]) -> None:
@@ -399,7 +423,10 @@ class PlannerNode(Node):
         with self._lock:
             ticket = self._ticket
         if self._current is None or self._start_s is None:
-            return SolveJob(kind='initial', reason=reason, cfg=self._cfg, ticket=ticket,
+            cfg = self._start_cfg if self._start_requested else self._cfg
+            if not self._auto_start and not self._start_requested:
+                reason = 'initial plan'  # a parameter change before start: a new preview
+            return SolveJob(kind='initial', reason=reason, cfg=cfg, ticket=ticket,
                             scheme=self.get_parameter('scheme').value)
         state = self._replan_state()
         if state is None:
@@ -474,6 +501,9 @@ class PlannerNode(Node):
             # A resumed mission already has its plan: the fresh whole-mission plan is moot.
             self._serve(job.ticket, True, 'initial plan superseded by the resumed mission')
             return
+        if job.kind == 'initial' and not self._auto_start and self._start_s is None:
+            self._handle_start_outcome(job, result)
+            return
         if job.kind == 'initial':
             if not is_flyable(result):
                 self._reject(job, 'plan not flyable ({}): {}'.format(
@@ -495,6 +525,106 @@ class PlannerNode(Node):
             self._reject(job, 'replan {} ({}): {}'.format(
                 result.status.value, ', '.join(result.evaluation.failed()) or 'no plan',
                 result.message))
+
+    # --- mission start service (mission.auto_start false) ----------------------------------
+    def _handle_start_outcome(self, job: SolveJob, result: PlanResult) -> None:
+        """A preview plan (before ``start``) or the plan of the ``start`` service."""
+        if job.reason != START_REASON:
+            self._preview = result
+            self._pub_preview.publish(cv.plan_to_path(
+                result.q_xy_m, job.cfg.scenario.altitude_m, self._now_s(),
+                job.cfg.scenario.slot_s, self._frame_id))
+            text = 'preview plan published on plan/preview ({}, {:.6g} bit); waiting for ' \
+                'the start service'.format(result.status.value, float(result.objective_bits))
+            self.get_logger().info(text)
+            self._serve(job.ticket, True, text)
+            self._publish_diagnostics()
+            return
+        if not is_flyable(result):
+            self._start_requested = False
+            self._reject(job, 'plan not flyable ({}): {}'.format(
+                result.status.value, ', '.join(result.evaluation.failed())))
+            return
+        now = self._now_s()
+        t0 = self._start_t0_s
+        if t0 < now:
+            # The solve took longer than mission.start_lead_s: the plan starts at the pose the
+            # vehicle holds, so starting it now instead of in the past is safe.
+            self.get_logger().warning('start plan ready {:.3g} s after the requested t0; '
+                                      'mission starts now'.format(now - t0))
+            t0 = now
+        self._start_s = t0
+        self._cfg = job.cfg
+        self._adopt(result, job, replanned=False)
+
+    def start_refusal(self) -> str | None:
+        """Return why ``start`` is refused now (state, pose, reach), None when it may start."""
+        if self._auto_start:
+            return 'mission.auto_start is true: the mission started with the first plan'
+        if self._start_requested or self._start_s is not None:
+            return 'the mission is already {} (start requested for t0 = {:.3f} s)'.format(
+                self.mission_state(), self._start_t0_s or 0.0)
+        if self._pose is None:
+            return 'no pose received yet on {} (frame {!r}): cannot plan from the vehicle ' \
+                'position'.format(self.resolve_topic_name('pose'), self._pose_frame_id)
+        sc = self._cfg.scenario
+        position = np.asarray(self._pose[1][:2], dtype=float)
+        distance_m = float(np.linalg.norm(np.asarray(sc.end_xy_m, dtype=float) - position))
+        reach_m = float(sc.max_speed_mps) * float(sc.duration_s)
+        if distance_m > reach_m:
+            return ('q_F {} cannot be reached in time from the pose ({:.3f}, {:.3f}): '
+                    '{:.6g} m > V_max * T = {:g} m/s * {:g} s = {:.6g} m'.format(
+                        list(sc.end_xy_m), position[0], position[1], distance_m,
+                        sc.max_speed_mps, sc.duration_s, reach_m))
+        return None
+
+    def mission_state(self) -> str:
+        """Return the state: waiting for start, planning, running or ended (diagnostics)."""
+        if self._start_s is None:
+            if not self._auto_start and not self._start_requested:
+                return 'waiting for start'
+            return 'planning'
+        end_s = self._start_s + (self._cfg.num_slots + 1) * self._cfg.scenario.slot_s
+        return 'ended' if self._now_s() > end_s else 'running'
+
+    def _on_start_service(self, request: Trigger.Request, response: Trigger.Response
+                          ) -> Trigger.Response:
+        """``start``: plan from the current pose and stored energy, t0 = now + lead."""
+        refusal = self.start_refusal()
+        if refusal is not None:
+            response.success, response.message = False, 'start refused: ' + refusal
+            self.get_logger().warning(response.message)
+            return response
+        cfg = self._cfg
+        energy_j = self._energy_j if self._energy_j is not None else \
+            cfg.buffer.initial_energy_j
+        energy_j = float(min(max(energy_j, 0.0), cfg.buffer.capacity_j))
+        position = self._pose[1][:2]
+        try:
+            start_cfg = cfg.updated({'scenario.start_xy_m': [float(v) for v in position],
+                                     'buffer.initial_energy_j': energy_j})
+        except ConfigError as err:
+            response.success, response.message = False, 'start refused: {}'.format(err)
+            return response
+        self._start_cfg = start_cfg
+        self._start_t0_s = self._now_s() + float(
+            self.get_parameter('mission.start_lead_s').value)
+        self._start_requested = True
+        self.get_logger().info('start: planning from ({:.3f}, {:.3f}) with {:.6g} J stored, '
+                               't0 = {:.3f} s'.format(position[0], position[1], energy_j,
+                                                      self._start_t0_s))
+        ticket = self._request(START_REASON)
+        timeout = float(cfg.solver.time_limit_s) + 30.0
+        with self._lock:
+            done = self._lock.wait_for(
+                lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
+            answer = next(((ok, text) for t, ok, text in self._served if t >= ticket), None)
+        if not done or answer is None:
+            response.success = False
+            response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
+        else:
+            response.success, response.message = answer
+        return response
 
     def _mission_start(self) -> float:
         pinned = float(self.get_parameter('mission.start_time_s').value)
@@ -618,7 +748,7 @@ class PlannerNode(Node):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
-            stamp, pos = cv.pose_from_msg(msg, self._frame_id)
+            stamp, pos = cv.pose_from_msg(msg, self._pose_frame_id)
         except ValueError as err:
             self._reject_msg('pose', str(err))
             return
@@ -713,6 +843,7 @@ class PlannerNode(Node):
             'max_deviation_m': self._dev_max_m,
             'mean_deviation_m': self._dev_sum_m / self._dev_count if self._dev_count else 0.0,
             'plan_subscribers': self._pub_plan.get_subscription_count(),
+            'mission_state': self.mission_state(),
             'schedule_subscribers': self._pub_schedule.get_subscription_count(),
         }
         if self._start_s is not None:
@@ -741,7 +872,7 @@ class PlannerNode(Node):
     def _publish_diagnostics(self) -> None:
         if self._current is None:
             level = DiagnosticStatus.ERROR if self._last_failure else DiagnosticStatus.OK
-            message = self._last_failure or 'planning'
+            message = self._last_failure or self.mission_state()
         elif not self._current.feasible or self._last_failure:
             level = DiagnosticStatus.WARN
             message = self._last_failure or 'plan {} does not meet: {}'.format(
