@@ -15,6 +15,7 @@ NODE_ENTRY_POINTS = {
     'channel_sim': 'uavbc_ros.nodes.channel_sim:main',
     'vehicle_sim': 'uavbc_ros.nodes.vehicle_sim:main',
     'setpoint_bridge': 'uavbc_ros.nodes.setpoint_bridge:main',
+    'px4_bridge': 'uavbc_ros.nodes.px4_bridge:main',
 }
 
 # The structured interior-point solver of the SCA steps and the evaluation of line-search

@@ -68,6 +68,9 @@
     replan.min_lookahead_slots: 1  # a replan re-optimises from at least this many slots after the current one (more when the expected solve time needs it) [slots]
     pose.max_age_s: 1.0  # poses older than this (ROS time) are rejected as stale [s]
     mission.start_time_s: 0.0  # mission start (ROS time); 0 = when the first plan is published [s]
+    mission.auto_start: true  # true: the mission starts with the first plan; false: a preview plan is published on plan/preview and the mission waits for the start service
+    mission.start_lead_s: 2.0  # time from the start service call to the mission start t0 [s]
+    pose_frame_id: map  # frame_id of the accepted poses, ENU axes with the plan origin (ArduPilot DDS labels its local ENU pose base_link)
     resume.wait_s: 0.5  # wall time to listen for a latched schedule of a running mission before starting a new one [s]
     diagnostics_period_s: 1.0  # wall-clock period of the diagnostics republication [s]
 /**/backscatter_controller:
@@ -107,3 +110,8 @@
     position_gain_per_s: 1.0  # P gain on the position error added to the feed-forward velocity [1/s]
     pose_timeout_s: 1.0  # older poses are not used for the P correction [s]
     pose_qos: sensor_data  # QoS of the pose subscription
+    yaw_mode: fixed  # setpoint yaw: fixed (yaw_rad), hold (yaw of the first pose) or velocity (face the plan velocity)
+    yaw_rad: 0.0  # yaw of yaw_mode fixed (ENU: 0 east, pi/2 north); the yaw of the other modes until a pose or velocity defines one [rad]
+    yaw_min_speed_mps: 0.5  # yaw_mode velocity keeps the last yaw below this plan speed [m/s]
+    yaw_rate_gain_per_s: 0.0  # P gain of the yaw-rate command in the velocity setpoints (twist.angular.z); 0 = no yaw rate [1/s]
+    yaw_rate_max_radps: 1.0  # limit of that yaw-rate command [rad/s]

@@ -45,7 +45,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .pose_input import PoseInput, PoseRejections
+from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
@@ -111,7 +111,8 @@ class BackscatterController(PoseRejections, Node):
         self._pose_rx_s: float | None = None
         self._pose_fresh = False
         self._had_pose = False
-        self._pose_input = PoseInput(self.get_logger(), self._p['frame_id'],
+        pose_frame_id = declare_pose_frame_id(self, self._p['frame_id'])
+        self._pose_input = PoseInput(self.get_logger(), pose_frame_id,
                                      max_age_s=self._p['pose_timeout_s'],
                                      max_future_s=self._p['pose_timeout_s'])
         self._harvest_w = 0.0

@@ -34,7 +34,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .pose_input import PoseInput, PoseRejections
+from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters, install_config_validator
 from ..core.channel import ChannelSample, sample_channel
@@ -67,7 +67,8 @@ class ChannelSim(PoseRejections, Node):
         install_config_validator(self, self._on_config)
         self._xyz: np.ndarray | None = None
         # A simulated channel at the last good position: only the ordering is checked.
-        self._pose_input = PoseInput(self.get_logger(), self._p['frame_id'])
+        pose_frame_id = declare_pose_frame_id(self, self._p['frame_id'])
+        self._pose_input = PoseInput(self.get_logger(), pose_frame_id)
         self._mode = cv.Mode.HARVEST
         self._eta = 0.0
         self._last: ChannelSample | None = None

@@ -297,6 +297,8 @@ class PlannerNode(Node):
         """Declare NODE_PARAMETERS; integers are accepted for float parameters."""
         overrides = parameter_overrides(self)
         for name, (default, desc) in NODE_PARAMETERS.items():
+            if name == 'pose_frame_id':  # default: the plan frame, as before this parameter
+                default = overrides.get('frame_id', default)
             value = overrides.get(name, default)
             if isinstance(default, float) and isinstance(value, int) and \
                     not isinstance(value, bool):

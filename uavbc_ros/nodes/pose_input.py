@@ -5,17 +5,47 @@ A pose is accepted when it is in the expected frame with a finite position
 :class:`uavbc_ros.core.pose_gate.PoseGate` (stale, future, out of order).  A rejected pose
 is counted, its reason kept for the diagnostics, and logged (throttled); the node keeps
 its last good pose.
+
+The expected frame is the node's ``pose_frame_id`` parameter (:func:`declare_pose_frame_id`,
+default ``map``), separate from the frame of the plan: ArduPilot's DDS client labels its
+local ENU position ``base_link``, and accepting it must not relabel the plan.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from . import conversions as cv
+from .node_params import declare_node_parameters
+from ..core.config import ConfigError, Field
 from ..core.pose_gate import PoseGate
 
 #: Shortest interval between two "ignored pose" warnings of one node [s].
 REJECTION_LOG_PERIOD_S = 5.0
+#: The ``pose_frame_id`` parameter of every node that reads ``pose``.
+POSE_FRAME_FIELD = Field('str', cv.DEFAULT_FRAME_ID, 'frame_id of the accepted poses (ENU '
+                         'axes, origin of the plan frame; ArduPilot DDS: base_link)', '')
+
+
+def declare_pose_frame_id(node, plan_frame_id: str) -> str:
+    """Declare the read-only ``pose_frame_id`` parameter on ``node``; return its value.
+
+    Its default is the node's plan frame ``plan_frame_id`` (``map`` unless changed), so a node
+    whose ``frame_id`` was set keeps accepting poses in that frame, as before.
+
+    Raises
+    ------
+    ConfigError
+        when it is not a non-empty string.
+
+    """
+    field = dataclasses.replace(POSE_FRAME_FIELD, default=plan_frame_id)
+    frame = declare_node_parameters(node, {'pose_frame_id': field})['pose_frame_id']
+    if not frame:
+        raise ConfigError('pose_frame_id must be a non-empty frame name, got {!r}'.format(frame))
+    return frame
 
 
 class PoseInput:

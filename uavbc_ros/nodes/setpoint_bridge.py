@@ -10,19 +10,25 @@ ROS time (``use_sim_time`` honoured), reliable volatile depth 10:
   ``position_gain_per_s`` times the position error from ``pose`` (when a pose younger than
   ``pose_timeout_s`` is known), limited to ``scenario.max_speed_mps``.
 
-``output: pose | velocity | both`` selects the topics.  ``frame_convention: enu`` (default)
+``output: pose | velocity | both`` selects the topics.  ``yaw_mode`` sets the yaw of the
+pose setpoints (:class:`uavbc_ros.core.frames.SetpointYaw`): ``fixed`` (``yaw_rad``, ENU;
+the default, 0 = east), ``hold`` (the yaw of the first pose received: the vehicle keeps its
+heading) or ``velocity`` (face the plan's direction of flight).  With
+``yaw_rate_gain_per_s`` > 0 the velocity setpoints carry the yaw-rate command towards that
+yaw in ``twist.angular.z`` (for ArduPilot ``cmd_vel``, which takes no yaw angle).  ``frame_convention: enu`` (default)
 publishes in the ROS ``map`` frame (REP 103: x east, y north, z up) for MAVROS and
 ArduPilot DDS; ``ned`` publishes x north, y east, z down (positions, velocities and yaw
 converted by :mod:`uavbc_ros.core.frames`) for a PX4 adapter.  ``pose`` input is always
-ENU ``map``; poses in another frame, with a NaN position, stale or in the future by more
+ENU with the plan's origin, labelled ``pose_frame_id`` (default: ``plan_frame_id``, i.e.
+``map``; ArduPilot DDS: ``base_link``); poses in another frame, with a NaN position, stale or in the future by more
 than ``pose_timeout_s``, or out of order are ignored (logged, diagnostics
-``rejected_poses``).  A rejected plan keeps the previous one.  Orientation is yaw 0 in ENU
-(facing east; pi/2 in NED).  Nothing is published before a plan arrives, so an autopilot
+``rejected_poses``).  A rejected plan keeps the previous one.  Nothing is published before a plan arrives, so an autopilot
 never enters offboard control on a stale stream.  See ``docs/autopilots.md`` for the remappings.
 """
 
 from __future__ import annotations
 
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -33,11 +39,12 @@ from rclpy.node import Node
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .pose_input import PoseInput, PoseRejections
+from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Field
-from ..core.frames import enu_to_ned, yaw_enu_to_ned, yaw_to_quaternion_xyzw
+from ..core.frames import (enu_to_ned, quaternion_xyzw_is_rotation, quaternion_xyzw_to_yaw,
+                           SetpointYaw, YAW_MODES, yaw_enu_to_ned, yaw_to_quaternion_xyzw)
 from ..core.kinematics import limit_speed, reference_at, TimedPath
 
 NODE_NAME = 'setpoint_bridge'
@@ -57,6 +64,18 @@ NODE_PARAMETERS = {
                             's', low=0.0, low_open=True, high=3600.0),
     'pose_qos': Field('str', 'sensor_data', 'QoS of the pose subscription', '',
                       choices=POSE_QOS_CHOICES),
+    'yaw_mode': Field('str', 'fixed', 'setpoint yaw: fixed (yaw_rad), hold (yaw of the first '
+                      'pose) or velocity (face the plan velocity)', '', choices=YAW_MODES),
+    'yaw_rad': Field('float', 0.0, 'yaw of yaw_mode fixed (ENU: 0 east, pi/2 north); the yaw '
+                     'of the other modes until a pose or velocity defines one', 'rad',
+                     low=-2.0 * math.pi, high=2.0 * math.pi),
+    'yaw_min_speed_mps': Field('float', 0.5, 'yaw_mode velocity keeps the last yaw below this '
+                               'plan speed', 'm/s', low=0.0, high=1000.0),
+    'yaw_rate_gain_per_s': Field('float', 0.0, 'P gain of the yaw-rate command in the '
+                                 'velocity setpoints (twist.angular.z); 0 = no yaw rate', '1/s',
+                                 low=0.0, high=100.0),
+    'yaw_rate_max_radps': Field('float', 1.0, 'limit of that yaw-rate command', 'rad/s',
+                                low=0.0, low_open=True, high=100.0),
 }
 
 
@@ -74,7 +93,10 @@ class SetpointBridge(PoseRejections, Node):
         self._last_plan_rejection = ''
         self._pose_xyz: np.ndarray | None = None
         self._pose_rx_s: float | None = None
-        self._pose_input = PoseInput(self.get_logger(), self._p['plan_frame_id'],
+        self._yaw = SetpointYaw(self._p['yaw_mode'], self._p['yaw_rad'],
+                                self._p['yaw_min_speed_mps'])
+        self._pose_input = PoseInput(self.get_logger(),
+                                     declare_pose_frame_id(self, self._p['plan_frame_id']),
                                      max_age_s=self._p['pose_timeout_s'],
                                      max_future_s=self._p['pose_timeout_s'])
         self._published = 0
@@ -122,6 +144,9 @@ class SetpointBridge(PoseRejections, Node):
         if accepted is not None:
             self._pose_xyz = accepted[1]
             self._pose_rx_s = now
+            o = msg.pose.orientation
+            if quaternion_xyzw_is_rotation(o.x, o.y, o.z, o.w):
+                self._yaw.observe_vehicle_yaw(quaternion_xyzw_to_yaw(o.x, o.y, o.z, o.w))
 
     def setpoint_enu(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Setpoint position (3,) and velocity (3,) in ENU at ``t_s`` (None without plan)."""
@@ -142,10 +167,15 @@ class SetpointBridge(PoseRejections, Node):
         if setpoint is None:
             return
         position, velocity = setpoint
-        yaw = 0.0
+        yaw = self._yaw.target_rad(reference_at(self._path, now)[1])
+        fresh = self._pose_rx_s is not None and now - self._pose_rx_s <= \
+            self._p['pose_timeout_s']
+        yaw_rate = self._yaw.yaw_rate_radps(yaw, self._p['yaw_rate_gain_per_s'],
+                                            self._p['yaw_rate_max_radps']) if fresh else 0.0
         if self._p['frame_convention'] == 'ned':
             position, velocity = enu_to_ned(position), enu_to_ned(velocity)
             yaw = yaw_enu_to_ned(yaw)
+            yaw_rate = -yaw_rate  # about z down
         stamp = cv.time_to_msg(now)
         frame = self._p['frame_id']
         if self._pub_pose is not None:
@@ -161,6 +191,7 @@ class SetpointBridge(PoseRejections, Node):
             msg.header.stamp, msg.header.frame_id = stamp, frame
             v = msg.twist.linear
             v.x, v.y, v.z = (float(c) for c in velocity)
+            msg.twist.angular.z = float(yaw_rate)
             self._pub_vel.publish(msg)
         self._published += 1
 
@@ -170,6 +201,7 @@ class SetpointBridge(PoseRejections, Node):
         values = {'output': self._p['output'],
                   'frame_convention': self._p['frame_convention'],
                   'rate_hz': self._p['rate_hz'], 'has_plan': self._path is not None,
+                  'yaw_mode': self._p['yaw_mode'], 'pose_frame_id': self._pose_input.frame_id,
                   'setpoints_published': self._published, 'pose_age_s': pose_age,
                   'rejected_poses': self.pose_rejections,
                   'last_pose_rejection': self.last_pose_rejection,
