@@ -17,7 +17,6 @@ from pathlib import Path
 import signal
 import subprocess
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -38,6 +37,10 @@ STANDIN = REPO / 'test' / 'standin_autopilot.py'
 #: A short mission (N = 40 slots) at multirotor speed, so that it flies in real time.
 CONFIG = {'scenario.duration_s': 20.0, 'scenario.slot_s': 0.5, 'scenario.max_speed_mps': 5.0,
           'scenario.altitude_m': 10.0}
+#: The stand-in vehicle's own speed limit.  It is above the plan's V_max, as an autopilot's
+#: is (PX4 MPC_XY_VEL_MAX 12 m/s, ArduCopter WPNAV_SPEED 10 m/s by default), so that it can
+#: make up the latency of the setpoint chain on the legs flown at V_max.
+VEHICLE_SPEED_MPS = 1.5 * CONFIG['scenario.max_speed_mps']
 MODULES = {'planner': 'uavbc_ros.nodes.planner_node',
            'backscatter_controller': 'uavbc_ros.nodes.backscatter_controller',
            'channel_sim': 'uavbc_ros.nodes.channel_sim'}
@@ -159,7 +162,7 @@ def test_profile_flies_the_plan_and_backscatters(tmp_path, probe, name):
         summary_path = tmp_path / 'standin.json'
         procs.append(Proc('standin', [sys.executable, str(STANDIN), '--profile', name,
                                       '--summary', str(summary_path), '--max-speed',
-                                      str(CONFIG['scenario.max_speed_mps'])], tmp_path))
+                                      str(VEHICLE_SPEED_MPS)], tmp_path))
         for node in profile.vehicle_nodes:
             procs.append(Proc(node.executable, node_cmd(
                 node.executable, node.module, dict(CONFIG), node.ros_arguments()), tmp_path))
@@ -235,3 +238,77 @@ def test_profile_flies_the_plan_and_backscatters(tmp_path, probe, name):
 
 def test_every_profile_is_tested_or_is_the_simulation():
     assert set(PROFILES) == {'sim', 'mavros', 'ardupilot', 'px4'}
+
+
+# --- the launch file, evaluated with stand-ins for the launch API ---------------------------
+class _Recorded:
+    """Stand-in of a launch / launch_ros class: keeps its arguments."""
+
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+class _Config(_Recorded):
+    values: dict = {}
+
+    def perform(self, context):
+        return self.values[self.args[0]]
+
+
+def _launch_module(monkeypatch):
+    import importlib.util
+    import types
+    fake = {
+        'launch': {'LaunchDescription': _Recorded},
+        'launch.actions': {'DeclareLaunchArgument': _Recorded, 'OpaqueFunction': _Recorded},
+        'launch.conditions': {'IfCondition': _Recorded},
+        'launch.substitutions': {'LaunchConfiguration': _Config,
+                                 'PathJoinSubstitution': _Recorded,
+                                 'PythonExpression': _Recorded},
+        'launch_ros': {},
+        'launch_ros.actions': {'Node': _Recorded},
+        'launch_ros.parameter_descriptions': {'ParameterValue': _Recorded},
+        'launch_ros.substitutions': {'FindPackageShare': _Recorded},
+    }
+    for name, attrs in fake.items():
+        module = types.ModuleType(name)
+        for key, value in attrs.items():
+            setattr(module, key, value)
+        monkeypatch.setitem(sys.modules, name, module)
+    spec = importlib.util.spec_from_file_location('uavbc_launch', REPO / 'launch' /
+                                                  'uavbc.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize('name', VEHICLES)
+def test_launch_file_starts_the_profile_nodes(monkeypatch, name):
+    module = _launch_module(monkeypatch)
+    description = module.generate_launch_description()
+    declared = {a.args[0]: a.kwargs['default_value'] for a in description.args[0]
+                if isinstance(a, _Recorded) and a.args and isinstance(a.args[0], str)}
+    assert declared['vehicle'] == 'sim'
+    opaque = next(a for a in description.args[0] if 'function' in a.kwargs)
+    _Config.values = {'vehicle': name}
+    nodes = opaque.kwargs['function'](None)
+    profile = get_profile(name)
+    by_exe = {n.kwargs['executable']: n.kwargs for n in nodes}
+    assert set(by_exe) == {'planner', 'backscatter_controller', 'channel_sim'} | set(
+        profile.vehicle_node_names)
+    for exe in ('planner', 'backscatter_controller', 'channel_sim'):
+        assert dict(by_exe[exe]['remappings']) == dict(profile.pose_arguments().remaps)
+        assert by_exe[exe]['parameters'][-1] == dict(profile.pose_arguments().params)
+    for spec in profile.vehicle_nodes:
+        assert dict(by_exe[spec.executable]['remappings']) == dict(spec.remaps)
+        assert by_exe[spec.executable]['parameters'][-1] == dict(spec.params)
+
+
+def test_launch_file_refuses_an_unknown_vehicle(monkeypatch):
+    module = _launch_module(monkeypatch)
+    description = module.generate_launch_description()
+    opaque = next(a for a in description.args[0] if 'function' in a.kwargs)
+    _Config.values = {'vehicle': 'pixhawk'}
+    with pytest.raises(RuntimeError, match='vehicle:=pixhawk: unknown vehicle profile '
+                                           "'pixhawk': allowed are sim, mavros, ardupilot, px4"):
+        opaque.kwargs['function'](None)
