@@ -45,13 +45,14 @@ import math
 from pathlib import Path
 import signal
 import sys
-import time
 
 import numpy as np
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions
 
 from geometry_msgs.msg import PoseStamped, TwistStamped  # noqa: I100
 
@@ -116,7 +117,7 @@ class StandIn:
         self.vehicle = vehicle
         self.summary = {'profile': profile, 'setpoints': 0, 'wrong_frame': 0,
                         'heartbeats': 0, 'offboard_s': 0.0, 'poses_published': 0}
-        self._last_wall = time.monotonic()
+        self._last_wall = self._now()
         self._cmd = {}
         self._cmd_rx = -math.inf
         self._hb_rx = -math.inf
@@ -145,6 +146,10 @@ class StandIn:
             raise SystemExit('standin_autopilot: unknown profile {!r}'.format(profile))
         node.create_timer(0.02, self._tick)
 
+    def _now(self) -> float:
+        """ROS time [s] (``/clock`` with ``--use-sim-time``; 0 before the first one)."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
     # --- setpoint inputs --------------------------------------------------------------
     def _on_mavros_setpoint(self, msg: PoseStamped) -> None:
         # MAVROS does not check header.frame_id of setpoint_position/local; the profile must
@@ -153,7 +158,7 @@ class StandIn:
             self.summary['wrong_frame'] += 1
         p = msg.pose.position
         self._cmd = {'target': np.array([p.x, p.y, p.z]), 'yaw': _yaw_of(msg.pose.orientation)}
-        self._cmd_rx = time.monotonic()
+        self._cmd_rx = self._now()
         self.summary['setpoints'] += 1
 
     def _on_ap_cmd_vel(self, msg: TwistStamped) -> None:
@@ -168,7 +173,7 @@ class StandIn:
             return
         # ENU yaw rate: ArduPilot takes yaw_rate_ned = -angular.z
         self._cmd = {'velocity': velocity, 'yaw_rate': float(msg.twist.angular.z)}
-        self._cmd_rx = time.monotonic()
+        self._cmd_rx = self._now()
         self.summary['setpoints'] += 1
 
     def _on_px4_setpoint(self, msg) -> None:
@@ -180,18 +185,20 @@ class StandIn:
                      if math.isfinite(msg.yaw) else None}
         if not np.all(np.isfinite(ned)):
             self.summary['wrong_frame'] += 1
-        self._cmd_rx = time.monotonic()
+        self._cmd_rx = self._now()
         self.summary['setpoints'] += 1
 
     def _on_px4_heartbeat(self, msg) -> None:
         if msg.position:
-            self._hb_rx = time.monotonic()
+            self._hb_rx = self._now()
             self.summary['heartbeats'] += 1
 
     # --- flight and pose output -------------------------------------------------------
     def _tick(self) -> None:
-        wall = time.monotonic()
-        dt = min(wall - self._last_wall, 0.2)
+        wall = self._now()
+        if wall <= 0.0:
+            return  # use_sim_time and no /clock yet
+        dt = min(max(wall - self._last_wall, 0.0), 0.2)
         self._last_wall = wall
         cmd = self._cmd
         if self.profile == 'ardupilot':
@@ -239,9 +246,11 @@ def main(argv=None) -> int:
     parser.add_argument('--max-speed', type=float, default=5.0)
     parser.add_argument('--gain', type=float, default=8.0, help='position gain [1/s]')
     parser.add_argument('--summary', type=Path, required=True)
+    parser.add_argument('--use-sim-time', action='store_true', help='follow /clock')
     args = parser.parse_args(argv)
-    rclpy.init(signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    node = rclpy.create_node('standin_' + args.profile)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('standin_' + args.profile, parameter_overrides=[
+        Parameter('use_sim_time', value=args.use_sim_time)])
     standin = StandIn(node, args.profile, Vehicle(args.start, args.max_speed, args.gain))
     executor = SingleThreadedExecutor()
     executor.add_node(node)

@@ -312,3 +312,39 @@ def test_launch_file_refuses_an_unknown_vehicle(monkeypatch):
     with pytest.raises(RuntimeError, match='vehicle:=pixhawk: unknown vehicle profile '
                                            "'pixhawk': allowed are sim, mavros, ardupilot, px4"):
         opaque.kwargs['function'](None)
+
+
+# --- uavbc mission --vehicle ----------------------------------------------------------------
+UAVBC = Path(sys.executable).parent / 'uavbc'
+
+
+def test_mission_refuses_an_unknown_vehicle():
+    done = subprocess.run([str(UAVBC), 'mission', '--vehicle', 'pixhawk', '--quiet'],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "--vehicle: unknown vehicle profile 'pixhawk': allowed are sim, mavros, ardupilot, " \
+        'px4' in done.stderr
+    assert 'Traceback' not in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+def test_mission_with_the_ardupilot_profile_and_a_sim_time_stand_in(tmp_path):
+    summary = tmp_path / 'summary.json'
+    standin = Proc('standin', [sys.executable, str(STANDIN), '--profile', 'ardupilot',
+                               '--use-sim-time', '--summary', str(tmp_path / 'standin.json'),
+                               '--max-speed', str(VEHICLE_SPEED_MPS)], tmp_path)
+    try:
+        sets = []
+        for key, value in CONFIG.items():
+            sets += ['--set', '{}={}'.format(key, value)]
+        done = subprocess.run([str(UAVBC), 'mission', '--vehicle', 'ardupilot', '--speed', '2',
+                               '--quiet', '--summary-json', str(summary)] + sets,
+                              capture_output=True, text=True, timeout=400)
+    finally:
+        assert standin.stop() == 0, standin.log()
+    data = json.loads(summary.read_text())
+    assert done.returncode == 0 and data['ok'], done.stdout + done.stderr + json.dumps(data)
+    assert set(data['nodes']) == {'planner', 'backscatter_controller', 'channel_sim',
+                                  'setpoint_bridge'}
+    assert data['delivered_bits'] > 0.5 * data['planned_bits'], data
+    standin_summary = json.loads((tmp_path / 'standin.json').read_text())
+    assert standin_summary['setpoints'] > 100 and standin_summary['wrong_frame'] == 0

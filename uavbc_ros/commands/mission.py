@@ -40,6 +40,7 @@ import time
 from typing import Any
 
 from uavbc_ros.commands.common import add_config_arguments, config_from_args, fail
+from uavbc_ros.core import vehicle_profiles
 from uavbc_ros.core.config import Config, ConfigError, parse_set_options, SCHEMA
 import yaml
 
@@ -101,6 +102,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--startup-timeout', type=float, default=120.0, metavar='S',
                         help='wall seconds allowed for every node to come up (default 120)')
     parser.add_argument('--quiet', action='store_true', help='no progress on stderr')
+    parser.add_argument('--vehicle', default='sim', metavar='PROFILE',
+                        help='vehicle profile (docs/autopilots.md): sim (default, vehicle_sim) '
+                             'or mavros, ardupilot, px4 (their bridge nodes instead of '
+                             'vehicle_sim; the autopilot, e.g. SITL, must run on the domain '
+                             'and follow /clock)')
 
 
 @dataclasses.dataclass
@@ -116,6 +122,7 @@ class MissionOptions:
     node_params: dict[str, Any] = dataclasses.field(default_factory=dict)
     startup_timeout_s: float = 120.0
     progress: bool = True
+    vehicle: str = 'sim'
 
 
 def run(args: argparse.Namespace) -> int:
@@ -169,6 +176,11 @@ def options_from_args(args: argparse.Namespace) -> MissionOptions:
         raise ConfigError('--summary-json {}: directory {} does not exist'.format(
             summary, summary.parent))
     node_params = parse_node_params(args.params)
+    vehicle = getattr(args, 'vehicle', 'sim')
+    try:
+        vehicle_profiles.get_profile(vehicle)
+    except ValueError as err:
+        raise ConfigError('--vehicle: {}'.format(err)) from None
     log_dir = Path(args.log_dir) if args.log_dir else None
     if log_dir is not None:
         try:
@@ -180,7 +192,7 @@ def options_from_args(args: argparse.Namespace) -> MissionOptions:
                           log_dir=log_dir,
                           node_params=node_params,
                           startup_timeout_s=float(args.startup_timeout),
-                          progress=not args.quiet)
+                          progress=not args.quiet, vehicle=vehicle)
 
 
 def parse_node_params(items: list[str]) -> dict[str, Any]:
@@ -334,8 +346,9 @@ class MissionRunner:
         failure = ''
         try:
             clock.start()
-            for name, module in MISSION_NODES.items():
-                self._start(name, module, params_file, [])
+            for name, module, extra in vehicle_profiles.mission_processes(
+                    self.options.vehicle, MISSION_NODES):
+                self._start(name, module, params_file, extra)
             if self.options.bag_dir is not None:
                 self._start(RECORDER[0], RECORDER[1], params_file,
                             ['-p', 'bag_dir:={}'.format(self.options.bag_dir)])
@@ -372,7 +385,11 @@ class MissionRunner:
 
     def _wait_ready(self, observer) -> str:
         """Wait until every node is up and the first plan is latched; '' or the failure."""
-        required = set(MISSION_NODES) | ({RECORDER[0]} if self.options.bag_dir else set())
+        required = {name for name, _, _ in vehicle_profiles.mission_processes(
+            self.options.vehicle, MISSION_NODES)}
+        required |= {RECORDER[0]} if self.options.bag_dir else set()
+        ready_publishers, ready_subscriptions = vehicle_profiles.mission_ready_topics(
+            self.options.vehicle, READY_PUBLISHERS, READY_SUBSCRIPTIONS)
         # The planner's own count of matched plan/schedule subscriptions: vehicle,
         # controller and this observer (+ recorder) must have the latched plan before
         # the clock runs, or the vehicle starts late and cannot catch up at V_max.
@@ -385,9 +402,9 @@ class MissionRunner:
             if dead:
                 return self._death_text(dead)
             up = (required <= observer.node_names() and observer.has_schedule()
-                  and all(observer.count_publishers(t) >= 1 for t in READY_PUBLISHERS)
+                  and all(observer.count_publishers(t) >= 1 for t in ready_publishers)
                   and all(nodes <= observer.subscriber_nodes(t)
-                          for t, nodes in READY_SUBSCRIPTIONS.items())
+                          for t, nodes in ready_subscriptions.items())
                   and all(got >= want for got, want in zip(observer.planner_matches(),
                                                            want_matches)))
             if up:

@@ -147,6 +147,52 @@ def get_profile(name: str) -> VehicleProfile:
             name, ', '.join(VEHICLES))) from None
 
 
+#: Nodes of ``uavbc mission`` that only the ``sim`` profile runs.
+SIM_ONLY_NODES = ('vehicle_sim',)
+
+
+def mission_processes(vehicle: str, mission_nodes: Mapping[str, str]
+                      ) -> list[tuple[str, str, list[str]]]:
+    """Return (executable, module, extra ROS arguments) of the ``uavbc mission`` processes.
+
+    ``mission_nodes`` is the runner's executable -> module table (planner,
+    backscatter_controller, channel_sim, vehicle_sim).  For ``sim`` it is returned as it is,
+    with no extra arguments; for an autopilot profile ``vehicle_sim`` is replaced by the
+    profile's bridge node(s), and every node that reads ``pose`` gets the profile's pose
+    remapping and frame.  Raises ValueError for an unknown profile.
+    """
+    profile = get_profile(vehicle)
+    if profile.name == 'sim':
+        return [(name, module, []) for name, module in mission_nodes.items()]
+    pose = profile.pose_arguments().ros_arguments()
+    out = [(name, module, list(pose)) for name, module in mission_nodes.items()
+           if name not in SIM_ONLY_NODES]
+    out += [(spec.executable, spec.module, spec.ros_arguments())
+            for spec in profile.vehicle_nodes]
+    return out
+
+
+def mission_ready_topics(vehicle: str, publishers: Mapping[str, str],
+                         subscriptions: Mapping[str, set]
+                         ) -> tuple[dict[str, str], dict[str, set]]:
+    """Return the runner's readiness tables (topic -> publisher / subscribers) for ``vehicle``.
+
+    For an autopilot profile the pose is published by the autopilot (or its bridge) on the
+    profile's pose topic, and the first bridge node takes ``vehicle_sim``'s subscriptions.
+    """
+    profile = get_profile(vehicle)
+    if profile.name == 'sim':
+        return dict(publishers), {t: set(n) for t, n in subscriptions.items()}
+    bridge = profile.vehicle_nodes[0].executable
+    pubs = {(profile.pose_topic if t == 'pose' else t):
+            (profile.pose_source if t == 'pose' else n) for t, n in publishers.items()}
+    subs: dict[str, set] = {}
+    for topic, nodes in subscriptions.items():
+        nodes = {bridge if n in SIM_ONLY_NODES else n for n in nodes}
+        subs[profile.pose_topic if topic == 'pose' else topic] = nodes
+    return pubs, subs
+
+
 def _param_text(value: Any) -> str:
     if isinstance(value, bool):
         return 'true' if value else 'false'
