@@ -128,7 +128,10 @@ class SetpointYaw:
 
     def yaw_rate_radps(self, target_rad: float, gain_per_s: float, max_rate_radps: float
                        ) -> float:
-        """ENU yaw rate towards ``target_rad``: gain * wrapped error, |rate| <= max (0 w/o pose)."""
+        """Return the ENU yaw rate towards ``target_rad``: gain * wrapped error, limited.
+
+        0 while no vehicle yaw is known or the gain is 0.
+        """
         if self.vehicle_yaw_rad is None or gain_per_s <= 0.0:
             return 0.0
         rate = gain_per_s * wrap_angle_rad(target_rad - self.vehicle_yaw_rad)

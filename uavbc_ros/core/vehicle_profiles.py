@@ -76,7 +76,7 @@ class VehicleProfile:
 
     @property
     def vehicle_node_names(self) -> tuple[str, ...]:
-        """Executables of the nodes that replace (or are) the simulated vehicle."""
+        """Return the executables of the nodes that replace (or are) the simulated vehicle."""
         return tuple(n.executable for n in self.vehicle_nodes)
 
 

@@ -530,7 +530,7 @@ class PlannerNode(Node):
 
     # --- mission start service (mission.auto_start false) ----------------------------------
     def _handle_start_outcome(self, job: SolveJob, result: PlanResult) -> None:
-        """A preview plan (before ``start``) or the plan of the ``start`` service."""
+        """Publish a preview plan (before ``start``) or adopt the plan of ``start``."""
         if job.reason != START_REASON:
             self._preview = result
             self._pub_preview.publish(cv.plan_to_path(

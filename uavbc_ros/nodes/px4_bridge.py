@@ -120,7 +120,7 @@ class Px4Bridge(Node):
 
     @property
     def counts(self) -> dict[str, int]:
-        """Published and rejected message counts (diagnostics)."""
+        """Return the message counters shown in the diagnostics."""
         return dict(self._counts)
 
     def _reject(self, key: str, reason: str) -> None:
@@ -158,7 +158,7 @@ class Px4Bridge(Node):
         self._publish_trajectory_setpoint(now)
 
     def trajectory_setpoint(self, now: float):
-        """The TrajectorySetpoint (NED) of the newest setpoints at ROS time ``now``."""
+        """Return the TrajectorySetpoint (NED) of the newest setpoints at ROS time ``now``."""
         msg = self._TrajectorySetpoint()
         msg.timestamp = now_us(now)
         msg.position = [float(v) for v in enu_to_ned(self._position_enu)]

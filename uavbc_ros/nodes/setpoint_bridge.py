@@ -15,15 +15,17 @@ pose setpoints (:class:`uavbc_ros.core.frames.SetpointYaw`): ``fixed`` (``yaw_ra
 the default, 0 = east), ``hold`` (the yaw of the first pose received: the vehicle keeps its
 heading) or ``velocity`` (face the plan's direction of flight).  With
 ``yaw_rate_gain_per_s`` > 0 the velocity setpoints carry the yaw-rate command towards that
-yaw in ``twist.angular.z`` (for ArduPilot ``cmd_vel``, which takes no yaw angle).  ``frame_convention: enu`` (default)
-publishes in the ROS ``map`` frame (REP 103: x east, y north, z up) for MAVROS and
-ArduPilot DDS; ``ned`` publishes x north, y east, z down (positions, velocities and yaw
-converted by :mod:`uavbc_ros.core.frames`) for a PX4 adapter.  ``pose`` input is always
-ENU with the plan's origin, labelled ``pose_frame_id`` (default: ``plan_frame_id``, i.e.
-``map``; ArduPilot DDS: ``base_link``); poses in another frame, with a NaN position, stale or in the future by more
-than ``pose_timeout_s``, or out of order are ignored (logged, diagnostics
-``rejected_poses``).  A rejected plan keeps the previous one.  Nothing is published before a plan arrives, so an autopilot
-never enters offboard control on a stale stream.  See ``docs/autopilots.md`` for the remappings.
+yaw in ``twist.angular.z`` (for ArduPilot ``cmd_vel``, which takes no yaw angle).
+
+``frame_convention: enu`` (default) publishes in the ROS ``map`` frame (REP 103: x east,
+y north, z up) for MAVROS, ArduPilot DDS and ``px4_bridge``; ``ned`` publishes x north,
+y east, z down (positions, velocities and yaw converted by :mod:`uavbc_ros.core.frames`).
+``pose`` input is always ENU with the plan's origin, labelled ``pose_frame_id`` (default:
+``plan_frame_id``, i.e. ``map``; ArduPilot DDS: ``base_link``); poses in another frame,
+with a NaN position, stale or in the future by more than ``pose_timeout_s``, or out of
+order are ignored (logged, diagnostics ``rejected_poses``).  A rejected plan keeps the
+previous one.  Nothing is published before a plan arrives, so an autopilot never enters
+offboard control on a stale stream.  See ``docs/autopilots.md`` for the profiles.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qo
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Field
 from ..core.frames import (enu_to_ned, quaternion_xyzw_is_rotation, quaternion_xyzw_to_yaw,
-                           SetpointYaw, YAW_MODES, yaw_enu_to_ned, yaw_to_quaternion_xyzw)
+                           SetpointYaw, yaw_enu_to_ned, YAW_MODES, yaw_to_quaternion_xyzw)
 from ..core.kinematics import limit_speed, reference_at, TimedPath
 
 NODE_NAME = 'setpoint_bridge'
