@@ -4,10 +4,11 @@ The package source is copied into ``<tmp>/src/uavbc_ros`` of a fresh workspace a
 with ``colcon build --merge-install --base-paths src src/uavbc_ros/interfaces`` (the
 README's command: the message package ``uavbc_interfaces`` lives inside the repository,
 where colcon does not look by default) from the virtual environment (colcon-ros from PyPI;
-the environment's prefix stands in for a sourced ROS installation).  The test then checks what ``ros2 run`` and
-``ros2 launch`` rely on: the executables in ``install/lib/uavbc_ros``, the ament index
-marker, the package manifest and the configuration in ``install/share/uavbc_ros``, and that
-the sourced workspace imports the installed copy of the package.
+the environment's prefix stands in for a sourced ROS installation).  The test then checks
+what ``ros2 run`` and ``ros2 launch`` rely on: the executables in ``install/lib/uavbc_ros``,
+the ament index marker, the package manifest and the configuration in
+``install/share/uavbc_ros``, and that the sourced workspace imports the installed copy of the
+package and of the message package.
 """
 
 import os
