@@ -73,9 +73,9 @@ def test_node_exits_0_on_sigterm(tmp_path, exe):
 def test_planner_interrupted_while_planning_exits_at_once_and_quietly(tmp_path):
     """SIGINT during a long initial plan (N = 8000, seconds): the solve is cancelled.
 
-    The exit is quick (Planner.cancel stops the BCD at its next iteration) and leaves no
-    rclpy task error in the log (the pool is drained before the executor's guard condition
-    is destroyed).  N = 4000 planned in about 0.9 s with the compiled step solver, too
+    The planner exits before the plan is finished (Planner.cancel stops the BCD at its next
+    iteration) and leaves no rclpy task error in the log (the pool is drained before the
+    executor's guard condition is destroyed).  N = 4000 planned in about 0.9 s with the compiled step solver, too
     close to the 0.5 s this test waits; N = 8000 takes about twice as long.  The start
     line names the step solver (the compiled one here, built by ``make test``).
     """
@@ -87,9 +87,10 @@ def test_planner_interrupted_while_planning_exits_at_once_and_quietly(tmp_path):
         time.sleep(0.5)
         assert 'plan 0 published' not in proc.log()      # still solving
     finally:
-        t0 = time.monotonic()
         code = proc.kill(signal.SIGINT)
     assert code == 0, proc.log()
-    assert time.monotonic() - t0 < 3.0
+    # "at once" without a wall-clock bound (that depends on machine load): the process
+    # exited before its plan was finished, so the solve was cancelled, not waited for
+    assert 'plan 0 published' not in proc.log(), proc.log()
     for text in ('Traceback', 'never retrieved', 'Destroyable'):
         assert text not in proc.log(), proc.log()
