@@ -24,6 +24,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
                'mission bag'),
     'mission': ('uavbc_ros.commands.mission', 'fly a simulated mission over DDS (planner, '
                 'controller, channel, vehicle) faster than real time'),
+    'bag': ('uavbc_ros.commands.bag', 'bag maintenance: repair rebuilds metadata.yaml and the '
+            'MCAP summary of a bag cut short'),
 }
 
 EXIT_OK = 0

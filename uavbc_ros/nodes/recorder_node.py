@@ -20,6 +20,7 @@ Parameters of the node:
   params file the mission runner writes) are declared and stored the same way; with
   neither, no configuration is stored.
 * ``discovery_period_s`` (double): how often the ROS graph is polled for publishers.
+* ``chunk_period_s`` (double, (0, 1]): how often the open MCAP chunk is written to disk.
 
 Contract topics are subscribed at once with the contract's QoS so that nothing published
 early is lost; every ``discovery_period_s`` the offered QoS of the discovered publishers is
@@ -29,17 +30,24 @@ transient_local only if every publisher is).  Other topics are subscribed once a
 is discovered, with its type.
 
 SIGINT and SIGTERM close the bag cleanly (metadata.yaml and the MCAP summary are written on
-close); a SIGKILL loses the bag.
+close).  With MCAP storage the messages are written as a complete chunk every
+``chunk_period_s`` (:class:`~uavbc_ros.analysis.bag_writer.ChunkedWriter`), so a SIGKILL
+loses at most the messages of the last period and a little more (``uavbc bag repair``
+rebuilds the summary).  When a write fails (a full disk, an I/O error), recording stops:
+the bag is closed with what fits, the error is logged, and a WARN status ``recorder`` is
+published on ``diagnostics`` every second; the node keeps running.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 from pathlib import Path
 import sys
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -49,9 +57,12 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, Q
                                 QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
+from . import conversions as cv
 from .node_main import run_node
+from .qos import stream_qos
 from .ros_params import config_from_node, declare_config_parameters, parameter_overrides
 from ..analysis.bag import jazzy_typestore, message_class, qos_from_spec
+from ..analysis.bag_writer import ChunkedWriter
 from ..analysis.mission import CONFIG_CUSTOM_KEY
 from ..analysis.topics import MISSION_TOPICS, QosSpec, spec_for, TopicSpec
 from ..core.config import ConfigError, load_config, SCHEMA
@@ -64,6 +75,10 @@ BAG_VERSION = 9
 RECORD_DEPTH = 100
 #: Messages held while the ROS clock is still 0 (use_sim_time before the first /clock).
 MAX_PENDING = 10000
+#: Longest allowed chunk period: a SIGKILL or a full disk loses at most about this much.
+MAX_CHUNK_PERIOD_S = 1.0
+#: Period of the WARN diagnostics after a write failure [s] (steady clock).
+FAILURE_DIAGNOSTICS_PERIOD_S = 1.0
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 
 
@@ -162,8 +177,16 @@ class Recorder(Node):
         self.declare_parameter('discovery_period_s', 0.5, ParameterDescriptor(
             description='period of the ROS graph poll for publishers and their QoS [s]',
             read_only=True))
+        self.declare_parameter('chunk_period_s', MAX_CHUNK_PERIOD_S, ParameterDescriptor(
+            description='period of writing the open MCAP chunk to disk [s], in (0, 1]',
+            read_only=True))
         self._typestore = jazzy_typestore()
         self._pending: list[tuple[_TopicState, bytes]] = []
+        self._failure = ''          # set when a write failed: recording has stopped
+        self._dropped = 0           # messages received after the failure
+        self._recorded = 0          # messages in the closed bag
+        self._diag_pub = None
+        self._bag_path: Path | None = None
         self._writer = self._open_writer()
         self._topics: dict[str, _TopicState] = {}
         try:
@@ -191,6 +214,13 @@ class Recorder(Node):
         # /clock.
         self._poll_timer = self.create_timer(period, self._poll_graph,
                                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if isinstance(self._writer, ChunkedWriter):
+            chunk_s = float(self.get_parameter('chunk_period_s').value)
+            if not 0.0 < chunk_s <= MAX_CHUNK_PERIOD_S:
+                self._abort('chunk_period_s must be > 0 and <= {:g} s, got {!r}'.format(
+                    MAX_CHUNK_PERIOD_S, chunk_s))
+            self._chunk_timer = self.create_timer(
+                chunk_s, self._commit, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._poll_graph()
         self.get_logger().info('recording {} topics into {}'.format(
             len(self._topics), self._writer.path))
@@ -200,8 +230,11 @@ class Recorder(Node):
         writer = getattr(self, '_writer', None)
         if writer is not None:
             self._writer = None
-            writer.close()
-            self._remove_empty_bag(writer.path)
+            try:
+                writer.close()
+                self._remove_empty_bag(writer.path)
+            except OSError:
+                pass        # the start-up error is what the user needs to see
         raise RecorderError(text)
 
     @staticmethod
@@ -223,7 +256,10 @@ class Recorder(Node):
             if not path.is_dir() or any(path.iterdir()):
                 raise RecorderError('bag_dir {} exists already and is not an empty directory; '
                                     'not overwriting'.format(path))
-            path.rmdir()
+            try:
+                path.rmdir()
+            except OSError as err:
+                raise RecorderError('cannot create bag {}: {}'.format(path, err)) from None
         if not path.parent.is_dir():
             raise RecorderError('bag_dir {}: parent directory {} does not exist'.format(
                 path, path.parent))
@@ -246,13 +282,20 @@ class Recorder(Node):
             raise RecorderError(str(err)) from None
         if cfg is not None:
             custom[CONFIG_CUSTOM_KEY] = json.dumps(cfg.flat(), sort_keys=True)
-        writer = Writer(path, version=BAG_VERSION, storage_plugin=_STORAGES[storage])
+        if storage == 'mcap':
+            writer = ChunkedWriter(path, version=BAG_VERSION)
+        else:
+            writer = Writer(path, version=BAG_VERSION, storage_plugin=_STORAGES[storage])
         for key, value in custom.items():
             writer.set_custom_data(key, value)
         try:
             writer.open()
         except (WriterError, OSError) as err:
+            if path.is_dir() and not (path / 'metadata.yaml').exists():
+                with contextlib.suppress(OSError):
+                    self._remove_empty_bag(path)
             raise RecorderError('cannot create bag {}: {}'.format(path, err)) from None
+        self._bag_path = path
         return writer
 
     # --- subscriptions --------------------------------------------------------------------
@@ -305,6 +348,8 @@ class Recorder(Node):
 
     def _on_message(self, state: _TopicState, raw: bytes) -> None:
         if self._writer is None or state.failed:
+            if self._failure:
+                self._dropped += 1
             return
         stamp_ns = self.get_clock().now().nanoseconds
         if stamp_ns == 0:
@@ -323,20 +368,63 @@ class Recorder(Node):
             self._write(state, raw, stamp_ns)
 
     def _write(self, state: _TopicState, raw: bytes, stamp_ns: int) -> None:
-        if state.failed:
+        if state.failed or self._writer is None:
             return
-        if state.connection is None:
-            try:
-                state.connection = self._writer.add_connection(
-                    state.name, state.msgtype, typestore=self._typestore,
-                    offered_qos_profiles=self._offered_profiles(state))
-            except (KeyError, WriterError) as err:
-                self.get_logger().error('cannot record {}: type {} unknown to the Jazzy '
-                                        'typestore ({})'.format(state.name, state.msgtype, err))
-                state.failed = True
-                return
-        self._writer.write(state.connection, stamp_ns, raw)
+        try:
+            if state.connection is None:
+                try:
+                    state.connection = self._writer.add_connection(
+                        state.name, state.msgtype, typestore=self._typestore,
+                        offered_qos_profiles=self._offered_profiles(state))
+                except (KeyError, WriterError) as err:
+                    self.get_logger().error('cannot record {}: type {} unknown to the Jazzy '
+                                            'typestore ({})'.format(state.name, state.msgtype,
+                                                                    err))
+                    state.failed = True
+                    return
+            self._writer.write(state.connection, stamp_ns, raw)
+        except OSError as err:
+            self._storage_failed(err)
+            return
         state.count += 1
+
+    def _commit(self) -> None:
+        writer = self._writer
+        if isinstance(writer, ChunkedWriter):
+            try:
+                writer.commit()
+            except OSError as err:
+                self._storage_failed(err)
+
+    def _storage_failed(self, err: OSError) -> None:
+        """Stop recording after a failed write (full disk, I/O error): close, warn."""
+        writer, self._writer = self._writer, None
+        self._pending = []
+        kept = writer.committed_count if isinstance(writer, ChunkedWriter) else 0
+        try:
+            writer.close()
+            kept = writer.committed_count - getattr(writer, 'dropped_on_close', 0)
+            closed = 'the bag was closed with the {} messages that fit'.format(kept)
+        except OSError as close_err:
+            closed = 'the bag could not be closed ({}): run uavbc bag repair {}'.format(
+                close_err.strerror or close_err, writer.path)
+            kept = 0
+        self._recorded = kept
+        self._failure = 'cannot write bag {}: {}; recording stopped, {}'.format(
+            writer.path, err.strerror or err, closed)
+        self.get_logger().error(self._failure)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._diag_timer = self.create_timer(
+            FAILURE_DIAGNOSTICS_PERIOD_S, self._publish_failure,
+            clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._publish_failure()
+
+    def _publish_failure(self) -> None:
+        stamp_s = self.get_clock().now().nanoseconds * 1e-9
+        self._diag_pub.publish(cv.diagnostic_array(stamp_s, [cv.diagnostic_status(
+            '{}/recorder'.format(self.get_namespace().rstrip('/')), DiagnosticStatus.WARN,
+            self._failure, {'recording': False, 'recorded_messages': self._recorded,
+                            'dropped_messages': self._dropped})]))
 
     # --- shutdown -------------------------------------------------------------------------
     @property
@@ -344,23 +432,39 @@ class Recorder(Node):
         """Messages written per topic so far."""
         return {name: state.count for name, state in self._topics.items()}
 
-    def close(self) -> Path | None:
-        """Close the bag (writes the MCAP summary and metadata.yaml); idempotent."""
+    @property
+    def failure(self) -> str:
+        """Why recording stopped ('' while it runs)."""
+        return self._failure
+
+    def close(self) -> tuple[Path, int] | None:
+        """Close the bag (MCAP summary and metadata.yaml); (path, messages) or None.
+
+        Idempotent; returns None when the bag was closed before (after a write failure).
+        """
         writer = getattr(self, '_writer', None)
         if writer is None:
             return None
         self._flush_pending(0)  # no /clock ever came: keep the held messages, stamped 0
+        if self._writer is None:    # flushing the held messages failed: closed already
+            return None
         self._writer = None
-        writer.close()
-        return writer.path
+        try:
+            writer.close()
+        except OSError as err:
+            self._failure = 'cannot close bag {}: {}'.format(writer.path, err.strerror or err)
+            return None
+        if isinstance(writer, ChunkedWriter):
+            return writer.path, writer.committed_count - writer.dropped_on_close
+        return writer.path, sum(writer.counts.values())
 
 
 def _close_bag(node: Recorder) -> None:
-    counts = node.message_counts
-    path = node.close()
-    if path is not None:
-        print('recorder: closed bag {} ({} messages)'.format(path, sum(counts.values())),
-              file=sys.stderr)
+    closed = node.close()
+    if closed is not None:
+        print('recorder: closed bag {} ({} messages)'.format(*closed), file=sys.stderr)
+    if node.failure:
+        print('recorder: {}'.format(node.failure), file=sys.stderr)
 
 
 def main(args: list[str] | None = None) -> int:
