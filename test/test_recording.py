@@ -11,19 +11,21 @@ the report's numbers, and a replay received by a subscriber in another process.
 import json
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
 import time
 
 from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path as PathMsg
 import numpy as np
 import pytest
 import rclpy
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -390,3 +392,182 @@ def test_replay_stops_cleanly_on_signal(recording, sig):
     assert proc.returncode == 0, err
     assert 'Traceback' not in err
     assert 'replay: stopped' in err
+
+
+def _recorder(namespace, bag, *params):
+    cmd = [str(BIN / 'recorder'), '--ros-args', '-r', '__ns:=' + namespace,
+           '-p', 'bag_dir:={}'.format(bag)]
+    for param in params:
+        cmd += ['-p', param]
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+
+
+def _committed_energy(bag, scratch):
+    """Energy values recoverable from ``bag`` right now (repaired in a copy of it)."""
+    from uavbc_ros.analysis.bag_repair import repair_bag
+    shutil.rmtree(scratch, ignore_errors=True)
+    try:
+        shutil.copytree(bag, scratch)
+        repair_bag(scratch)
+        return [deserialize_message(raw, Float64).data for _t, _m, _s, raw
+                in iter_raw(scratch, ['/ub7/energy_j'])]
+    except Exception:   # noqa: BLE001 - not written yet (empty file, no channel)
+        return []
+
+
+def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_path):
+    # Before chunked commits the whole recording sat in one in-memory chunk: a SIGKILL left
+    # a 0-byte mcap.  Now everything committed survives: the test waits until the first
+    # 200 messages are on disk (without closing the bag), publishes 50 more, SIGKILLs, and
+    # `uavbc bag repair` must give back the first 200 and a gap-free prefix of the rest.
+    bag = tmp_path / 'killed_bag'
+    proc = _recorder('/ub7', bag)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('killed_publishers', namespace='/ub7', context=context)
+    energy = node.create_publisher(Float64, 'energy_j', stream_qos())
+    try:
+        _wait_for(lambda: energy.get_subscription_count() > 0, 40.0, 'the recorder to match')
+        for k in range(200):
+            energy.publish(cv.float_msg(float(k)))
+            time.sleep(0.005)
+        assert energy.wait_for_all_acked(Duration(seconds=10.0))
+        scratch = tmp_path / 'scratch'
+        _wait_for(lambda: len(_committed_energy(bag, scratch)) >= 200, 30.0,
+                  'the recorder to commit 200 messages while recording')
+        for k in range(200, 250):
+            energy.publish(cv.float_msg(float(k)))
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    assert proc.returncode == -signal.SIGKILL
+    repair = subprocess.run([str(BIN / 'uavbc'), 'bag', 'repair', str(bag)],
+                            capture_output=True, text=True, timeout=120, env=dict(os.environ))
+    assert repair.returncode == 0, repair.stderr
+    values = [deserialize_message(raw, Float64).data
+              for _t, _m, _s, raw in iter_raw(bag, ['/ub7/energy_j'])]
+    assert len(values) >= 200
+    assert values == [float(k) for k in range(len(values))]
+    from mcap.reader import make_reader
+    with (bag / 'killed_bag.mcap').open('rb') as stream:
+        reader = make_reader(stream)
+        assert reader.get_summary().statistics.message_count == len(values)
+        mcap_values = [deserialize_message(m.data, Float64).data
+                       for _s, _c, m in reader.iter_messages()]
+    assert mcap_values == values
+    out = tmp_path / 'report'
+    report = subprocess.run([str(BIN / 'uavbc'), 'report', str(bag), '--out', str(out),
+                             '--no-plots'], capture_output=True, text=True, timeout=120,
+                            env=dict(os.environ))
+    assert report.returncode == 0, report.stderr
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['energy_final_j'] == values[-1]
+    assert summary['namespace'] == '/ub7'
+
+
+@pytest.fixture
+def tmpfs(tmp_path):
+    """Mount real tmpfs file systems (``mount(size_kib, read_only)``); skipped if refused."""
+    mounted = []
+
+    def mount(name, size_kib, read_only=False):
+        point = tmp_path / name
+        point.mkdir()
+        options = 'size={}k'.format(size_kib) + (',ro' if read_only else '')
+        proc = subprocess.run(['mount', '-t', 'tmpfs', '-o', options, 'tmpfs', str(point)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            pytest.skip('cannot mount a tmpfs (needs root with CAP_SYS_ADMIN): '
+                        + proc.stderr.strip())
+        mounted.append(point)
+        return point
+
+    yield mount
+    for point in reversed(mounted):
+        subprocess.run(['umount', '-l', str(point)], check=False)
+
+
+def test_recorder_on_a_full_disk_warns_and_closes_the_bag_with_what_fits(tmpfs):
+    # A real ENOSPC: the bag is on a 256 KiB tmpfs, and 16 KiB command messages fill it.
+    # Before: no warning during the flight, an ENOSPC traceback at exit, no metadata.yaml.
+    disk = tmpfs('small', 256)
+    bag = disk / 'bag'
+    proc = _recorder('/ub8', bag)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('full_disk_publishers', namespace='/ub8', context=context)
+    command = node.create_publisher(Float64MultiArray, 'backscatter/command', stream_qos())
+    warnings = []
+    node.create_subscription(DiagnosticArray, 'diagnostics',
+                             lambda msg: warnings.extend(msg.status), stream_qos())
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    payload = np.arange(2000, dtype=float)
+    sent = 0
+    try:
+        _wait_for(lambda: command.get_subscription_count() > 0, 40.0, 'the recorder to match')
+        mcap = bag / 'bag.mcap'
+        while not warnings and sent < 200:
+            size = mcap.stat().st_size if mcap.exists() else 0
+            for _ in range(3):
+                command.publish(Float64MultiArray(data=list(payload + sent)))
+                sent += 1
+            # wait for the commit of these messages (or for the failure's warning)
+            deadline = time.monotonic() + 20.0
+            while (not warnings and time.monotonic() < deadline
+                   and (mcap.stat().st_size if mcap.exists() else 0) == size):
+                executor.spin_once(timeout_sec=0.05)
+        _wait_for(lambda: executor.spin_once(timeout_sec=0.05) or warnings, 20.0,
+                  'the recorder WARN on diagnostics')
+        proc.send_signal(signal.SIGINT)
+        _out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+    (status,) = warnings[:1]
+    assert status.level == DiagnosticStatus.WARN and status.name == '/ub8/recorder'
+    assert 'No space left on device' in status.message and 'recording stopped' in status.message
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err
+    assert 'No space left on device' in err
+    # the bag is closed (no repair needed) and holds a gap-free prefix of what was sent
+    meta = _metadata(bag)
+    rows = [deserialize_message(raw, Float64MultiArray).data
+            for _t, _m, _s, raw in iter_raw(bag, ['/ub8/backscatter/command'])]
+    assert 0 < len(rows) < sent
+    assert meta['message_count'] == len(rows)
+    for k, row in enumerate(rows):
+        np.testing.assert_array_equal(row, payload + k)
+    kept = int(status.values[[kv.key for kv in status.values].index('recorded_messages')].value)
+    assert kept == len(rows)
+    from mcap.reader import make_reader
+    with (bag / 'bag.mcap').open('rb') as stream:
+        assert make_reader(stream).get_summary().statistics.message_count == len(rows)
+
+
+@pytest.mark.parametrize('existing', [False, True], ids=['new_dir', 'empty_dir'])
+def test_recorder_in_a_read_only_directory_exits_2_with_one_line(tmpfs, existing):
+    # As root, chmod does not make a directory read-only: a read-only mount does.
+    read_only = tmpfs('ro', 16, read_only=True)
+    bag = read_only / 'bag'
+    if existing:   # an empty bag_dir on a read-only file system (its rmdir fails)
+        subprocess.run(['mount', '-o', 'remount,rw', str(read_only)], check=True)
+        bag.mkdir()
+        subprocess.run(['mount', '-o', 'remount,ro', str(read_only)], check=True)
+    proc = subprocess.run([str(BIN / 'recorder'), '--ros-args', '-p', 'bag_dir:={}'.format(bag)],
+                          capture_output=True, text=True, timeout=60, env=dict(os.environ))
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith('recorder: cannot create bag {}'.format(bag))
+    assert 'Read-only file system' in lines[0]
