@@ -266,6 +266,9 @@ class MissionRunner:
         env['ROS_DOMAIN_ID'] = str(self.options.domain_id)
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         env['PYTHONUNBUFFERED'] = '1'
+        # the nodes get a SIGTERM from the kernel if this process dies (node_main)
+        from uavbc_ros.nodes.node_main import PARENT_PID_ENV
+        env[PARENT_PID_ENV] = str(os.getpid())
         return env
 
     @staticmethod
@@ -319,11 +322,14 @@ class MissionRunner:
         wall0 = time.monotonic()
         params_file = self._write_params()
         context = Context()
-        # The runner handles SIGINT/SIGTERM itself (KeyboardInterrupt below) so that it can
-        # always stop the node processes; rclpy's handler would swallow the signal.
+        # The runner handles SIGINT/SIGTERM/SIGHUP itself (KeyboardInterrupt below) so that
+        # it can always stop the node processes; rclpy's handler would swallow the signal.
+        # SIGINT is installed explicitly: started in the background from a script it is
+        # inherited as ignored, and Python then installs no KeyboardInterrupt handler.
         rclpy.init(context=context, domain_id=self.options.domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
-        previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+        previous = {sig: signal.signal(sig, _raise_interrupt)
+                    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
         observer = MissionObserver(self.cfg, context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(observer)
@@ -345,7 +351,8 @@ class MissionRunner:
         except KeyboardInterrupt:
             failure = 'interrupted; the nodes were stopped'
         finally:
-            signal.signal(signal.SIGTERM, previous_term)
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
             clock.stop()
             observer.freeze()
             # Sim time is frozen now, so the nodes' timers stop publishing; a quiet moment

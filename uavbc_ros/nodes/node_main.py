@@ -14,10 +14,18 @@ in order: spinning stops, callbacks already handed to the executor's threads fin
 pool is joined), the executor is shut down, the node is destroyed (the planner cancels a
 running solve first), and only then is the context shut down.
 A second signal during the teardown exits at once (status 130).
+
+Started by ``uavbc mission`` (which sets :data:`PARENT_PID_ENV` to its own pid), a node
+also asks the kernel for a SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)`` on
+Linux), so a SIGKILLed runner leaves no node behind; the SIGTERM takes the same ordered
+teardown (the recorder closes its bag).  Nodes started by hand or by ``ros2 launch`` do
+not have the variable and are unaffected.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import signal
 import sys
@@ -35,6 +43,32 @@ from ..core.config import ConfigError
 SPIN_TURN_S = 0.1
 #: Exit status of a second signal during the teardown (128 + SIGINT, as a shell reports it).
 FORCED_EXIT_STATUS = 130
+#: Environment variable with the pid of a parent whose death must stop the node.
+PARENT_PID_ENV = 'UAVBC_STOP_WITH_PARENT_PID'
+#: prctl option of Linux: the signal sent to this process when its parent thread exits.
+PR_SET_PDEATHSIG = 1
+
+
+def stop_with_parent(stop: Callable[[], None], environ=os.environ) -> bool:
+    """Arrange a SIGTERM when the parent named by :data:`PARENT_PID_ENV` dies.
+
+    Returns True when armed.  ``stop()`` is called at once when the parent has died already
+    (the child was re-parented before ``prctl`` ran, so the kernel will not signal it).
+    Without the variable, off Linux, or if ``prctl`` fails, nothing is done (False).
+    """
+    text = environ.get(PARENT_PID_ENV, '').strip()
+    if not text or not sys.platform.startswith('linux'):
+        return False
+    try:
+        parent = int(text)
+        libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6', use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0) != 0:
+            return False
+    except (ValueError, OSError, AttributeError):
+        return False
+    if os.getppid() != parent:
+        stop()
+    return True
 
 
 def stop_executor(executor: Executor) -> None:
@@ -75,6 +109,7 @@ def run_node(program: str, factory: Callable[[], Node], args: list[str] | None =
         stop.set()
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    stop_with_parent(stop.set)
     node: Node | None = None
     executor: Executor | None = None
     status = 0
