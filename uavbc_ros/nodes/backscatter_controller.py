@@ -43,6 +43,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import conversions as cv
+from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import PoseInput, PoseRejections
@@ -170,6 +171,7 @@ class BackscatterController(PoseRejections, Node):
 
     # --- inputs -----------------------------------------------------------------------
     def _reject(self, what: str, reason: str) -> None:
+        reason = bounded(reason)
         self._rejections += 1
         self._last_rejection = '{}: {}'.format(what, reason)
         active = self._slots.schedule

@@ -32,6 +32,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import conversions as cv
+from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import PoseInput, PoseRejections
@@ -109,7 +110,7 @@ class ChannelSim(PoseRejections, Node):
         try:
             command = cv.command_from_msg(msg)
         except ValueError as err:
-            self.get_logger().warning('ignored command: {}'.format(err),
+            self.get_logger().warning('ignored command: {}'.format(bounded(err)),
                                       throttle_duration_sec=5.0)
             return
         changed = command.mode != self._mode or command.eta != self._eta

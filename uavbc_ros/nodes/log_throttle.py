@@ -1,14 +1,29 @@
-"""Log throttling per key (rclpy throttles per call site only).
+"""Log throttling per key (rclpy throttles per call site only), and bounded message text.
 
 rclpy's ``throttle_duration_sec`` keys the throttle on the logging call's source location, so
 one helper that logs rejections of several topics lets the first topic's message hide the
 others for the whole period.  :class:`KeyedThrottle` keeps one period per key (for example
 the topic name) instead.
+
+:func:`bounded` cuts a text that comes from a message (a rejection reason quoting a
+``frame_id``, a parse error) to :data:`MAX_MESSAGE_TEXT_CHARS` before it is logged or put
+into diagnostics: a 1 MB ``frame_id`` would otherwise write 1 MB log lines.
 """
 
 from __future__ import annotations
 
 import time
+
+#: Longest text taken from a message into a log line or a diagnostics value [characters].
+MAX_MESSAGE_TEXT_CHARS = 200
+
+
+def bounded(text: object, limit: int = MAX_MESSAGE_TEXT_CHARS) -> str:
+    """Return ``str(text)`` cut to ``limit`` characters, saying how many were cut."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return '{}... ({} more characters)'.format(text[:limit], len(text) - limit)
 
 
 class KeyedThrottle:

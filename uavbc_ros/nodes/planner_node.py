@@ -56,7 +56,7 @@ from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from . import conversions as cv
-from .log_throttle import KeyedThrottle
+from .log_throttle import bounded, KeyedThrottle
 from .node_main import run_node
 from .ros_params import (config_from_node, declare_config_parameters,
                          install_config_validator, parameter_overrides)
@@ -606,6 +606,7 @@ class PlannerNode(Node):
 
     # --- inputs -------------------------------------------------------------------------
     def _reject_msg(self, topic: str, reason: str) -> None:
+        reason = bounded(reason)
         self._rejected[topic] = self._rejected.get(topic, 0) + 1
         if self._log_throttle.allow(topic):   # one period per topic, not per call site
             self.get_logger().warning('rejected {} message: {}'.format(topic, reason))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import conversions as cv
+from .log_throttle import bounded
 from ..core.pose_gate import PoseGate
 
 #: Shortest interval between two "ignored pose" warnings of one node [s].
@@ -44,6 +45,7 @@ class PoseInput:
         return stamp_s, xyz
 
     def _reject(self, reason: str) -> None:
+        reason = bounded(reason)
         self.rejections += 1
         self.last_rejection = reason
         self._logger.warning('ignored pose: {}'.format(reason),

@@ -31,6 +31,7 @@ import numpy as np
 from rclpy.node import Node
 
 from . import conversions as cv
+from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import PoseInput, PoseRejections
@@ -110,8 +111,9 @@ class SetpointBridge(PoseRejections, Node):
                                               plan.altitude_m)
         except ValueError as err:
             self._plan_rejections += 1
-            self._last_plan_rejection = str(err)
-            self.get_logger().error('rejected plan ({}); keeping the previous one'.format(err))
+            self._last_plan_rejection = bounded(err)
+            self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
+                self._last_plan_rejection))
             return
         self.get_logger().info('streaming setpoints of a plan with {} poses'.format(
             plan.num_slots + 1))

@@ -23,6 +23,7 @@ import numpy as np
 from rclpy.node import Node
 
 from . import conversions as cv
+from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .qos import latched_qos, sensor_qos, stream_qos
@@ -107,8 +108,9 @@ class VehicleSim(Node):
                                         plan.altitude_m)
         except ValueError as err:
             self._plan_rejections += 1
-            self._last_plan_rejection = str(err)
-            self.get_logger().error('rejected plan ({}); keeping the previous one'.format(err))
+            self._last_plan_rejection = bounded(err)
+            self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
+                self._last_plan_rejection))
             return
         self.vehicle.set_path(path)
         self._altitude_m = plan.altitude_m
