@@ -44,7 +44,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -85,6 +85,11 @@ POSE_QOS = {
 FLYABLE_CONSTRAINTS = ('speed', 'endpoints', 'energy_causality', 'tau_bounds', 'eta_bounds')
 SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
 LOG_THROTTLE_S = 5.0
+#: QoS of the ``replan`` service: keep every request (the default depth of 10 dropped the
+#: requests of a burst before they were taken, and those calls were never answered).
+REPLAN_SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE)
 #: How long shutdown waits for a running solve before abandoning it (daemon thread).
 WORKER_JOIN_S = 2.0
 
@@ -251,9 +256,12 @@ class PlannerNode(Node):
                                      event_callbacks=no_events)
             for topic in ('plan', 'plan/active')
         ]
-        self._srv_group = MutuallyExclusiveCallbackGroup()
+        # Reentrant: while one call waits for its solve, the next calls are taken at once
+        # and refused as busy (_on_replan_service), instead of queueing behind it.
+        self._srv_group = ReentrantCallbackGroup()
+        self._service_busy = False
         self.create_service(Trigger, 'replan', self._on_replan_service,
-                            callback_group=self._srv_group)
+                            qos_profile=REPLAN_SERVICE_QOS, callback_group=self._srv_group)
         self._kick = self.create_guard_condition(self._on_kick)
         self._decide_timer = self.create_timer(0.05, self._try_decide, clock=self._steady)
         self.create_timer(self.get_parameter('diagnostics_period_s').value,
@@ -670,12 +678,25 @@ class PlannerNode(Node):
     # --- service ------------------------------------------------------------------------
     def _on_replan_service(self, request: Trigger.Request, response: Trigger.Response
                            ) -> Trigger.Response:
-        ticket = self._request('replan service')
-        timeout = float(self._cfg.solver.time_limit_s) + 30.0
+        """Replan and answer with the outcome; while another call waits: refuse as busy."""
         with self._lock:
-            done = self._lock.wait_for(
-                lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
-            answer = next(((ok, text) for t, ok, text in self._served if t >= ticket), None)
+            busy, self._service_busy = self._service_busy, True
+        if busy:
+            response.success = False
+            response.message = ('busy: another replan call is being served; call again when '
+                                'it has been answered')
+            return response
+        try:
+            ticket = self._request('replan service')
+            timeout = float(self._cfg.solver.time_limit_s) + 30.0
+            with self._lock:
+                done = self._lock.wait_for(
+                    lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
+                answer = next(((ok, text) for t, ok, text in self._served if t >= ticket),
+                              None)
+        finally:
+            with self._lock:
+                self._service_busy = False
         if not done or answer is None:
             response.success = False
             response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)

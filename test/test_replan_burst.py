@@ -1,0 +1,66 @@
+"""200 ``replan`` service calls at once: each is answered, with its outcome or as busy.
+
+Before: the service callback waited for its solve in a mutually exclusive group, so the
+other requests waited in the service's 10-deep request queue (the rest of a burst was
+dropped) and were then served one solve after the other: most calls were never answered.
+Now the service keeps every request (KEEP_ALL) and answers a call that comes while another
+one waits for its solve at once, as busy.
+
+The 200 clients (in the test's probe node; all wait until the service is discovered before
+any call is made) use a KEEP_ALL response queue: rmw_fastrtps delivers every response of a
+service to the response reader of every client, so with the default depth of 10 a burst of
+200 answers pushes most clients' own answer out of their queue before they take it (with a
+trivial busy-refusing service: 30 of 200 default-QoS clients got their answer, 200 of 200
+KEEP_ALL clients).  That is on the client side; docs/reliability.md says so.
+"""
+
+from process_harness import NodeProcess, Probe
+import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+CALLS = 200
+CLIENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+def _served_ok(answer):
+    return answer.success or answer.message.startswith('no replan: the mission has')
+
+
+@pytest.fixture
+def planner(tmp_path):
+    proc = NodeProcess('planner', tmp_path, {'scenario.duration_s': 30.0,
+                                             'replan.deviation_m': 1e4})
+    proc.start()
+    yield proc
+    assert proc.stop() == 0, proc.log()
+
+
+def test_a_burst_of_replan_calls_is_answered_or_refused_as_busy(planner):
+    probe = Probe('replan_burst_probe')
+    try:
+        clients = [probe.node.create_client(Trigger, 'replan', qos_profile=CLIENT_QOS)
+                   for _ in range(CALLS)]
+        for client in clients:
+            assert client.wait_for_service(timeout_sec=60.0)
+        # the initial plan first: a call before it would wait for the initial solve
+        first = clients[0].call_async(Trigger.Request())
+        assert probe.spin_until(first.done, 120.0), 'no answer to a single call'
+        futures = [client.call_async(Trigger.Request()) for client in clients]
+        assert probe.spin_until(lambda: all(f.done() for f in futures), 180.0), (
+            '{} of {} calls answered'.format(sum(f.done() for f in futures), CALLS))
+        answers = [f.result() for f in futures]
+        busy = [a for a in answers if not a.success and a.message.startswith('busy')]
+        served = [a for a in answers if a not in busy]
+        assert served, 'every call was refused'
+        # a served call replanned, or was told that the (30 s, wall-clock) mission is over
+        assert all(_served_ok(a) for a in served), [a.message for a in served
+                                                    if not _served_ok(a)]
+        assert any(a.success for a in served)
+        # once the burst is answered, a call is served again (not refused as busy)
+        again = clients[-1].call_async(Trigger.Request())
+        assert probe.spin_until(again.done, 120.0)
+        assert _served_ok(again.result()), again.result().message
+    finally:
+        probe.close()
