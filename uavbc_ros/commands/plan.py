@@ -63,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
         result = plan_mission(cfg, args.scheme)
     except SubproblemError as err:   # a subproblem no backend could solve: no plan at all
         return fail('solver failure: {}'.format(err), EXIT_FAILED)
+    except ConfigError as err:       # a solver.time_limit_s that cannot be held at this N
+        return fail(err, EXIT_USAGE)
     print('\n'.join(summary_lines(result, cfg)))
     if out is not None:
         data = result.to_json_dict()

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import slot_ipm
 from .candidate import evaluate_candidate, scenario_parameters
-from .config import Config
+from .config import Config, ConfigError
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
@@ -121,9 +121,11 @@ class Planner:
     Create one per process (a node keeps one) and call :meth:`plan` repeatedly.
     """
 
-    def __init__(self):
+    def __init__(self, clock=time.perf_counter):
+        """Planner whose ``solver.time_limit_s`` is measured by ``clock()`` [s]."""
         self._cache = _StepCache()
         self._cancel = threading.Event()
+        self._clock = clock
 
     def cancel(self) -> None:
         """Stop every running and later :meth:`plan` at its next BCD iteration (shutdown).
@@ -210,12 +212,13 @@ class Planner:
             raise ValueError('scheme must be one of {}, got {!r}'.format(
                 ', '.join(SCHEMES), scheme))
         opts = options or SolverOptions()
-        t0 = time.perf_counter()
+        check_time_limit(sc.num_slots, opts.time_limit_s)
+        t0 = self._clock()
         if scheme == 'no-cache':
             sc = sc.replace(sigma=0.0, cache_credit_bits=None)
         reach = float(np.linalg.norm(sc.end_xy_m - sc.start_xy_m))
         if reach > sc.num_slots * sc.step_m * (1.0 + 1e-12):
-            return self._unreachable(sc, scheme, reach, time.perf_counter() - t0)
+            return self._unreachable(sc, scheme, reach, self._clock() - t0)
         best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0)
         timings = {'tau_eta_s': sum(r.tau_eta_s for r in all_runs),
                    'trajectory_s': sum(r.trajectory_s for r in all_runs)}
@@ -224,7 +227,7 @@ class Planner:
         return PlanResult(status=status, q_xy_m=best.q, tau=best.tau, eta=best.eta,
                           evaluation=final, history_bits=best.history,
                           iterations=best.iterations,
-                          solve_time_s=time.perf_counter() - t0, scheme=scheme,
+                          solve_time_s=self._clock() - t0, scheme=scheme,
                           message=message, timings_s=timings)
 
     def _portfolio(self, sc: Scenario, scheme: str, opts: SolverOptions,
@@ -240,7 +243,7 @@ class Planner:
             starts = [q]
         elif (opts.initial_trajectory == 'multi_start'
               and sc.num_slots > MULTI_START_MAX_SLOTS):
-            starts = self._coarse_starts(sc, scheme, opts)
+            starts = self._coarse_starts(sc, scheme, opts, t0)
         else:
             starts = distinct_paths(initial_paths(sc, opts.initial_trajectory))
         runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0) for q in starts]
@@ -264,7 +267,8 @@ class Planner:
             # rounds of transit-slot snapping, each followed by SCA to convergence again
             snapping = ranked[:SNAP_RUNS if sc.num_slots <= MULTI_START_MAX_SLOTS else 0]
             for _ in range(SNAP_PASSES):
-                snapping = [run for run in snapping if run.snap_transit_slots()]
+                snapping = [run for run in snapping
+                            if not run.out_of_time() and run.snap_transit_slots()]
                 for run in snapping:
                     run.done = False
                 self._iterate_all(snapping, opts,
@@ -321,7 +325,7 @@ class Planner:
             for future in [pool.submit(worker) for _ in range(threads)]:
                 future.result()
 
-    def _coarse_starts(self, sc: Scenario, scheme: str, opts: SolverOptions
+    def _coarse_starts(self, sc: Scenario, scheme: str, opts: SolverOptions, t0: float
                        ) -> list[np.ndarray]:
         """Multi-start on a coarser slot grid, interpolated to the full one (long missions).
 
@@ -333,11 +337,12 @@ class Planner:
         coarse plan alone lost 4.5e-5 at N = 240 against the BCD from the straight line,
         test_long_mission_...).  Refining the coarse straight-line run instead of flying the
         straight line again at full resolution takes 5 instead of 8 SCA iterations at
-        N = 2000 (docs/performance.md, item 17).
+        N = 2000 (docs/performance.md, item 17).  The coarse portfolio counts against the
+        plan's time limit (``t0``: the plan's start).
         """
         n_c = MULTI_START_MAX_SLOTS
         coarse = sc.replace(num_slots=n_c, slot_s=sc.duration_s / n_c)
-        best, runs = self._portfolio(coarse, scheme, opts, None, time.perf_counter())
+        best, runs = self._portfolio(coarse, scheme, opts, None, t0)
         line = straight_line(coarse)
         key = (lambda r: (r.ev.feasible, r.ev.objective_bits))
         from_line = [r for r in runs if np.array_equal(r.start, line)]
@@ -484,10 +489,8 @@ class _BcdRun:
             self.message = 'cancelled'
             self.done = True
             return False
-        if time.perf_counter() - self.t0 > opts.time_limit_s:
-            self.status = PlanStatus.TIME_LIMIT
-            self.message = 'time limit of {:g} s reached'.format(opts.time_limit_s)
-            self.done = True
+        if self.out_of_time():
+            self._time_up()
             return False
         self.iterations += 1
         ts = time.perf_counter()
@@ -521,6 +524,15 @@ class _BcdRun:
                          'no improving trajectory step (local optimum)')
         return True
 
+    def out_of_time(self) -> bool:
+        """Tell whether the plan's ``time_limit_s`` (from its start ``t0``) has passed."""
+        return self.planner._clock() - self.t0 > self.opts.time_limit_s
+
+    def _time_up(self) -> None:
+        self.status = PlanStatus.TIME_LIMIT
+        self.message = 'time limit of {:g} s reached'.format(self.opts.time_limit_s)
+        self.done = True
+
     def _warm_start(self, phase: str) -> dict:
         """Keyword of the direct steps' solve: the run's warm start of that step kind."""
         return {'warm': self.warm[phase]} if self.warm is not None and self.warm[phase] \
@@ -536,6 +548,10 @@ class _BcdRun:
         ts = time.perf_counter()
         accepted = self._line_search(q_new)
         self.tau_eta_s += time.perf_counter() - ts
+        if self.done:                # the time limit passed during the line search
+            if accepted is not None:
+                self._accept(accepted)
+            return
         if accepted is None:
             self.history.append(self.ev.objective_bits)
             self._converged(no_step_message)
@@ -586,6 +602,8 @@ class _BcdRun:
         changed = False
         ts = time.perf_counter()
         for n in transit[:SNAP_MAX_SLOTS]:
+            if self.out_of_time():
+                break
             best = None
             for neighbour in (n - 1, n + 1):
                 q_try = self.q.copy()
@@ -609,6 +627,8 @@ class _BcdRun:
         constraints, including the speed limit, before it is kept).  Not once the last step
         changed the objective by less than ``tolerance``: the run is then stopping and the
         longer steps rarely pay (default plan 76 -> 73 ms, docs/performance.md item 25).
+        Once the time limit has passed, no further candidate is tried (the run stops with
+        the best candidate so far, or with its current plan).
         """
         lam = 1.0
         for _ in range(12):
@@ -616,10 +636,16 @@ class _BcdRun:
             if found is not None:
                 break
             lam *= 0.5
+            if self.out_of_time():
+                self._time_up()
+                return None
         else:
             return None
         if lam == 1.0 and self.small_steps == 0:
             for factor in EXTRAPOLATION:
+                if self.out_of_time():
+                    self._time_up()
+                    break
                 longer = self._try(self.q + factor * (q_new - self.q))
                 if longer is None or longer[3].objective_bits <= found[3].objective_bits:
                     break
@@ -636,6 +662,40 @@ class _BcdRun:
 
 #: Step multipliers tried after an improving full SCA step (see _BcdRun._line_search).
 EXTRAPOLATION = (2.0, 4.0)
+
+#: Lower bound of the wall time of the work before the first time-limit check, per slot:
+#: the exact tau and eta of a start path (Planner.plan cannot return a plan without it).
+#: Measured here (2-core Xeon, shared): 65 us per slot at N = 20 000 (1.3 s per start
+#: path); the bound is a sixth of that, so that a faster machine is not refused.
+MIN_START_S_PER_SLOT = 10e-6
+#: A limit is held when the plan returns within TIME_LIMIT_SLACK x the limit plus the step
+#: that was running when it passed (a compiled step is not interrupted), plus this margin.
+TIME_LIMIT_SLACK = 1.1
+TIME_LIMIT_MARGIN_S = 0.1
+
+
+def check_time_limit(num_slots: int, time_limit_s: float) -> None:
+    """Refuse a ``solver.time_limit_s`` that cannot be held at ``num_slots`` slots.
+
+    The limit is checked before every step of the BCD and between the candidates of its
+    line search, so a plan returns within the limit plus the step that was running.  Before
+    the first check, though, the exact tau and eta of a start path must be computed, which
+    takes at least ``MIN_START_S_PER_SLOT`` per slot: when that alone is more than
+    ``TIME_LIMIT_SLACK`` x the limit + ``TIME_LIMIT_MARGIN_S``, the limit cannot be held
+    and :class:`ConfigError` is raised (one line, with the smallest limit and the largest
+    N).  Tiny limits at small N (``1e-6`` s at N = 40) stay allowed: they return the start
+    plan with status ``time_limit``.
+    """
+    need_s = MIN_START_S_PER_SLOT * num_slots
+    if need_s > TIME_LIMIT_SLACK * time_limit_s + TIME_LIMIT_MARGIN_S:
+        smallest = (need_s - TIME_LIMIT_MARGIN_S) / TIME_LIMIT_SLACK
+        largest_n = int((TIME_LIMIT_SLACK * time_limit_s + TIME_LIMIT_MARGIN_S)
+                        / MIN_START_S_PER_SLOT)
+        raise ConfigError(
+            'solver.time_limit_s = {:g} s cannot be held at N = {} slots: computing the '
+            'first plan alone takes at least {:.3g} s there; allowed: solver.time_limit_s '
+            '>= {:.3g} s, or N <= {}'.format(time_limit_s, num_slots, need_s, smallest,
+                                            largest_n))
 
 
 def best_rate_point(sc: Scenario) -> np.ndarray:
