@@ -7,15 +7,19 @@ mid-recording leaves a file with no data, and a full disk raises in the middle o
 
 * the file is written only by :meth:`ChunkedWriter.commit` (the recorder calls it every
   ``chunk_period_s``): the open chunk is closed, the chunk and its message indexes are
-  written with ``pwrite`` and synced, so everything committed survives a SIGKILL as
-  complete MCAP records (``uavbc bag repair`` rebuilds the summary from them);
+  written with ``pwrite`` (to the page cache: no ``fsync``, which stalled the recorder's
+  callbacks on a busy disk), so everything committed survives a SIGKILL as complete MCAP
+  records (``uavbc bag repair`` rebuilds the summary from them);
 * a failed write (ENOSPC, EIO, ...) cuts the file back to the end of the last committed
   chunk and restores the counts of that point, so the file always ends on a whole record;
 * :meth:`ChunkedWriter.close` writes ``metadata.yaml`` and then the summary; when they do
   not fit on the disk, it drops committed chunks from the end until they do ("close with
   what fits"), and reports the messages dropped.
-* ``metadata.yaml`` is also written at open and whenever a topic is added (with the counts
-  of that moment), so that the custom data and the type hashes survive a SIGKILL.
+* ``metadata.yaml`` is also written at open and, after a topic was added, at the next
+  commit (with the committed counts), so that the custom data and the type hashes survive
+  a SIGKILL.  It is dumped with PyYAML's C dumper: ruamel (what rosbags uses) took long
+  enough per dump that writing it from the recorder's callbacks as topics appeared held the
+  executor for about 2 s at the start of a mission, and messages were dropped.
 
 Only MCAP storage without compression is supported (the recorder's default).
 """
@@ -26,7 +30,7 @@ from collections import defaultdict
 from contextlib import suppress
 import dataclasses
 import errno
-from io import BytesIO, StringIO
+from io import BytesIO
 import os
 from pathlib import Path
 from typing import Any
@@ -35,7 +39,9 @@ from rosbags.interfaces import ConnectionExtRosbag2
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v8, dump_qos_v9
 from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
-from ruamel.yaml import YAML
+import yaml
+
+_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 
 #: errno values of "the disk is full" (the space or the quota).
 NO_SPACE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
@@ -72,7 +78,6 @@ class _FileSpool:
                 if written <= 0:
                     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
                 pos += written
-            os.fdatasync(self.fd)
         except OSError:
             with suppress(OSError):
                 os.ftruncate(self.fd, self.committed)
@@ -151,6 +156,7 @@ class ChunkedWriter(Writer):
     def __init__(self, path: Path | str, *, version: int = 9):
         super().__init__(path, version=version, storage_plugin=StoragePlugin.MCAP)
         self._marks: list[_Mark] = []
+        self._metadata_stale = False
         self.dropped_on_close = 0
 
     @property
@@ -170,10 +176,10 @@ class ChunkedWriter(Writer):
             raise
 
     def add_connection(self, *args: Any, **kwargs: Any):
-        """Add a connection (see rosbags); rewrites ``metadata.yaml`` with its type hash."""
+        """Add a connection (see rosbags); ``metadata.yaml`` follows at the next commit."""
         connection = super().add_connection(*args, **kwargs)
         self._marks[-1].counts.setdefault(connection.id, 0)
-        self._write_metadata(self._marks[-1])
+        self._metadata_stale = True
         return connection
 
     def commit(self) -> None:
@@ -184,6 +190,9 @@ class ChunkedWriter(Writer):
             self._restore(self._marks[-1])
             raise
         self._marks.append(self._mark())
+        if self._metadata_stale:
+            self._write_metadata(self._marks[-1])
+            self._metadata_stale = False
 
     def close(self) -> None:
         """Commit, then write ``metadata.yaml`` and the MCAP summary with what fits."""
@@ -250,11 +259,9 @@ class ChunkedWriter(Writer):
 
     def _metadata_text(self, mark: _Mark, *, inner: bool = False) -> str:
         info = self._metadata(mark)
-        yaml = YAML(typ='safe')
-        yaml.default_flow_style = False
-        stream = StringIO()
-        yaml.dump(info if inner else {'rosbag2_bagfile_information': info}, stream)
-        return stream.getvalue().strip() if inner else stream.getvalue()
+        text = yaml.dump(info if inner else {'rosbag2_bagfile_information': info},
+                         Dumper=_DUMPER, default_flow_style=False)
+        return text.strip() if inner else text
 
     def _write_metadata(self, mark: _Mark | None = None) -> None:
         text = self._metadata_text(mark or self._marks[-1])
