@@ -21,8 +21,6 @@ import time
 
 import pytest
 
-from uavbc_ros.nodes.node_main import PARENT_PID_ENV, stop_with_parent
-
 BIN = Path(sys.executable).parent
 LONG_MISSION = ['--set', 'scenario.duration_s=200', '--speed', '1', '--quiet']
 #: The line each node logs once it is up (its signal handlers are installed by then).
@@ -45,7 +43,7 @@ def _children(pid):
 
 
 def _alive(pid):
-    """True while ``pid`` exists and is not a zombie (an exited, unreaped process)."""
+    """Tell whether ``pid`` exists and is not a zombie (an exited, unreaped process)."""
     try:
         return Path('/proc', str(pid), 'stat').read_text().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:

@@ -429,7 +429,12 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
     energy = node.create_publisher(Float64, 'energy_j', stream_qos())
     try:
         _wait_for(lambda: energy.get_subscription_count() > 0, 40.0, 'the recorder to match')
-        for k in range(200):
+        # the first sample acknowledged before the rest: until the recorder's reader has
+        # matched too, newer samples could push unacknowledged ones out of the depth-10
+        # writer history
+        energy.publish(cv.float_msg(0.0))
+        assert energy.wait_for_all_acked(Duration(seconds=10.0))
+        for k in range(1, 200):
             energy.publish(cv.float_msg(float(k)))
             time.sleep(0.005)
         assert energy.wait_for_all_acked(Duration(seconds=10.0))
@@ -512,6 +517,9 @@ def test_recorder_on_a_full_disk_warns_and_closes_the_bag_with_what_fits(tmpfs):
     sent = 0
     try:
         _wait_for(lambda: command.get_subscription_count() > 0, 40.0, 'the recorder to match')
+        command.publish(Float64MultiArray(data=list(payload)))   # acknowledged first, as in
+        sent = 1                                                  # the SIGKILL test
+        assert command.wait_for_all_acked(Duration(seconds=10.0))
         mcap = bag / 'bag.mcap'
         while not warnings and sent < 200:
             size = mcap.stat().st_size if mcap.exists() else 0

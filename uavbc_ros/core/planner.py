@@ -695,7 +695,7 @@ def check_time_limit(num_slots: int, time_limit_s: float) -> None:
             'solver.time_limit_s = {:g} s cannot be held at N = {} slots: computing the '
             'first plan alone takes at least {:.3g} s there; allowed: solver.time_limit_s '
             '>= {:.3g} s, or N <= {}'.format(time_limit_s, num_slots, need_s, smallest,
-                                            largest_n))
+                                             largest_n))
 
 
 def best_rate_point(sc: Scenario) -> np.ndarray:
