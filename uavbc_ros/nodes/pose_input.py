@@ -18,6 +18,7 @@ import dataclasses
 import numpy as np
 
 from . import conversions as cv
+from .log_throttle import bounded
 from .node_params import declare_node_parameters
 from ..core.config import ConfigError, Field
 from ..core.pose_gate import PoseGate
@@ -74,6 +75,7 @@ class PoseInput:
         return stamp_s, xyz
 
     def _reject(self, reason: str) -> None:
+        reason = bounded(reason)
         self.rejections += 1
         self.last_rejection = reason
         self._logger.warning('ignored pose: {}'.format(reason),
