@@ -75,9 +75,9 @@ def test_planner_interrupted_while_planning_exits_at_once_and_quietly(tmp_path):
 
     The planner exits before the plan is finished (Planner.cancel stops the BCD at its next
     iteration) and leaves no rclpy task error in the log (the pool is drained before the
-    executor's guard condition is destroyed).  N = 4000 planned in about 0.9 s with the compiled step solver, too
-    close to the 0.5 s this test waits; N = 8000 takes about twice as long.  The start
-    line names the step solver (the compiled one here, built by ``make test``).
+    executor's guard condition is destroyed).  N = 8000 takes seconds with the compiled step
+    solver, so the plan is still being solved when the signal comes.  The start line names
+    the step solver (the compiled one here, built by ``make test``).
     """
     proc = NodeProcess('planner', tmp_path, {'scenario.duration_s': 4000.0})
     proc.start()
