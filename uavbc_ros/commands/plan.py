@@ -3,6 +3,9 @@
 Exit status: 0 when the plan meets every true constraint, 2 for invalid input (the message
 names the key or file), 3 when the problem is infeasible (the message contains the word
 "infeasible" and the best achievable value), 1 on a solver failure.
+
+The solver stack (numpy, scipy, Clarabel, the compiled step solver) is imported by
+:func:`run`, not by this module, so ``uavbc plan --help`` answers at once.
 """
 
 from __future__ import annotations
@@ -13,10 +16,7 @@ from pathlib import Path
 import sys
 
 from uavbc_ros.commands.common import add_config_arguments, config_from_args, ConfigError, fail
-from uavbc_ros.core.planner import plan_mission, SCHEMES
-from uavbc_ros.core.result import PlanStatus
-from uavbc_ros.core.slot_ipm import describe_backend
-from uavbc_ros.core.tau_step import SubproblemError
+from uavbc_ros.core.schemes import SCHEMES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INFEASIBLE = 0, 1, 2, 3
 
@@ -26,11 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_config_arguments(parser)
     parser.add_argument('--scheme', choices=SCHEMES, default='proposed',
                         help='proposed BCD (default) or a benchmark of Table II')
-    parser.add_argument('--out', metavar='FILE', help='write the plan as JSON')
+    parser.add_argument('--out', metavar='FILE',
+                        help='write the plan as JSON (schema_version, positions, tau, eta, '
+                             'per-slot energy, rate and bits, constraint verdicts)')
 
 
 def summary_lines(result, cfg) -> list[str]:
     """Short human summary of a plan."""
+    from uavbc_ros.core.slot_ipm import describe_backend
     model = 'LEH (P1, Algorithm 1)' if cfg.harvest.model == 'linear' else \
         'NLEH (P2, Algorithm 2)'
     lines = [
@@ -52,6 +55,10 @@ def summary_lines(result, cfg) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Plan, print the summary, write JSON; return the exit status."""
+    from uavbc_ros.core.planner import plan_mission
+    from uavbc_ros.core.result import PlanStatus
+    from uavbc_ros.core.tau_step import SubproblemError
+
     try:
         cfg = config_from_args(args)
     except ConfigError as err:

@@ -13,7 +13,8 @@ is the quantity the demand bounds from below, so a plan meets the demand exactly
 maximum found does.  Otherwise the result is ``infeasible`` with the best achievable value.
 
 Benchmarks of Table II: ``no-cache`` (sigma = 0), ``fixed-tau`` (tau_n = 0.5),
-``fixed-trajectory`` (start -> source-destination midpoint -> end at V_max).
+``fixed-trajectory`` (start -> source-destination midpoint -> end at V_max).  What each
+scheme changes is declared in the registry of :mod:`.schemes`; the planner only reads it.
 """
 
 from __future__ import annotations
@@ -37,11 +38,11 @@ from .model import (downlink_snr, downlink_snr_at, harvest_power_at, midpoint, S
                     squared_distances, straight_line, uplink_rate_at, uplink_rate_bps,
                     via_point)
 from .result import PlanResult, PlanStatus
+from .schemes import get_scheme, SCHEMES  # noqa: F401  (SCHEMES: the registry, re-exported)
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
 from .trajectory_step import caching_implied, DirectTrajectoryStep, enforce_speed
 
-SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
 #: Backends that assemble the steps directly (thread-safe, GIL released while solving):
 #: the slot-structured solver (with Clarabel as its fallback) and Clarabel alone.
 DIRECT_BACKENDS = ('slot_ipm', 'clarabel')
@@ -206,13 +207,11 @@ class Planner:
         :func:`initial_paths`, with the joint trajectory block and with the paper's, and the
         best plan is kept.
         """
-        if scheme not in SCHEMES:
-            raise ValueError('scheme must be one of {}, got {!r}'.format(
-                ', '.join(SCHEMES), scheme))
+        spec = get_scheme(scheme)
         opts = options or SolverOptions()
         t0 = time.perf_counter()
-        if scheme == 'no-cache':
-            sc = sc.replace(sigma=0.0, cache_credit_bits=None)
+        if spec.scenario is not None:
+            sc = spec.scenario(sc)
         reach = float(np.linalg.norm(sc.end_xy_m - sc.start_xy_m))
         if reach > sc.num_slots * sc.step_m * (1.0 + 1e-12):
             return self._unreachable(sc, scheme, reach, time.perf_counter() - t0)
@@ -225,15 +224,17 @@ class Planner:
                           evaluation=final, history_bits=best.history,
                           iterations=best.iterations,
                           solve_time_s=time.perf_counter() - t0, scheme=scheme,
-                          message=message, timings_s=timings)
+                          message=message, timings_s=timings, scenario=sc)
 
     def _portfolio(self, sc: Scenario, scheme: str, opts: SolverOptions,
                    initial_q: np.ndarray | None, t0: float
                    ) -> tuple['_BcdRun', list['_BcdRun']]:
         """Run the BCD from every start of :meth:`plan`; the best run and all of them."""
-        fixed_tau = scheme == 'fixed-tau'
-        if scheme == 'fixed-trajectory':
-            starts = [via_point(sc, midpoint(sc))]
+        spec = get_scheme(scheme)
+        fixed_tau = spec.fixed_tau
+        fixed_path = spec.trajectory is not None
+        if fixed_path:
+            starts = [np.array(spec.trajectory(sc), dtype=float)]
         elif initial_q is not None:
             q = np.array(initial_q, dtype=float)
             q[0], q[-1] = sc.start_xy_m, sc.end_xy_m
@@ -245,13 +246,13 @@ class Planner:
             starts = distinct_paths(initial_paths(sc, opts.initial_trajectory))
         runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0) for q in starts]
         if opts.initial_trajectory == 'multi_start' and initial_q is None \
-                and opts.method == 'joint' and scheme != 'fixed-trajectory' \
+                and opts.method == 'joint' and not fixed_path \
                 and sc.num_slots <= MULTI_START_MAX_SLOTS:
             # the paper's BCD from the same starts reaches other local optima: keep both
             bcd = dataclasses.replace(opts, method='bcd')
             runs += [_BcdRun(self, sc, q, bcd, fixed_tau, t0) for q in starts]
         all_runs = list(runs)
-        if scheme == 'fixed-trajectory':
+        if fixed_path:
             best = runs[0]
             best.begin()
             best.status = PlanStatus.OPTIMAL
@@ -383,7 +384,7 @@ class Planner:
         return PlanResult(
             status=PlanStatus.INFEASIBLE, q_xy_m=q, tau=tau, eta=eta, evaluation=ev,
             history_bits=[0.0], iterations=0, solve_time_s=elapsed, scheme=scheme,
-            message=('infeasible: the end point is {:.6g} m from the start but at most '
+            scenario=sc, message=('infeasible: the end point is {:.6g} m from the start but at most '
                      '{:.6g} m can be flown in {:g} s at {:g} m/s (needs >= {:.6g} m/s); '
                      'best achievable delivery is 0 bit'.format(
                          reach_m, sc.num_slots * sc.step_m, sc.duration_s, sc.max_speed_mps,

@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.optimize
 import scipy.sparse
 
 from . import slot_ipm
@@ -148,6 +147,7 @@ def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
             [(r - prob.uplink_bits_per_tau) / b_scale, np.zeros(n1)])[None, :])
         b_ub = np.array([prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1
+    import scipy.optimize  # here: the import takes 0.3 s and most plans never get here
     res = scipy.optimize.linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
                                  bounds=bounds, method='highs')
     if res.status != 0:
@@ -188,6 +188,7 @@ def tau_lp_capped(prob: TauProblem) -> np.ndarray:
         np.concatenate([-u / b_scale, np.zeros(n1), [1.0]])]))
     b_ub = np.array([0.0, prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1 + [(None, None)]
+    import scipy.optimize  # (see tau_lp)
     res = scipy.optimize.linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
                                  bounds=bounds, method='highs')
     if res.status != 0:
