@@ -25,7 +25,7 @@ from uavbc_ros.core.model import EULER_GAMMA
 from uavbc_ros.reproduction import lemma1
 from uavbc_ros.reproduction.figures import SCHEME_COLUMNS, SWEEP_FIGURES
 from uavbc_ros.reproduction.outputs import hover_spots
-from uavbc_ros.reproduction.progress import ProgressBar
+from uavbc_ros.reproduction.progress import progress_bar
 from uavbc_ros.reproduction.runner import PointCache, PointTask
 
 SWEEP_NAMES = {4: 'T_s', 5: 'S_Mbit', 6: 'P_s_W', 7: 'sigma', 8: 'eta_max'}
@@ -392,15 +392,18 @@ def test_cache_key_depends_on_config_scheme_and_code(tmp_path):
 
 
 def test_progress_bar_writes_few_lines_to_a_pipe(tmp_path):
-    """Not a terminal: one line per tenth of the work, ending in total/total."""
+    """Not a terminal: the tqdm bar is redrawn once per tenth of the work, ending at 37/37."""
     path = tmp_path / 'bar.txt'
     with path.open('w') as stream:
-        bar = ProgressBar(37, label='plans', stream=stream)
-        for _ in range(37):
-            bar.update(note='x')
-    lines = path.read_text().splitlines()
-    assert 5 <= len(lines) <= 11
-    assert '37/37' in lines[-1] and lines[-1].startswith('plans [####')
+        with progress_bar(37, label='plans', stream=stream) as bar:
+            for _ in range(37):
+                bar.set_postfix_str('x', refresh=False)
+                bar.update()
+    text = path.read_text()
+    draws = [d for d in text.replace('\r', '\n').splitlines() if d.strip()]
+    assert 10 <= len(draws) <= 14, draws      # the empty bar, 12 steps of 3, the final one
+    assert draws[-1].startswith('plans: 100%') and '37/37' in draws[-1], draws[-1]
+    assert text.endswith('\n')
 
 
 def test_interrupted_run_resumes_from_the_cache(tmp_path):

@@ -14,6 +14,8 @@ import sys
 # name -> (module, one-line help).  Only subcommands that exist are listed here.
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
     'plan': ('uavbc_ros.commands.plan', 'plan a mission offline (BCD or a benchmark scheme)'),
+    'sweep': ('uavbc_ros.commands.sweep', 'plan a grid of configuration values for several '
+              'schemes: CSV, plot of served bits and gains, JSON (local processes or dask)'),
     'bench': ('uavbc_ros.commands.bench', 'planner speed: BCD against IPOPT, replanning, '
               'time and memory versus N, tau-step methods'),
     'reproduce': ('uavbc_ros.commands.reproduce', 'regenerate Figs 2-8 of the paper, the Lemma 1 '

@@ -1,62 +1,24 @@
-"""A small text progress bar for long sweeps (written to stderr)."""
+"""Progress bar of long runs of plans (``uavbc reproduce``, ``uavbc sweep``): tqdm on stderr."""
 
 from __future__ import annotations
 
 import sys
-import time
 from typing import TextIO
 
 
-def _clock(seconds: float) -> str:
-    seconds = max(0, int(round(seconds)))
-    return '{:d}:{:02d}'.format(seconds // 60, seconds % 60)
+def progress_bar(total: int, label: str = '', stream: TextIO | None = None,
+                 enabled: bool = True, unit: str = 'plan'):
+    """A ``tqdm`` bar of ``total`` work items, written to ``stream`` (default stderr).
 
-
-class ProgressBar:
-    """Progress of ``total`` work items: ``label [#####.....] 12/48 0:31 eta 1:02``.
-
-    On a terminal the bar is redrawn in place; on a pipe or file one line is written per
-    tenth of the work (and at the end), so logs stay short.  ``width`` counts bar cells.
+    On a terminal the bar is redrawn at most ten times a second; on a pipe or a file it is
+    redrawn once per tenth of the work (and at the end), so logs stay short.  tqdm is
+    imported here, when a run starts.
     """
+    from tqdm import tqdm
 
-    def __init__(self, total: int, label: str = '', stream: TextIO | None = None,
-                 width: int = 30, enabled: bool = True):
-        self.total = max(0, int(total))
-        self.label = label
-        self.stream = stream if stream is not None else sys.stderr
-        self.width = width
-        self.enabled = enabled
-        self.done = 0
-        self._start_s = time.monotonic()
-        self._last_decile = -1
-        self._tty = bool(getattr(self.stream, 'isatty', lambda: False)())
-
-    def text(self) -> str:
-        """Render the bar as one line (no newline)."""
-        frac = 1.0 if self.total == 0 else self.done / self.total
-        cells = int(round(frac * self.width))
-        elapsed_s = time.monotonic() - self._start_s
-        line = '{}[{}{}] {}/{} {}'.format(self.label + ' ' if self.label else '',
-                                          '#' * cells, '.' * (self.width - cells),
-                                          self.done, self.total, _clock(elapsed_s))
-        if 0 < self.done < self.total:
-            line += ' eta ' + _clock(elapsed_s / self.done * (self.total - self.done))
-        return line
-
-    def update(self, count: int = 1, note: str = '') -> None:
-        """Mark ``count`` more items done and redraw."""
-        self.done = min(self.total, self.done + count)
-        if not self.enabled:
-            return
-        line = self.text() + (' ' + note if note else '')
-        if self._tty:
-            self.stream.write('\r' + line[:150].ljust(150))
-            if self.done >= self.total:
-                self.stream.write('\n')
-        else:
-            decile = 10 if self.total == 0 else (10 * self.done) // self.total
-            if decile == self._last_decile:
-                return
-            self._last_decile = decile
-            self.stream.write(line + '\n')
-        self.stream.flush()
+    stream = stream if stream is not None else sys.stderr
+    tty = bool(getattr(stream, 'isatty', lambda: False)())
+    return tqdm(total=max(0, int(total)), desc=label, unit=unit, file=stream,
+                disable=not enabled, dynamic_ncols=tty, leave=True,
+                mininterval=0.1 if tty else 0.0,
+                miniters=None if tty else max(1, int(total) // 10))

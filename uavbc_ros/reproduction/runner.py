@@ -22,7 +22,7 @@ import sys
 import time
 from typing import Any, Callable, Iterable
 
-from .progress import ProgressBar
+from .progress import progress_bar
 from ..core.config import Config
 
 #: Bumped when the content of a point summary changes.
@@ -153,11 +153,14 @@ class PointCache:
 
 def run_points(tasks: Iterable[PointTask], cache: PointCache | None, jobs: int,
                progress: bool = True, label: str = 'plans',
-               compute: Callable[[PointTask], dict[str, Any]] = compute_point
+               compute: Callable[[PointTask], dict[str, Any]] = compute_point,
+               executor: concurrent.futures.Executor | None = None
                ) -> dict[PointTask, dict[str, Any]]:
     """Summaries of every task: from the cache, else computed on ``jobs`` processes.
 
     Finished points are stored as soon as they arrive, so an interrupted run resumes.
+    ``executor``: run the plans there instead (any concurrent.futures executor, e.g. a
+    dask.distributed client's ``get_executor()``); ``jobs`` is then not used.
     """
     unique = list(dict.fromkeys(tasks))
     results: dict[PointTask, dict[str, Any]] = {}
@@ -169,15 +172,29 @@ def run_points(tasks: Iterable[PointTask], cache: PointCache | None, jobs: int,
         else:
             todo.append(task)
     todo.sort(key=lambda t: -t.cost)
-    bar = ProgressBar(len(todo), label='{} ({} cached)'.format(label, len(results)),
-                      enabled=progress and bool(todo))
+    bar = progress_bar(len(todo), label='{} ({} cached)'.format(label, len(results)),
+                       enabled=progress and bool(todo))
 
     def finish(task: PointTask, summary: dict[str, Any]) -> None:
         results[task] = summary
         if cache is not None:
             cache.store(task, summary)
-        bar.update(note='{} {}'.format(summary['harvest_model'], summary['scheme']))
+        bar.set_postfix_str('{} {}'.format(summary['harvest_model'], summary['scheme']),
+                            refresh=False)
+        bar.update()
+        if bar.n >= bar.total:
+            bar.close()
 
+    if executor is not None:
+        futures = {executor.submit(compute, task): task for task in todo}
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                finish(futures[future], future.result())
+        except BaseException:
+            for future in futures:       # a failed plan or Ctrl-C: drop the queued ones
+                future.cancel()
+            raise
+        return results
     if jobs <= 1 or len(todo) <= 1:
         for task in todo:
             finish(task, compute(task))
