@@ -1,5 +1,6 @@
 # Two entry points for a new machine: `make demo` and `make test`.
-# Both create (or reuse) the virtual environment in .venv/ first.
+# Both create (or reuse) the virtual environment in .venv/ first: `make demo` with the
+# runtime only (requirements.txt), `make test` with everything (requirements-test.txt too).
 
 # The first of python3.11, python3.12, python3 that runs and is 3.11 or 3.12 (the Python
 # versions with ROS 2 Jazzy wheels on PyPI).  pyenv shims exist for inactive versions, so
@@ -9,7 +10,10 @@ PYTHON ?= $(shell for p in python3.11 python3.12 python3; do \
 	>/dev/null 2>&1 && command -v $$p && break; done)
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.uavbc-installed
+# RUNTIME_STAMP: the runtime and the package are installed; STAMP: the test, lint, colcon
+# and reference tools too (what every target but demo, plan and reproduce needs).
+RUNTIME_STAMP := $(VENV)/.uavbc-installed
+STAMP := $(VENV)/.uavbc-test-installed
 # Isolate DDS traffic of demos and tests: localhost only, own domain.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 export ROS_DOMAIN_ID ?= 42
@@ -18,19 +22,23 @@ export ROS_DOMAIN_ID ?= 42
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml package.xml \
-		uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c
+$(RUNTIME_STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml \
+		package.xml uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c
 	@test -x $(BIN)/python || { \
 	  test -n "$(PYTHON)" || { echo 'make: python3.11 or python3.12 is required' >&2; exit 1; }; \
 	  $(PYTHON) -m venv $(VENV); }
 	$(BIN)/python -m pip install --quiet -c constraints.txt -r requirements.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	@touch $(RUNTIME_STAMP)
+
+$(STAMP): $(RUNTIME_STAMP) requirements-test.txt
+	$(BIN)/python -m pip install --quiet -c constraints.txt -r requirements-test.txt
 	@touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(RUNTIME_STAMP)
 	$(BIN)/uavbc mission --speed 20 --summary-json mission_summary.json
 
-plan: $(STAMP)
+plan: $(RUNTIME_STAMP)
 	$(BIN)/uavbc plan --out plan.json
 
 test: $(STAMP)
@@ -42,7 +50,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/uavbc bench
 
-reproduce: $(STAMP)
+reproduce: $(RUNTIME_STAMP)
 	$(BIN)/uavbc reproduce --figure all --out build/reproduction
 
 clean-venv:
