@@ -111,13 +111,17 @@ def test_ros_and_tools_are_not_runtime_requirements(setup_kwargs):
 def test_requirement_files_match_setup_and_are_pinned(setup_kwargs):
     """requirements.txt = runtime + [ros] (+ build tools); requirements-test.txt = the rest.
 
-    Every name in either file has a pin in constraints.txt.
+    requirements.txt may add build tools of the environment (setuptools, wheel, ROS wheels
+    used to build it), never another library.  Every name in either file has a pin in
+    constraints.txt.
     """
     runtime = _requirements('requirements.txt')
     tests = _requirements('requirements-test.txt')
     declared = {_name(r) for r in setup_kwargs['install_requires']} | \
         {_name(r) for r in setup_kwargs['extras_require']['ros']}
-    assert set(runtime) - {'setuptools', 'wheel'} == declared
+    assert declared <= set(runtime)
+    extra = set(runtime) - declared - {'setuptools', 'wheel'}
+    assert not [n for n in extra if not n.startswith('ros-jazzy-')], extra
     assert set(tests) == {_name(r) for r in setup_kwargs['extras_require']['test']} - declared
     assert not set(runtime) & set(tests)
     pins = {_name(line.split('==')[0]) for line in

@@ -383,8 +383,8 @@ class Planner:
         need = reach_m / sc.duration_s
         return PlanResult(
             status=PlanStatus.INFEASIBLE, q_xy_m=q, tau=tau, eta=eta, evaluation=ev,
-            history_bits=[0.0], iterations=0, solve_time_s=elapsed, scheme=scheme,
-            scenario=sc, message=('infeasible: the end point is {:.6g} m from the start but at most '
+            history_bits=[0.0], iterations=0, solve_time_s=elapsed, scheme=scheme, scenario=sc,
+            message=('infeasible: the end point is {:.6g} m from the start but at most '
                      '{:.6g} m can be flown in {:g} s at {:g} m/s (needs >= {:.6g} m/s); '
                      'best achievable delivery is 0 bit'.format(
                          reach_m, sc.num_slots * sc.step_m, sc.duration_s, sc.max_speed_mps,
