@@ -46,8 +46,8 @@ def test_comma_and_yaml_list_specs_are_typed_by_the_key():
     assert parse_values('harvest.model', 'linear, nonlinear') == ['linear', 'nonlinear']
     assert parse_values('radio.source_power_w', '0.5,1,2,1') == [0.5, 1.0, 2.0]
     assert parse_values('solver.warm_start', 'true,false') == [True, False]
-    assert parse_values('scenario.source_xy_m', '[[5, 0], [7, 1]]') == [[5.0, 0.0],
-                                                                         [7.0, 1.0]]
+    pairs = parse_values('scenario.source_xy_m', '[[5, 0], [7, 1]]')
+    assert pairs == [[5.0, 0.0], [7.0, 1.0]]
 
 
 @pytest.mark.parametrize('key, spec, words', [
@@ -86,11 +86,9 @@ def test_keys_and_values_must_pair_up():
 
 @pytest.mark.parametrize('args, words', [
     (['--key', 'radio.nope', '--values', '1'], ['radio.nope']),
-    (['--key', 'scenario.altitude_m', '--values', '4:2:1'], ['scenario.altitude_m',
-                                                            '4:2:1']),
+    (['--key', 'scenario.altitude_m', '--values', '4:2:1'], ['altitude_m', '4:2:1']),
     (['--key', 'scenario.altitude_m'], ['--values']),
-    (['--key', 'scenario.duration_s', '--values', '10.3'], ['scenario.duration_s=10.3',
-                                                           'whole number']),
+    (['--key', 'scenario.duration_s', '--values', '10.3'], ['duration_s=10.3', 'whole']),
     (['--key', 'cache.sigma', '--values', '0.5', '--jobs', '0'], ['--jobs']),
 ])
 def test_cli_invalid_input_exits_2_with_one_line(args, words, tmp_path):

@@ -47,5 +47,5 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
-    """Module attributes, including the lazily loaded API."""
+    """List the module attributes, including the lazily loaded API."""
     return sorted(set(globals()) | set(_API))

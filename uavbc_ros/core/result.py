@@ -105,7 +105,7 @@ class PlanResult:
 
     @property
     def stored_energy_j(self) -> np.ndarray:
-        """Stored energy at the end of each slot [J]: E_0 + harvested - used (eq. 8).
+        """Energy stored at the end of each slot [J]: E_0 + harvested - used (eq. 8).
 
         The plan's energy-causality margin (P1:d / P2:c holds when every entry is >= 0).
         The planning model has no buffer capacity; the executed buffer also spills above

@@ -8,7 +8,7 @@ from typing import TextIO
 
 def progress_bar(total: int, label: str = '', stream: TextIO | None = None,
                  enabled: bool = True, unit: str = 'plan'):
-    """A ``tqdm`` bar of ``total`` work items, written to ``stream`` (default stderr).
+    """Return a ``tqdm`` bar of ``total`` work items, written to ``stream`` (default stderr).
 
     On a terminal the bar is redrawn at most ten times a second; on a pipe or a file it is
     redrawn once per tenth of the work (and at the end), so logs stay short.  tqdm is
