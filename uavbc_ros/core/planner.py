@@ -14,7 +14,8 @@ maximum found does.  Otherwise the result is ``infeasible`` with the best achiev
 
 Benchmarks of Table II: ``no-cache`` (sigma = 0), ``fixed-tau`` (tau_n = 0.5),
 ``fixed-trajectory`` (start -> source-destination midpoint -> end, the path of
-``benchmark.fixed_path``: :func:`.model.fixed_trajectory`).
+``benchmark.fixed_path``: :func:`.model.fixed_trajectory`).  What each scheme changes
+is declared in the registry of :mod:`.schemes`; the planner only reads it.
 """
 
 from __future__ import annotations
@@ -38,11 +39,11 @@ from .model import (downlink_snr, downlink_snr_at, fixed_trajectory, harvest_pow
                     midpoint, Scenario, squared_distances, straight_line, uplink_rate_at,
                     uplink_rate_bps, via_point)
 from .result import PlanResult, PlanStatus
+from .schemes import get_scheme, SCHEMES  # noqa: F401  (SCHEMES: the registry, re-exported)
 from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
                        TauProblem)
 from .trajectory_step import caching_implied, DirectTrajectoryStep, enforce_speed
 
-SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
 #: Backends that assemble the steps directly (thread-safe, GIL released while solving):
 #: the slot-structured solver (with Clarabel as its fallback) and Clarabel alone.
 DIRECT_BACKENDS = ('slot_ipm', 'clarabel')
@@ -211,14 +212,12 @@ class Planner:
         :func:`initial_paths`, with the joint trajectory block and with the paper's, and the
         best plan is kept.
         """
-        if scheme not in SCHEMES:
-            raise ValueError('scheme must be one of {}, got {!r}'.format(
-                ', '.join(SCHEMES), scheme))
+        spec = get_scheme(scheme)
         opts = options or SolverOptions()
         check_time_limit(sc.num_slots, opts.time_limit_s)
         t0 = self._clock()
-        if scheme == 'no-cache':
-            sc = sc.replace(sigma=0.0, cache_credit_bits=None)
+        if spec.scenario is not None:
+            sc = spec.scenario(sc)
         reach = float(np.linalg.norm(sc.end_xy_m - sc.start_xy_m))
         if reach > sc.num_slots * sc.step_m * (1.0 + 1e-12):
             return self._unreachable(sc, scheme, reach, self._clock() - t0)
@@ -231,15 +230,18 @@ class Planner:
                           evaluation=final, history_bits=best.history,
                           iterations=best.iterations,
                           solve_time_s=self._clock() - t0, scheme=scheme,
-                          message=message, timings_s=timings)
+                          message=message, timings_s=timings, scenario=sc)
 
     def _portfolio(self, sc: Scenario, scheme: str, opts: SolverOptions,
                    initial_q: np.ndarray | None, t0: float
                    ) -> tuple['_BcdRun', list['_BcdRun']]:
         """Run the BCD from every start of :meth:`plan`; the best run and all of them."""
-        fixed_tau = scheme == 'fixed-tau'
-        if scheme == 'fixed-trajectory':
-            starts = [fixed_trajectory(sc, opts.fixed_path)]
+        spec = get_scheme(scheme)
+        fixed_tau = spec.fixed_tau
+        fixed_path = spec.trajectory is not None
+        if fixed_path:
+            starts = [np.array(spec.trajectory(sc, **_path_options(spec, opts)),
+                               dtype=float)]
         elif initial_q is not None:
             q = np.array(initial_q, dtype=float)
             q[0], q[-1] = sc.start_xy_m, sc.end_xy_m
@@ -251,13 +253,13 @@ class Planner:
             starts = distinct_paths(initial_paths(sc, opts.initial_trajectory))
         runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0) for q in starts]
         if opts.initial_trajectory == 'multi_start' and initial_q is None \
-                and opts.method == 'joint' and scheme != 'fixed-trajectory' \
+                and opts.method == 'joint' and not fixed_path \
                 and sc.num_slots <= MULTI_START_MAX_SLOTS:
             # the paper's BCD from the same starts reaches other local optima: keep both
             bcd = dataclasses.replace(opts, method='bcd')
             runs += [_BcdRun(self, sc, q, bcd, fixed_tau, t0) for q in starts]
         all_runs = list(runs)
-        if scheme == 'fixed-trajectory':
+        if fixed_path:
             best = runs[0]
             best.begin()
             best.status = PlanStatus.OPTIMAL
@@ -390,7 +392,7 @@ class Planner:
         need = reach_m / sc.duration_s
         return PlanResult(
             status=PlanStatus.INFEASIBLE, q_xy_m=q, tau=tau, eta=eta, evaluation=ev,
-            history_bits=[0.0], iterations=0, solve_time_s=elapsed, scheme=scheme,
+            history_bits=[0.0], iterations=0, solve_time_s=elapsed, scheme=scheme, scenario=sc,
             message=('infeasible: the end point is {:.6g} m from the start but at most '
                      '{:.6g} m can be flown in {:g} s at {:g} m/s (needs >= {:.6g} m/s); '
                      'best achievable delivery is 0 bit'.format(
@@ -675,6 +677,21 @@ MIN_START_S_PER_SLOT = 10e-6
 #: that was running when it passed (a compiled step is not interrupted), plus this margin.
 TIME_LIMIT_SLACK = 1.1
 TIME_LIMIT_MARGIN_S = 0.1
+
+
+def _path_options(spec, opts: SolverOptions) -> dict:
+    """Keyword arguments for a scheme's trajectory function.
+
+    A trajectory function that takes a ``fixed_path`` keyword (the built-in
+    ``fixed-trajectory``: :func:`.model.fixed_trajectory`) receives ``benchmark.fixed_path``;
+    any other is called with the scenario alone.
+    """
+    import inspect
+    try:
+        params = inspect.signature(spec.trajectory).parameters
+    except (TypeError, ValueError):
+        return {}
+    return {'fixed_path': opts.fixed_path} if 'fixed_path' in params else {}
 
 
 def check_time_limit(num_slots: int, time_limit_s: float) -> None:
