@@ -19,7 +19,8 @@ export ROS_DOMAIN_ID ?= 42
 venv: $(STAMP)
 
 $(STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml package.xml \
-		uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c
+		uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c \
+		uavbc_ros/core/slot_ipm.h uavbc_ros/core/plan_candidate.h
 	@test -x $(BIN)/python || { \
 	  test -n "$(PYTHON)" || { echo 'make: python3.11 or python3.12 is required' >&2; exit 1; }; \
 	  $(PYTHON) -m venv $(VENV); }

@@ -1,12 +1,21 @@
 """The compiled slot-structured interior-point solver (uavbc_ros/core/slot_ipm.py).
 
-It must solve the same SCA steps as the Clarabel programs and the readable cvxpy models:
-same subproblem optimum on the trajectory step (whose q is not unique in slots without
-weight), same q and tau on the joint step (strictly concave in tau), a projection problem
-checked against cvxpy, the fallback to Clarabel when it does not converge, and the
-compiled tau greedy bit-identical to the Python loop.
+It must solve the same SCA steps as the Clarabel programs and the readable cvxpy models,
+within tolerances: same subproblem optimum on the trajectory step (whose q is not unique in
+slots without weight), same q and tau on the joint step (strictly concave in tau), a
+projection problem checked against cvxpy, the fallback to Clarabel when it does not
+converge, and the compiled tau greedy equal to the Python loop.  The checks marked
+``build`` run twice: with the library setup.py built and with a copy compiled with
+floating-point contraction (FMA), as compilers for aarch64 companion computers do by
+default (test/c_build.py).  Without a built library they skip; under CI=true the library
+must be built.
 """
 
+import ctypes
+import os
+import re
+
+import c_build
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -19,6 +28,21 @@ from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.joint_step import DirectJointStep
 from uavbc_ros.core.model import Scenario
 from uavbc_ros.core.trajectory_step import DirectTrajectoryStep, trajectory_data
+
+
+NOT_BUILT = ('the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
+             'build_ext --inplace, or pip install -e . with a C compiler)')
+needs_library = pytest.mark.skipif(not slot_ipm.available(), reason=NOT_BUILT)
+
+
+@pytest.fixture(params=['setup.py', 'fp-contract'])
+def build(request, monkeypatch):
+    """Use the library setup.py built, then the FMA-contracted copy (c_build)."""
+    if not slot_ipm.available():
+        pytest.skip(NOT_BUILT)
+    if request.param == 'fp-contract':
+        monkeypatch.setattr(slot_ipm, '_LIB', c_build.contraction_library())
+    return slot_ipm.library()
 
 
 @pytest.fixture
@@ -39,13 +63,60 @@ def solves(monkeypatch):
     return calls
 
 
-def test_the_compiled_solver_is_built():
-    """setup.py builds _slot_ipm with the package (make test installs it): it loads."""
-    assert slot_ipm.available()
+@pytest.mark.skipif(os.environ.get('CI') != 'true',
+                    reason='CI only (CI=true): elsewhere the solver tests skip when the '
+                    'library is not built')
+def test_the_compiled_solver_is_built_in_ci():
+    """setup.py builds _slot_ipm with the package: in CI it must load, with its kernel."""
+    assert slot_ipm.available(), NOT_BUILT
+    assert slot_ipm.library().candidate_parameters
+
+
+@needs_library
+def test_the_c_enums_and_the_python_enums_agree():
+    """slot_qcqp_status / slot_qcqp_start of slot_ipm.h: same names, same values."""
+    header = (c_build.REPO_ROOT / 'uavbc_ros/core/slot_ipm.h').read_text()
+    for enum_name, py_enum in (('slot_qcqp_status', slot_ipm.Status),
+                               ('slot_qcqp_start', slot_ipm.Start)):
+        body = re.search(r'typedef enum \{([^}]*)\} ' + enum_name, header).group(1)
+        values = {name: int(v) for name, v in re.findall(r'SLOT_QCQP_(\w+) = (\d+)', body)}
+        assert values == {m.name: i for i, m in enumerate(py_enum)}
+    assert [m.code for m in slot_ipm.Status] == list(range(len(slot_ipm.Status)))
+
+
+@needs_library
+def test_one_workspace_per_size_and_thread(monkeypatch):
+    """Three solves of one size create one workspace; another size a second one."""
+    lib = slot_ipm.library()
+    monkeypatch.setattr(lib, '_local', type(lib._local)())     # this test's own cache
+    created = []
+    real = lib.create
+
+    def counting(*args):
+        created.append(1)
+        return real(*args)
+    monkeypatch.setattr(lib, 'create', counting)
+    for solve in range(4):
+        prob = _state_projection(7, constraints=1 if solve < 3 else 2)
+        x, info = slot_ipm.solve(prob)
+        assert info['status'] in slot_ipm.CONVERGED
+        np.testing.assert_allclose(x[:, 2], np.cumsum(x[:, 0]), atol=1e-9)
+        assert len(created) == (1 if solve < 3 else 2)
+
+
+@needs_library
+def test_bad_sizes_are_refused():
+    """Blocks beyond SLOT_QCQP_MAX_BLOCK: a SlotSolveError naming the sizes, no solve."""
+    prob = slot_ipm.SlotQcqp.empty(5, 12, 1)
+    with pytest.raises(slot_ipm.SlotSolveError, match='bad sizes'):
+        slot_ipm.solve(prob)
+    lib = slot_ipm.library()
+    dims = slot_ipm.Dims(5, 3, 1, 1, 1, 0, 0)             # ix == iy
+    assert lib.memsize(ctypes.byref(dims)) == 0
 
 
 @pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2', 'trust-region'])
-def test_trajectory_step_matches_cvxpy(name, solves):
+def test_trajectory_step_matches_cvxpy(name, solves, build):
     """Same optimum of P1.2^q / P2.2^q as the cvxpy model; the trust region is kept."""
     cfg = Config.from_flat(CASES[name])
     sc = Scenario.from_config(cfg)
@@ -67,7 +138,7 @@ def test_trajectory_step_matches_cvxpy(name, solves):
 
 
 @pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2'])
-def test_joint_step_matches_cvxpy(name, solves):
+def test_joint_step_matches_cvxpy(name, solves, build):
     """Same (q, tau) as the cvxpy joint model; a true-minorant step (feasible, no loss)."""
     sc = Scenario.from_config(Config.from_flat(CASES[name]))
     q, tau, eta = start_plan(sc)
@@ -103,7 +174,22 @@ def _projection(seed: int, constraints: int) -> tuple[slot_ipm.SlotQcqp, np.ndar
     return prob, a
 
 
-def test_speed_limited_projection_matches_cvxpy():
+def _state_projection(seed: int, constraints: int = 1) -> slot_ipm.SlotQcqp:
+    """_projection with the state z_n = z_{n-1} + x_n[0] (equality rows) and z_n >= -3.
+
+    Constraints after the first are inactive.
+    """
+    prob, _ = _projection(seed, constraints)
+    prob.qa[:, 0, 2] = -1.0
+    prob.qb[:, 0] = -3.0
+    prob.active[:, 0] = True
+    prob.ee[:, 2] = 1.0
+    prob.ee[:, 0] = -1.0
+    prob.ef[1:, 2] = -1.0
+    return prob
+
+
+def test_speed_limited_projection_matches_cvxpy(build):
     """Nearest path to random points under the speed limit, ends fixed, with a state row.
 
     min sum |x_n - a_n|^2 + 0.1 z_n^2 s.t. |x_{n+1} - x_n| <= 1, x_0 and x_N fixed,
@@ -111,14 +197,9 @@ def test_speed_limited_projection_matches_cvxpy():
     (coupled quadratic constraints, fixed variables, the equality recursion, bounds) against
     an independent conic model.
     """
-    prob, a = _projection(seed=7, constraints=1)
+    prob = _state_projection(seed=7)
+    a = _projection(seed=7, constraints=1)[1]
     n1 = a.shape[0]
-    prob.qa[:, 0, 2] = -1.0
-    prob.qb[:, 0] = -3.0
-    prob.active[:] = True
-    prob.ee[:, 2] = 1.0
-    prob.ee[:, 0] = -1.0
-    prob.ef[1:, 2] = -1.0
     x, info = slot_ipm.solve(prob)
     # many speed constraints active at once: the reduced Newton systems lose digits near
     # the end, and the best iterate meets the reduced tolerance (slot_ipm.solve)
@@ -139,7 +220,7 @@ def test_speed_limited_projection_matches_cvxpy():
     assert np.min(x[:, 2]) >= -3.0 - 1e-7
 
 
-def test_constraints_with_terms_in_the_previous_slot_match_cvxpy():
+def test_constraints_with_terms_in_the_previous_slot_match_cvxpy(build):
     """A state kept by a convex inequality that reaches into the previous slot (qf).
 
     min sum |x_n - a_n|^2 + 0.1 z_n^2 s.t. z_n - z_{n-1} <= x_n[0] - 0.05 x_n[1]^2
@@ -176,6 +257,7 @@ def test_constraints_with_terms_in_the_previous_slot_match_cvxpy():
     assert np.max(np.linalg.norm(np.diff(x[:, :2], axis=0), axis=1)) <= 1.0 + 1e-6
 
 
+@needs_library
 def test_no_convergence_falls_back_to_clarabel(monkeypatch, solves):
     """A slot solve that fails (here: one iteration allowed) is solved by Clarabel."""
     sc = Scenario.from_config(Config.from_flat(CASES['leh']))
@@ -188,8 +270,11 @@ def test_no_convergence_falls_back_to_clarabel(monkeypatch, solves):
     np.testing.assert_array_equal(tau_new, tau_ref)
 
 
-def test_compiled_tau_greedy_is_the_python_loop():
-    """Same operations in the same order: bit-identical tau on 300 random problems."""
+def test_compiled_tau_greedy_is_the_python_loop(build):
+    """Same operations in the same order: the same tau on 300 random problems.
+
+    Exactly the same bits, also with contraction: the loop has no multiply-add to fuse.
+    """
     rng = np.random.default_rng(20261214)
     for _ in range(300):
         n = int(rng.integers(1, 300))
@@ -206,7 +291,7 @@ def test_compiled_tau_greedy_is_the_python_loop():
 def test_without_the_compiled_library_the_steps_use_clarabel(monkeypatch):
     """No C compiler at install time: solver.backend = slot_ipm plans exactly as clarabel."""
     from uavbc_ros.core.planner import plan_mission, Planner
-    monkeypatch.setattr(slot_ipm, '_SOLVE', None)
+    monkeypatch.setattr(slot_ipm, '_LIB', None)
     assert 'not built' in slot_ipm.describe_backend('slot_ipm')
     cfg = Config.from_flat({'scenario.duration_s': 15.0})
     assert cfg.solver.backend == 'slot_ipm'
@@ -229,7 +314,7 @@ def _joint_programs(name):
 
 
 @pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2'])
-def test_warm_started_joint_step_reaches_the_cold_optimum_in_fewer_iterations(name):
+def test_warm_started_joint_step_reaches_the_cold_optimum_in_fewer_iterations(name, build):
     """The next SCA step from the previous step's multipliers: same optimum, fewer steps."""
     first, second = _joint_programs(name)
     warm = slot_ipm.WarmStart()
@@ -247,7 +332,7 @@ def test_warm_started_joint_step_reaches_the_cold_optimum_in_fewer_iterations(na
     assert hot['iterations'] < cold['iterations']
 
 
-def test_a_warm_start_that_fails_is_solved_again_cold():
+def test_a_warm_start_that_fails_is_solved_again_cold(build):
     """Absurd multipliers do not converge: the same program is solved from the cold start.
 
     Multipliers of another size (another horizon) are not used at all.
@@ -266,6 +351,7 @@ def test_a_warm_start_that_fails_is_solved_again_cold():
     np.testing.assert_array_equal(x, x_cold)
 
 
+@needs_library
 def test_the_planner_warm_starts_joint_steps_only_when_configured(monkeypatch):
     """solver.warm_start: joint steps after a run's first start warm; off: all cold.
 

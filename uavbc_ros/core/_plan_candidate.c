@@ -5,32 +5,38 @@
  * The planner's line search and transit-slot snapping evaluate about 130 candidate paths
  * per default plan, each with Planner._polish (tau step P1^tau by the polymatroid greedy,
  * eta step P1^eta) and evaluate.evaluate_plan.  In numpy each candidate costs about 50
- * small array operations; here it is one call.  The arithmetic is that of the Python code,
- * operation by operation and in the same order (pairwise summation as numpy's add.reduce,
- * numpy's fast paths of x ** e for e in {0, 0.5, 1, 2, -1}, a stable sort for argsort),
- * so that the results are the same bits; test_candidate.py checks that.
+ * small array operations; here it is one call (plan_candidate.h is the API).  The
+ * arithmetic follows the Python code operation by operation (pairwise summation as numpy's
+ * add.reduce, numpy's fast paths of x ** e for e in {0, 0.5, 1, 2, -1}, a stable sort for
+ * argsort), so that a build without floating-point contraction gives the same plans as
+ * numpy; test_candidate.py holds it against the Python definitions with tolerances, which
+ * a build with FMA contraction also meets.
  *
  * Only the case the planner runs by default is handled: (P1:b) implied (R_u >= R_d, so
  * the greedy's tau is the LP optimum unless round-off says otherwise), exact tau and eta
- * methods, tau free.  Anything else, or a greedy plan that breaks (P1:b), returns status 1
- * and the caller evaluates the candidate in Python.
+ * methods, tau free, the linear or sigmoid harvest model.  A greedy plan that breaks
+ * (P1:b) returns PLAN_CANDIDATE_DECLINED and the caller evaluates the candidate in Python.
  */
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
-void tau_greedy_fill(int n1, const double *r, const double *w, const long long *order,
-                     double *slack, double *tau);
+#include "plan_candidate.h"
+#include "slot_ipm.h"
 
-/* Layout of the scenario parameters (candidate.py, scenario_parameters, writes them). */
-enum {
-    P_ALT2, P_SX, P_SY, P_DX, P_DY, P_HALF_ALPHA, P_NEG_HALF_ALPHA, P_REF_GAIN,
-    P_SOURCE_POWER, P_UPLINK_NOISE, P_BANDWIDTH, P_SLOT, P_SLOT_B, P_SIGMOID,
-    P_EFFICIENCY, P_NEG_BETA, P_BETA_NU, P_H_SCALE, P_PHI, P_SLOT_PC, P_CIRCUIT,
-    P_INITIAL, P_CACHE, P_THETA, P_THETA_PS, P_ETA_MAX, P_STEP, P_START_X, P_START_Y,
-    P_END_X, P_END_Y, P_COUNT
-};
+/* Indices into the scenario parameters, in the order of PLAN_CANDIDATE_PARAMETERS. */
+#define PARAMETER_INDEX(ID, NAME) ID,
+enum { PLAN_CANDIDATE_PARAMETERS(PARAMETER_INDEX) P_COUNT };
+#undef PARAMETER_INDEX
+
+const char *plan_candidate_parameter_names(void)
+{
+#define PARAMETER_NAME(ID, NAME) "," NAME
+    static const char names[] = PLAN_CANDIDATE_PARAMETERS(PARAMETER_NAME);
+#undef PARAMETER_NAME
+    return names + 1;
+}
 
 /* Layout of the results. */
 enum {
@@ -122,33 +128,13 @@ static double delivered_at(const double *weights, const double *phi1, double eta
     return np_sum(scratch, n1);
 }
 
-/*
- * Evaluate one candidate path q (n1 x 2, row-major) from the run's current eta_in: the
- * rounds of Planner._polish (one when eta_in is eta_max everywhere, else two; each the
- * exact tau step, then the exact eta step), then the numbers of evaluate_plan.  Writes
- * tau, eta (n1) and out[R_COUNT]; returns 0, or 1 when the caller must evaluate the
- * candidate in Python (the greedy tau breaks (P1:b)), or 2 when memory ran out.
- */
-int plan_candidate(int n1, const double *p, const double *q, const double *eta_in,
-                   double *tau, double *eta, double *out)
+/* The physics of the candidate kernel, per slot of path q: the squared distances (eq. 3),
+ * the uplink rate R_u (Lemma 1), the harvested power (eq. 7a linear, eq. 7b sigmoid) and
+ * the path-loss product d_su^alpha d_ud^alpha, as model.SlotDistances.  The harvest model
+ * code has been checked (known_parameters). */
+static void slot_terms(int n1, const double *p, const double *q, double *ru, double *ph,
+                       double *path)
 {
-    if (n1 < 1)
-        return 2;
-    double *buf = malloc((size_t)n1 * 11 * sizeof(double));
-    long long *order = malloc((size_t)n1 * 2 * sizeof(long long));
-    if (!buf || !order) {
-        free(buf);
-        free(order);
-        return 2;
-    }
-    double *path = buf, *ru = buf + n1, *ph = buf + 2 * n1, *r = buf + 3 * n1;
-    double *u = buf + 4 * n1, *e = buf + 5 * n1, *w = buf + 6 * n1;
-    double *slack = buf + 7 * n1, *key = buf + 8 * n1, *scratch = buf + 9 * n1;
-    double *phi1 = buf + 10 * n1;
-    int status = 0;
-
-    /* squared distances (eq. 3), uplink rate R_u (Lemma 1), harvested power (eq. 7) and
-     * the path-loss product d_su^alpha d_ud^alpha: model.SlotDistances */
     for (int n = 0; n < n1; n++) {
         double xs = q[2 * n] - p[P_SX], ys = q[2 * n + 1] - p[P_SY];
         double xd = q[2 * n] - p[P_DX], yd = q[2 * n + 1] - p[P_DY];
@@ -156,7 +142,7 @@ int plan_candidate(int n1, const double *p, const double *q, const double *eta_i
         double d2d = p[P_ALT2] + (xd * xd + yd * yd);
         double p_in = p[P_SOURCE_POWER] * (p[P_REF_GAIN] * np_power(d2s, p[P_NEG_HALF_ALPHA]));
         ru[n] = p[P_BANDWIDTH] * log2(1.0 + p_in / p[P_UPLINK_NOISE]);
-        if (p[P_SIGMOID] != 0.0) {
+        if (p[P_HARVEST_MODEL] == PLAN_CANDIDATE_HARVEST_SIGMOID) {
             double logistic = 1.0 / (1.0 + exp(p[P_NEG_BETA] * p_in + p[P_BETA_NU]));
             ph[n] = p[P_H_SCALE] * (logistic - p[P_PHI]);
         } else {
@@ -164,6 +150,54 @@ int plan_candidate(int n1, const double *p, const double *q, const double *eta_i
         }
         path[n] = np_power(d2s, p[P_HALF_ALPHA]) * np_power(d2d, p[P_HALF_ALPHA]);
     }
+}
+
+/* The parameters are those this kernel reads (their count) with a harvest model it has. */
+static int known_parameters(int nparams, const double *p)
+{
+    return nparams == P_COUNT && (p[P_HARVEST_MODEL] == PLAN_CANDIDATE_HARVEST_LINEAR
+                                  || p[P_HARVEST_MODEL] == PLAN_CANDIDATE_HARVEST_SIGMOID);
+}
+
+int plan_candidate_slot_terms(int n1, int nparams, const double *p, const double *q,
+                              double *ru, double *ph, double *path)
+{
+    if (n1 < 1)
+        return PLAN_CANDIDATE_NO_MEMORY;
+    if (!known_parameters(nparams, p))
+        return PLAN_CANDIDATE_BAD_PARAMETERS;
+    slot_terms(n1, p, q, ru, ph, path);
+    return PLAN_CANDIDATE_OK;
+}
+
+/*
+ * Evaluate one candidate path q (n1 x 2, row-major) from the run's current eta_in: the
+ * rounds of Planner._polish (one when eta_in is eta_max everywhere, else two; each the
+ * exact tau step, then the exact eta step), then the numbers of evaluate_plan.  Writes
+ * tau, eta (n1) and out[R_COUNT]; returns 0, or 1 when the caller must evaluate the
+ * candidate in Python (the greedy tau breaks (P1:b)), or 2 when memory ran out.
+ */
+int plan_candidate(int n1, int nparams, const double *p, const double *q,
+                   const double *eta_in, double *tau, double *eta, double *out)
+{
+    if (n1 < 1)
+        return PLAN_CANDIDATE_NO_MEMORY;
+    if (!known_parameters(nparams, p))
+        return PLAN_CANDIDATE_BAD_PARAMETERS;
+    double *buf = malloc((size_t)n1 * 11 * sizeof(double));
+    long long *order = malloc((size_t)n1 * 2 * sizeof(long long));
+    if (!buf || !order) {
+        free(buf);
+        free(order);
+        return PLAN_CANDIDATE_NO_MEMORY;
+    }
+    double *path = buf, *ru = buf + n1, *ph = buf + 2 * n1, *r = buf + 3 * n1;
+    double *u = buf + 4 * n1, *e = buf + 5 * n1, *w = buf + 6 * n1;
+    double *slack = buf + 7 * n1, *key = buf + 8 * n1, *scratch = buf + 9 * n1;
+    double *phi1 = buf + 10 * n1;
+    int status = PLAN_CANDIDATE_OK;
+
+    slot_terms(n1, p, q, ru, ph, path);
 
     /* Planner._polish: one round when eta is eta_max everywhere, else two */
     int rounds = 1;
@@ -171,7 +205,7 @@ int plan_candidate(int n1, const double *p, const double *q, const double *eta_i
         if (eta_in[n] != p[P_ETA_MAX])
             rounds = 2;
     memcpy(eta, eta_in, (size_t)n1 * sizeof(double));
-    for (int round = 0; round < rounds && status == 0; round++) {
+    for (int round = 0; round < rounds && status == PLAN_CANDIDATE_OK; round++) {
         /* Planner.tau_problem at the current eta */
         double cum = 0.0;
         for (int n = 0; n < n1; n++) {
@@ -194,7 +228,7 @@ int plan_candidate(int n1, const double *p, const double *q, const double *eta_i
             caching += (r[n] - u[n]) * tau[n];
         }
         if (!(p[P_CACHE] - caching >= 0.0) || !(objective == objective)) {
-            status = 1;
+            status = PLAN_CANDIDATE_DECLINED;
             break;
         }
         /* tau_step._repair_energy */
@@ -262,7 +296,7 @@ int plan_candidate(int n1, const double *p, const double *q, const double *eta_i
             eta[n] = scale == 1.0 ? p[P_ETA_MAX] : scale * p[P_ETA_MAX];
     }
 
-    if (status == 0) {
+    if (status == PLAN_CANDIDATE_OK) {
         /* evaluate.evaluate_plan (the numbers; candidate.py turns them into verdicts) */
         for (int n = 0; n < n1; n++)
             scratch[n] = tau[n] * p[P_SLOT]

@@ -3,14 +3,9 @@
  *
  * The trajectory and joint SCA steps (trajectory_step.py, joint_step.py) are convex
  * quadratically constrained programs whose variables come in slots n = 0..N (k per slot)
- * and whose constraints couple at most two neighbouring slots:
- *
- *   min   sum_n 1/2 x_n' P_n x_n + c_n' x_n
- *   s.t.  sum_{t<2} (d_nit' x_n + e_nit)^2 + a_ni' x_n + f_ni' x_{n-1} + b_ni <= 0
- *                                                          (per slot, i < m; f_0i unused)
- *         (x_{n+1}[ix] - x_n[ix])^2 + (x_{n+1}[iy] - x_n[iy])^2 <= step2   (speed, eq. 1)
- *         ee_n' x_n + ef_n' x_{n-1} = eh_n      (has_eq: one row per slot, an energy state)
- *         x_n[i] = its start value where fixed[n, i]          (end points, eq. 2)
+ * and whose constraints couple at most two neighbouring slots; slot_ipm.h states the
+ * program and the API (dims, settings, a workspace made once per size, solve, status,
+ * info).  The speed limit is eq. 1, the fixed end points eq. 2.
  *
  * Method: infeasible-start primal-dual interior point with slacks (g(x) + s = 0, s, lam > 0)
  * and Mehrotra's predictor-corrector.  The Newton system, reduced to (dx, dy), is block
@@ -35,22 +30,26 @@ PyMODINIT_FUNC PyInit__slot_ipm(void) { return PyModule_Create(&slot_ipm_module)
 #endif
 
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
-#include <stdlib.h>
 #include <string.h>
 
-/* the hot functions are inlined into solver bodies specialised for the block sizes of the
- * trajectory and joint steps (slot_qcqp_solve), so their loops have constant trip counts;
- * the operations and their order are those of the generic body (same results) */
+#include "slot_ipm.h"
+
+/* The block kernels (ldl_*, kkt_*) are written for any block size and inlined only into a
+ * few noinline variants with the sizes of the trajectory and joint steps as constants
+ * (kkt_variant), so that their loops have constant trip counts; everything else is
+ * compiled once.  The operations and their order are the same in every variant. */
 #define HOT static inline __attribute__((always_inline))
+#define NOINLINE static __attribute__((noinline))
 
 /* fmin / fmax for a first argument that is never NaN (a NaN second argument leaves it), as
  * compare-and-select instead of the library calls that -O3 emits for fmin / fmax */
 #define MIN_OF(a, v) ((v) < (a) ? (v) : (a))
 #define MAX_OF(a, v) ((v) > (a) ? (v) : (a))
 
-#define MAXB 12
-#define MAXC 16
+#define MAXB SLOT_QCQP_MAX_BLOCK
+#define MAXC SLOT_QCQP_MAX_CONSTRAINTS
 /* relative residual accepted when the tight tolerances cannot be met ("almost solved") */
 #define ALMOST 1e-6
 /* regularisation of the KKT factorisation (as Clarabel's defaults): a static shift of the
@@ -129,7 +128,7 @@ HOT void ldl_solve(const double *f, int b, double *r)
 }
 
 typedef struct {
-    int n1, b, ncpl, nrow;
+    int n1, b, nx, ncpl, nrow;   /* nx: the positive pivots (the variables) */
     int cpl[MAXB];
     int row[MAXB];    /* the rows of block n that the couplings can reach (others are 0) */
     double *S;    /* n1 * b * b: factors of the Schur complements */
@@ -273,83 +272,195 @@ HOT void kkt_matvec(const kkt_t *K, int b, const double *D, const double *v, dou
     }
 }
 
-/* Call a kkt_* function with the coupling sizes (K.ncpl, K.nrow) as constants for the
- * patterns of the joint step (3 coupling columns, 5 rows) and the trajectory step (3, 3),
- * so that its loops have constant trip counts once inlined (the same operations). */
-#define KKT_CALL(FN, ...)                                                              \
-    do {                                                                               \
-        if (K.ncpl == 3 && K.nrow == 5) FN(__VA_ARGS__, 3, 5);                         \
-        else if (K.ncpl == 3 && K.nrow == 3) FN(__VA_ARGS__, 3, 3);                    \
-        else FN(__VA_ARGS__, K.ncpl, K.nrow);                                          \
-    } while (0)
+/* The kkt_* kernels for one block pattern, as constants: noinline, one copy each. */
+typedef struct {
+    void (*factor)(kkt_t *K, const double *D);
+    void (*solve)(const kkt_t *K, double *r, double *w);
+    void (*matvec)(const kkt_t *K, const double *D, const double *v, double *out);
+} kkt_ops_t;
 
-/*
- * Solve the problem described above.  Arrays are C-contiguous, row-major:
- *   P (n1, k, k), c (n1, k), qd (n1, m, 2, k), qe (n1, m, 2), qa (n1, m, k), qb (n1, m),
- *   active (n1, m), ee (n1, k), ef (n1, k), eh (n1), fixed (n1, k);
- *   x (n1, k) holds the start point on entry (fixed entries are kept) and the solution on
- *   return.  info[0] = iterations, info[1] = primal residual, info[2] = dual residual,
- *   info[3] = mean complementarity, info[4] = objective.
- *   warm_lam (ncon = n1 m + speed constraints, or NULL): multipliers of a similar program
- *   (the previous SCA step of the same run) to start from, with complementarity about
- *   warm_mu (see the start below); out_lam (ncon, or NULL) receives the final ones.
- * Returns 0 when solved to the tolerances, 4 when only the reduced tolerance ALMOST was met
- * (the best iterate is returned), 1 at the iteration limit, 2 on a numerical failure
- * (non-finite values), 3 on bad sizes or no memory.  Residuals are relative: primal to
- * 1 + the largest constant of a constraint, dual to 1 + the largest |c|, the gap
- * s' lam to max(1, |objective|).
- */
-HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
-                    const double *P, const double *c, const double *qd, const double *qe,
-                    const double *qa, const double *qb, const double *qf,
-                    const unsigned char *active,
-                    const double *ee, const double *ef, const double *eh,
-                    const unsigned char *fixed, double *x, int max_iter, double tol_feas,
-                    double tol_gap, int verbose, double *info, const double *warm_lam,
-                    double warm_mu, double *out_lam)
+#define KKT_VARIANT(NAME, B_, NX_, NC_, NR_)                                               \
+    NOINLINE void kkt_factor_##NAME(kkt_t *K, const double *D)                             \
+    {                                                                                      \
+        kkt_factor(K, B_, NX_, D, NC_, NR_);                                               \
+    }                                                                                      \
+    NOINLINE void kkt_solve_##NAME(const kkt_t *K, double *r, double *w)                   \
+    {                                                                                      \
+        kkt_solve(K, B_, r, w, NC_, NR_);                                                  \
+    }                                                                                      \
+    NOINLINE void kkt_matvec_##NAME(const kkt_t *K, const double *D, const double *v,      \
+                                    double *out)                                           \
+    {                                                                                      \
+        kkt_matvec(K, B_, D, v, out, NC_, NR_);                                            \
+    }                                                                                      \
+    static const kkt_ops_t KKT_##NAME = {kkt_factor_##NAME, kkt_solve_##NAME,              \
+                                         kkt_matvec_##NAME};
+
+/* joint step: k = 6 without an equality row, couplings in 3 columns and 5 rows;
+ * trajectory step: k = 4 with the equality row (b = 5), 3 columns and 3 rows */
+KKT_VARIANT(joint, 6, 6, 3, 5)
+KKT_VARIANT(trajectory, 5, 4, 3, 3)
+KKT_VARIANT(any, K->b, K->nx, K->ncpl, K->nrow)
+
+static const kkt_ops_t *kkt_variant(const kkt_t *K)
 {
-    int b = k + (has_eq ? 1 : 0);
-    if (n1 < 1 || k < 1 || k + 1 > MAXB || m < 0 || m > MAXC || b > MAXB)
-        return 3;
-    int nsp = (step2 >= 0.0 && n1 > 1) ? n1 - 1 : 0;   /* speed constraints */
-    int ncon = n1 * m + nsp;
-    size_t nb = (size_t)n1 * b;
-    /* workspace */
-    double *s = malloc(sizeof(double) * ncon), *lam = malloc(sizeof(double) * ncon);
-    double *g = malloc(sizeof(double) * ncon), *grad = malloc(sizeof(double) * (size_t)ncon * 4);
-    double *gfull = malloc(sizeof(double) * (size_t)n1 * m * k);
-    double *ds = malloc(sizeof(double) * ncon), *dl = malloc(sizeof(double) * ncon);
-    double *dsa = malloc(sizeof(double) * ncon), *dla = malloc(sizeof(double) * ncon);
-    double *rc = malloc(sizeof(double) * ncon);
-    double *y = calloc(n1, sizeof(double));
-    double *rd = malloc(sizeof(double) * (size_t)n1 * k), *re = malloc(sizeof(double) * n1);
-    double *rhs = malloc(sizeof(double) * nb), *sol = malloc(sizeof(double) * nb);
-    double *w = malloc(sizeof(double) * nb);
-    double *D = malloc(sizeof(double) * nb * b), *Bk = malloc(sizeof(double) * nb * b);
-    double *S0 = malloc(sizeof(double) * nb * b), *res = malloc(sizeof(double) * nb);
-    double *xbest = malloc(sizeof(double) * (size_t)n1 * k);
-    double *Mc = malloc(sizeof(double) * nb * MAXB);
-    int status = 3;
-    if (!s || !lam || !g || !grad || !gfull || !ds || !dl || !dsa || !dla || !rc || !y ||
-        !rd || !re || !rhs || !sol || !w || !D || !Bk || !S0 || !xbest || !res || !Mc)
-        goto done;
+    if (K->b == 6 && K->nx == 6 && K->ncpl == 3 && K->nrow == 5)
+        return &KKT_joint;
+    if (K->b == 5 && K->nx == 4 && K->ncpl == 3 && K->nrow == 3)
+        return &KKT_trajectory;
+    return &KKT_any;
+}
 
+/* Structural nonzeros of one program: those of each per-slot constraint (union over the
+ * slots), of P and of the terms qf in the previous slot's variables. */
+typedef struct {
+    int nzc[MAXC][MAXB], nnzc[MAXC];       /* variables of constraint i (qa or qd) */
+    int nzd[MAXC][2][MAXB], nnzd[MAXC][2]; /* variables of its squares t */
+    int nzp[MAXB * MAXB][2], nnzp;         /* entries of P */
+    int nzf[MAXC][MAXB], nnzf[MAXC];       /* variables of x_{n-1} in its qf */
+    int nact;                              /* active constraints (at least 1) */
+} pattern_t;
+
+/* The iteration's residuals and their scales. */
+typedef struct {
+    double pres, dres, sl, mu, fobj;
+} residuals_t;
+
+struct slot_qcqp_ws {
+    slot_qcqp_dims dims;
+    int b, nsp, ncon;
+    size_t nb;
+    /* per constraint (ncon): slack, multiplier, value, steps (corrector, predictor), rc */
+    double *s, *lam, *g, *ds, *dl, *dsa, *dla, *rc;
+    double *grad;     /* ncon * 4: gradients of the speed constraints (2 used) */
+    double *gfull;    /* n1 * m * k: gradients of the per-slot constraints */
+    double *y, *re;   /* n1: equality multipliers and residuals */
+    double *rd;       /* n1 * k: dual residual */
+    double *xbest;    /* n1 * k: the best iterate */
+    double *xstart;   /* n1 * k: the start point, for the cold retry of a warm start */
+    double *rhs, *sol, *w, *res;   /* nb: Newton right-hand side, solution, scratch */
+    double *D, *Bk, *S0;           /* nb * b: KKT blocks, their factors */
+    double *Mc;                    /* nb * MAXB: columns of the inverses (kkt_t.M) */
+    pattern_t pat;
     kkt_t K;
-    K.n1 = n1;
-    K.b = b;
-    K.S = S0;
-    K.B = Bk;
-    K.M = Mc;
-    int nact = nsp;
+    const kkt_ops_t *ops;
+};
+
+#define WS_ALIGN 64
+
+static int dims_valid(const slot_qcqp_dims *d)
+{
+    int b = d->k + (d->has_eq ? 1 : 0);
+    if (d->n1 < 1 || d->k < 1 || d->k + 1 > MAXB || d->m < 0 || d->m > MAXC || b > MAXB)
+        return 0;
+    if (d->has_speed && (d->ix < 0 || d->ix >= d->k || d->iy < 0 || d->iy >= d->k
+                         || d->ix == d->iy))
+        return 0;
+    return 1;
+}
+
+static size_t round_up(size_t v)
+{
+    return (v + WS_ALIGN - 1) / WS_ALIGN * WS_ALIGN;
+}
+
+/* Sizes in doubles of the workspace arrays, in the order slot_qcqp_ws_create lays them out
+ * (ncon 8 times, then grad, gfull, y, re, rd, xbest, xstart, rhs, sol, w, res, D, Bk, S0,
+ * Mc); returns the count. */
+static int ws_array_sizes(const slot_qcqp_dims *d, size_t *sizes)
+{
+    int b = d->k + (d->has_eq ? 1 : 0);
+    size_t n1 = (size_t)d->n1, k = (size_t)d->k, nb = n1 * b;
+    size_t ncon = n1 * d->m + (d->has_speed && d->n1 > 1 ? n1 - 1 : 0);
+    int c = 0;
+    for (int i = 0; i < 8; i++)
+        sizes[c++] = ncon;
+    sizes[c++] = ncon * 4;
+    sizes[c++] = n1 * d->m * k;
+    sizes[c++] = n1;
+    sizes[c++] = n1;
+    for (int i = 0; i < 3; i++)
+        sizes[c++] = n1 * k;
+    for (int i = 0; i < 4; i++)
+        sizes[c++] = nb;
+    for (int i = 0; i < 3; i++)
+        sizes[c++] = nb * b;
+    sizes[c++] = nb * MAXB;
+    return c;
+}
+
+#define WS_ARRAYS 24
+
+void slot_qcqp_settings_default(slot_qcqp_settings *set)
+{
+    set->max_iter = 80;
+    set->tol_feas = 1e-8;
+    set->tol_gap = 1e-8;
+    set->warm_mu = 1e-4;
+    set->verbose = 0;
+}
+
+size_t slot_qcqp_ws_memsize(const slot_qcqp_dims *dims)
+{
+    if (!dims_valid(dims))
+        return 0;
+    size_t sizes[WS_ARRAYS], total = WS_ALIGN + round_up(sizeof(struct slot_qcqp_ws));
+    int count = ws_array_sizes(dims, sizes);
+    for (int i = 0; i < count; i++)
+        total += round_up(sizes[i] * sizeof(double));
+    return total;
+}
+
+slot_qcqp_ws *slot_qcqp_ws_create(const slot_qcqp_dims *dims, void *mem, size_t memsize)
+{
+    size_t need = slot_qcqp_ws_memsize(dims);
+    if (need == 0 || memsize < need || !mem)
+        return NULL;
+    char *p = (char *)mem;
+    p += (WS_ALIGN - (uintptr_t)p % WS_ALIGN) % WS_ALIGN;
+    slot_qcqp_ws *ws = (slot_qcqp_ws *)p;
+    memset(ws, 0, sizeof(*ws));
+    p += round_up(sizeof(*ws));
+    ws->dims = *dims;
+    ws->b = dims->k + (dims->has_eq ? 1 : 0);
+    ws->nsp = dims->has_speed && dims->n1 > 1 ? dims->n1 - 1 : 0;
+    ws->ncon = dims->n1 * dims->m + ws->nsp;
+    ws->nb = (size_t)dims->n1 * ws->b;
+    double **arrays[WS_ARRAYS] = {
+        &ws->s, &ws->lam, &ws->g, &ws->ds, &ws->dl, &ws->dsa, &ws->dla, &ws->rc,
+        &ws->grad, &ws->gfull, &ws->y, &ws->re, &ws->rd, &ws->xbest, &ws->xstart,
+        &ws->rhs, &ws->sol, &ws->w, &ws->res, &ws->D, &ws->Bk, &ws->S0, &ws->Mc};
+    size_t sizes[WS_ARRAYS];
+    int count = ws_array_sizes(dims, sizes);
+    for (int i = 0; i < count; i++) {
+        *arrays[i] = (double *)p;
+        p += round_up(sizes[i] * sizeof(double));
+    }
+    ws->K.n1 = dims->n1;
+    ws->K.b = ws->b;
+    ws->K.nx = dims->k;
+    ws->K.S = ws->S0;
+    ws->K.B = ws->Bk;
+    ws->K.M = ws->Mc;
+    return ws;
+}
+
+/* The structural nonzeros (pattern_t), the active count and the coupling pattern of the
+ * KKT blocks (the columns of block n-1 in block n's rows, and those rows). */
+static void analyse_pattern(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, b = ws->b;
+    const int has_eq = ws->dims.has_eq, ix = ws->dims.ix, iy = ws->dims.iy;
+    const double *qa = qp->qa, *qd = qp->qd, *qf = qp->qf, *P = qp->P, *ef = qp->ef;
+    pattern_t *pt = &ws->pat;
+    kkt_t *K = &ws->K;
+    pt->nact = ws->nsp;
     for (int n = 0; n < n1 * m; n++)
-        nact += active[n] ? 1 : 0;
-    if (nact == 0)
-        nact = 1;
-    /* structural nonzeros of each per-slot constraint (union over the slots) and of P */
-    int nzc[MAXC][MAXB], nnzc[MAXC], nzd[MAXC][2][MAXB], nnzd[MAXC][2];
-    int nzp[MAXB * MAXB][2], nnzp = 0;
+        pt->nact += qp->active[n] ? 1 : 0;
+    if (pt->nact == 0)
+        pt->nact = 1;
     for (int i = 0; i < m; i++) {
-        nnzc[i] = nnzd[i][0] = nnzd[i][1] = 0;
+        pt->nnzc[i] = pt->nnzd[i][0] = pt->nnzd[i][1] = 0;
         for (int p = 0; p < k; p++) {
             int in_a = 0, in_d[2] = {0, 0};
             for (int n = 0; n < n1; n++) {
@@ -359,36 +470,34 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                     in_d[t] |= qd[(j * 2 + t) * k + p] != 0.0;
             }
             for (int t = 0; t < 2; t++)
-                if (in_d[t]) nzd[i][t][nnzd[i][t]++] = p;
-            if (in_a || in_d[0] || in_d[1]) nzc[i][nnzc[i]++] = p;
+                if (in_d[t]) pt->nzd[i][t][pt->nnzd[i][t]++] = p;
+            if (in_a || in_d[0] || in_d[1]) pt->nzc[i][pt->nnzc[i]++] = p;
         }
     }
+    pt->nnzp = 0;
     for (int a_ = 0; a_ < k; a_++)
         for (int p = 0; p < k; p++) {
             int nz = 0;
             for (int n = 0; n < n1 && !nz; n++)
                 nz = P[(size_t)n * k * k + a_ * k + p] != 0.0;
-            if (nz) { nzp[nnzp][0] = a_; nzp[nnzp][1] = p; nnzp++; }
+            if (nz) { pt->nzp[pt->nnzp][0] = a_; pt->nzp[pt->nnzp][1] = p; pt->nnzp++; }
         }
-    /* linear terms of the constraints in the previous slot's variables (qf, slots n >= 1;
-     * NULL when there are none) */
-    int nzf[MAXC][MAXB], nnzf[MAXC];
     for (int i = 0; i < m; i++) {
-        nnzf[i] = 0;
+        pt->nnzf[i] = 0;
         for (int p = 0; qf && p < k; p++)
             for (int n = 1; n < n1; n++)
                 if (qf[((size_t)n * m + i) * k + p] != 0.0) {
-                    nzf[i][nnzf[i]++] = p;
+                    pt->nzf[i][pt->nnzf[i]++] = p;
                     break;
                 }
     }
     /* coupling columns of block n-1 in block n's rows: the speed variables, the variables
      * of x_{n-1} in the equality rows and in the constraints' terms qf */
-    K.ncpl = 0;
+    K->ncpl = 0;
     int in_cpl[MAXB] = {0};
-    if (nsp) {
-        K.cpl[K.ncpl++] = ix;
-        K.cpl[K.ncpl++] = iy;
+    if (ws->nsp) {
+        K->cpl[K->ncpl++] = ix;
+        K->cpl[K->ncpl++] = iy;
         in_cpl[ix] = in_cpl[iy] = 1;
     }
     if (has_eq)
@@ -397,491 +506,627 @@ HOT int solve_body(int n1, int k, int m, int has_eq, int ix, int iy, double step
                 continue;
             for (int n = 1; n < n1; n++)
                 if (ef[(size_t)n * k + i] != 0.0) {
-                    K.cpl[K.ncpl++] = i;
+                    K->cpl[K->ncpl++] = i;
                     in_cpl[i] = 1;
                     break;
                 }
         }
     for (int i = 0; i < m; i++)
-        for (int u = 0; u < nnzf[i]; u++)
-            if (!in_cpl[nzf[i][u]]) {
-                K.cpl[K.ncpl++] = nzf[i][u];
-                in_cpl[nzf[i][u]] = 1;
+        for (int u = 0; u < pt->nnzf[i]; u++)
+            if (!in_cpl[pt->nzf[i][u]]) {
+                K->cpl[K->ncpl++] = pt->nzf[i][u];
+                in_cpl[pt->nzf[i][u]] = 1;
             }
     /* rows of the coupling blocks, ascending: the speed variables, the equality row and
      * the variables of constraints with terms in the previous slot */
     int in_row[MAXB] = {0};
-    if (nsp)
+    if (ws->nsp)
         in_row[ix] = in_row[iy] = 1;
     if (has_eq)
         in_row[k] = 1;
     for (int i = 0; i < m; i++)
-        if (nnzf[i])
-            for (int u = 0; u < nnzc[i]; u++)
-                in_row[nzc[i][u]] = 1;
-    K.nrow = 0;
+        if (pt->nnzf[i])
+            for (int u = 0; u < pt->nnzc[i]; u++)
+                in_row[pt->nzc[i][u]] = 1;
+    K->nrow = 0;
     for (int i = 0; i < b; i++)
         if (in_row[i])
-            K.row[K.nrow++] = i;
-    memset(gfull, 0, sizeof(double) * (size_t)n1 * m * k);
+            K->row[K->nrow++] = i;
+    ws->ops = kkt_variant(K);
+}
 
-    /* constraint values and gradients at x */
-#define EVAL_CONSTRAINTS()                                                                \
-    do {                                                                                  \
-        for (int n = 0; n < n1; n++) {                                                    \
-            const double *xn = x + (size_t)n * k;                                         \
-            for (int i = 0; i < m; i++) {                                                 \
-                size_t j = (size_t)n * m + i;                                             \
-                double *gr = gfull + j * k;                                               \
-                if (!active[j]) { g[j] = -1.0; continue; }                                \
-                const double *a = qa + j * k;                                             \
-                double v = qb[j];                                                         \
-                for (int u = 0; u < nnzc[i]; u++) {                                       \
-                    int p = nzc[i][u];                                                    \
-                    v += a[p] * xn[p]; gr[p] = a[p];                                      \
-                }                                                                         \
-                if (n > 0)                                                                \
-                    for (int u = 0; u < nnzf[i]; u++)                                     \
-                        v += qf[j * k + nzf[i][u]] * xn[nzf[i][u] - k];                   \
-                for (int t = 0; t < 2; t++) {                                             \
-                    const double *d = qd + (j * 2 + t) * k;                               \
-                    double lin = qe[j * 2 + t];                                           \
-                    for (int u = 0; u < nnzd[i][t]; u++) lin += d[nzd[i][t][u]] * xn[nzd[i][t][u]]; \
-                    v += lin * lin;                                                       \
-                    for (int u = 0; u < nnzd[i][t]; u++) gr[nzd[i][t][u]] += 2.0 * lin * d[nzd[i][t][u]]; \
-                }                                                                         \
-                g[j] = v;                                                                 \
-            }                                                                             \
-        }                                                                                 \
-        for (int n = 0; n < nsp; n++) {                                                   \
-            size_t j = (size_t)n1 * m + n;                                                \
-            double dx_ = x[(size_t)(n + 1) * k + ix] - x[(size_t)n * k + ix];             \
-            double dy_ = x[(size_t)(n + 1) * k + iy] - x[(size_t)n * k + iy];             \
-            g[j] = dx_ * dx_ + dy_ * dy_ - step2;                                         \
-            grad[j * 4 + 0] = 2.0 * dx_;                                                  \
-            grad[j * 4 + 1] = 2.0 * dy_;                                                  \
-        }                                                                                 \
-    } while (0)
-
-    EVAL_CONSTRAINTS();
-    for (int j = 0; j < ncon; j++) {
-        int is_active = j >= n1 * m || active[j];
-        s[j] = is_active ? fmax(-g[j], 1.0) : 1.0;
-        lam[j] = is_active ? 1.0 / s[j] : 0.0;      /* s lam = 1: a centred start */
-    }
-    if (warm_lam) {
-        /* warm start: the slacks of x (at least sqrt(mu)), the multipliers of the previous
-         * program (at least mu / s), so that every pair has s lam >= mu.  Consecutive SCA
-         * steps differ little: about 40 % fewer iterations than from s lam = 1
-         * (docs/performance.md item 29) */
-        double floor_s = sqrt(warm_mu);
-        for (int j = 0; j < ncon; j++) {
-            if (!(j >= n1 * m || active[j]))
-                continue;
-            s[j] = -g[j] > floor_s ? -g[j] : floor_s;
-            double floor_l = warm_mu / s[j];
-            lam[j] = warm_lam[j] > floor_l ? warm_lam[j] : floor_l;
+/* Constraint values g and gradients (gfull, grad) at x. */
+static void eval_constraints(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, const double *x)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp;
+    const int ix = ws->dims.ix, iy = ws->dims.iy;
+    const pattern_t *pt = &ws->pat;
+    const double *qa = qp->qa, *qb = qp->qb, *qf = qp->qf, *qd = qp->qd, *qe = qp->qe;
+    const unsigned char *active = qp->active;
+    double *g = ws->g, *gfull = ws->gfull, *grad = ws->grad;
+    for (int n = 0; n < n1; n++) {
+        const double *xn = x + (size_t)n * k;
+        for (int i = 0; i < m; i++) {
+            size_t j = (size_t)n * m + i;
+            double *gr = gfull + j * k;
+            if (!active[j]) { g[j] = -1.0; continue; }
+            const double *a = qa + j * k;
+            double v = qb[j];
+            for (int u = 0; u < pt->nnzc[i]; u++) {
+                int p = pt->nzc[i][u];
+                v += a[p] * xn[p];
+                gr[p] = a[p];
+            }
+            if (n > 0)   /* xn - k: the previous slot's x */
+                for (int u = 0; u < pt->nnzf[i]; u++)
+                    v += qf[j * k + pt->nzf[i][u]] * xn[pt->nzf[i][u] - k];
+            for (int t = 0; t < 2; t++) {
+                const double *d = qd + (j * 2 + t) * k;
+                const int *nz = pt->nzd[i][t], nnz = pt->nnzd[i][t];
+                double lin = qe[j * 2 + t];
+                for (int u = 0; u < nnz; u++)
+                    lin += d[nz[u]] * xn[nz[u]];
+                v += lin * lin;
+                for (int u = 0; u < nnz; u++)
+                    gr[nz[u]] += 2.0 * lin * d[nz[u]];
+            }
+            g[j] = v;
         }
     }
-    /* scales of the relative tolerances */
-    double pscale = 1.0, dscale = 1.0;
+    for (int n = 0; n < nsp; n++) {
+        size_t j = (size_t)n1 * m + n;
+        double dx_ = x[(size_t)(n + 1) * k + ix] - x[(size_t)n * k + ix];
+        double dy_ = x[(size_t)(n + 1) * k + iy] - x[(size_t)n * k + iy];
+        g[j] = dx_ * dx_ + dy_ * dy_ - qp->step2;
+        grad[j * 4 + 0] = 2.0 * dx_;
+        grad[j * 4 + 1] = 2.0 * dy_;
+    }
+}
+
+static int is_active(const slot_qcqp_ws *ws, const slot_qcqp_problem *qp, int j)
+{
+    return j >= ws->dims.n1 * ws->dims.m || qp->active[j];
+}
+
+/* Slacks and multipliers of the start: s lam = 1 (centred), or from lam_warm: the slacks
+ * of x (at least sqrt(warm_mu)), the multipliers of the previous program (at least
+ * warm_mu / s), so that every pair has s lam >= warm_mu.  Consecutive SCA steps differ
+ * little, so a warm start takes fewer iterations. */
+static void start_point(slot_qcqp_ws *ws, const slot_qcqp_problem *qp,
+                        const double *lam_warm, double warm_mu)
+{
+    double *s = ws->s, *lam = ws->lam;
+    const double *g = ws->g;
+    for (int j = 0; j < ws->ncon; j++) {
+        int act = is_active(ws, qp, j);
+        s[j] = act ? fmax(-g[j], 1.0) : 1.0;
+        lam[j] = act ? 1.0 / s[j] : 0.0;
+    }
+    if (!lam_warm)
+        return;
+    double floor_s = sqrt(warm_mu);
+    for (int j = 0; j < ws->ncon; j++) {
+        if (!is_active(ws, qp, j))
+            continue;
+        s[j] = -g[j] > floor_s ? -g[j] : floor_s;
+        double floor_l = warm_mu / s[j];
+        lam[j] = lam_warm[j] > floor_l ? lam_warm[j] : floor_l;
+    }
+}
+
+/* Scales of the relative tolerances: primal to 1 + the largest constant of a constraint,
+ * dual to 1 + the largest |c|. */
+static void tolerance_scales(const slot_qcqp_ws *ws, const slot_qcqp_problem *qp,
+                             double *pscale, double *dscale)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m;
+    double ps = 1.0, dsc = 1.0;
     for (int j = 0; j < n1 * m; j++)
-        if (active[j] && fabs(qb[j]) + 1.0 > pscale) pscale = fabs(qb[j]) + 1.0;
+        if (qp->active[j] && fabs(qp->qb[j]) + 1.0 > ps) ps = fabs(qp->qb[j]) + 1.0;
     for (int n = 0; n < n1; n++)
-        if (fabs(eh[n]) + 1.0 > pscale) pscale = fabs(eh[n]) + 1.0;
-    if (step2 + 1.0 > pscale) pscale = step2 + 1.0;
+        if (fabs(qp->eh[n]) + 1.0 > ps) ps = fabs(qp->eh[n]) + 1.0;
+    if (qp->step2 + 1.0 > ps) ps = qp->step2 + 1.0;
     for (size_t i = 0; i < (size_t)n1 * k; i++)
-        if (fabs(c[i]) + 1.0 > dscale) dscale = fabs(c[i]) + 1.0;
-    double best = INFINITY, binfo[4] = {0, 0, 0, 0};
-    int since_best = 0;
-    int iter;
-    status = 1;
-    double pres = 0, dres = 0, mu = 0, fobj = 0;
-    for (iter = 0; iter <= max_iter; iter++) {
-        /* residuals */
-        fobj = 0.0;
-        for (int n = 0; n < n1; n++) {
-            const double *xn = x + (size_t)n * k, *Pn = P + (size_t)n * k * k;
-            double *r = rd + (size_t)n * k;
-            for (int i = 0; i < k; i++)
-                r[i] = 0.0;
-            for (int u = 0; u < nnzp; u++)
-                r[nzp[u][0]] += Pn[nzp[u][0] * k + nzp[u][1]] * xn[nzp[u][1]];
-            for (int i = 0; i < k; i++) {
-                double ci = c[(size_t)n * k + i];
-                fobj += (0.5 * r[i] + ci) * xn[i];
-                r[i] += ci;
-            }
-            for (int i = 0; i < m; i++) {
-                size_t j = (size_t)n * m + i;
-                if (!active[j]) continue;
-                const double *gr = gfull + j * k;
-                for (int u = 0; u < nnzc[i]; u++)
-                    r[nzc[i][u]] += lam[j] * gr[nzc[i][u]];
-                if (n > 0)   /* r - k: the previous slot's entries */
-                    for (int u = 0; u < nnzf[i]; u++)
-                        r[nzf[i][u] - k] += lam[j] * qf[j * k + nzf[i][u]];
-            }
-            if (has_eq) {
-                const double *e = ee + (size_t)n * k;
+        if (fabs(qp->c[i]) + 1.0 > dsc) dsc = fabs(qp->c[i]) + 1.0;
+    *pscale = ps;
+    *dscale = dsc;
+}
+
+/* Dual residual rd (the gradient of the Lagrangian, 0 at fixed variables), the equality
+ * residuals re, the objective and the residual norms at x. */
+static residuals_t residuals(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, const double *x)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp;
+    const int has_eq = ws->dims.has_eq, ix = ws->dims.ix, iy = ws->dims.iy;
+    const pattern_t *pt = &ws->pat;
+    const double *P = qp->P, *c = qp->c, *qf = qp->qf, *ee = qp->ee, *ef = qp->ef;
+    const unsigned char *active = qp->active;
+    const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
+    const double *g = ws->g, *y = ws->y;
+    double *rd = ws->rd, *re = ws->re;
+    residuals_t out;
+    double fobj = 0.0;
+    for (int n = 0; n < n1; n++) {
+        const double *xn = x + (size_t)n * k, *Pn = P + (size_t)n * k * k;
+        double *r = rd + (size_t)n * k;
+        for (int i = 0; i < k; i++)
+            r[i] = 0.0;
+        for (int u = 0; u < pt->nnzp; u++)
+            r[pt->nzp[u][0]] += Pn[pt->nzp[u][0] * k + pt->nzp[u][1]] * xn[pt->nzp[u][1]];
+        for (int i = 0; i < k; i++) {
+            double ci = c[(size_t)n * k + i];
+            fobj += (0.5 * r[i] + ci) * xn[i];
+            r[i] += ci;
+        }
+        for (int i = 0; i < m; i++) {
+            size_t j = (size_t)n * m + i;
+            if (!active[j]) continue;
+            const double *gr = gfull + j * k;
+            for (int u = 0; u < pt->nnzc[i]; u++)
+                r[pt->nzc[i][u]] += lam[j] * gr[pt->nzc[i][u]];
+            if (n > 0)   /* r - k: the previous slot's entries */
+                for (int u = 0; u < pt->nnzf[i]; u++)
+                    r[pt->nzf[i][u] - k] += lam[j] * qf[j * k + pt->nzf[i][u]];
+        }
+        if (has_eq) {
+            const double *e = ee + (size_t)n * k;
+            for (int p = 0; p < k; p++)
+                r[p] += e[p] * y[n];
+            if (n + 1 < n1) {
+                const double *f = ef + (size_t)(n + 1) * k;
                 for (int p = 0; p < k; p++)
-                    r[p] += e[p] * y[n];
-                if (n + 1 < n1) {
-                    const double *f = ef + (size_t)(n + 1) * k;
-                    for (int p = 0; p < k; p++)
-                        r[p] += f[p] * y[n + 1];
+                    r[p] += f[p] * y[n + 1];
+            }
+        }
+    }
+    for (int n = 0; n < nsp; n++) {
+        size_t j = (size_t)n1 * m + n;
+        double gx = grad[j * 4], gy = grad[j * 4 + 1];
+        rd[(size_t)(n + 1) * k + ix] += lam[j] * gx;
+        rd[(size_t)(n + 1) * k + iy] += lam[j] * gy;
+        rd[(size_t)n * k + ix] -= lam[j] * gx;
+        rd[(size_t)n * k + iy] -= lam[j] * gy;
+    }
+    double dres = 0.0;
+    for (size_t i = 0; i < (size_t)n1 * k; i++) {
+        if (qp->fixed[i]) { rd[i] = 0.0; continue; }
+        if (fabs(rd[i]) > dres) dres = fabs(rd[i]);
+    }
+    double pres = 0.0, sl = 0.0;
+    for (int j = 0; j < ws->ncon; j++) {
+        if (j < n1 * m && !active[j]) continue;
+        double v = fabs(g[j] + s[j]);
+        if (v > pres) pres = v;
+        sl += s[j] * lam[j];
+    }
+    if (has_eq)
+        for (int n = 0; n < n1; n++) {
+            double v = -qp->eh[n];
+            for (int p = 0; p < k; p++) {
+                v += ee[(size_t)n * k + p] * x[(size_t)n * k + p];
+                if (n > 0) v += ef[(size_t)n * k + p] * x[(size_t)(n - 1) * k + p];
+            }
+            re[n] = v;
+            if (fabs(v) > pres) pres = fabs(v);
+        }
+    out.pres = pres;
+    out.dres = dres;
+    out.sl = sl;
+    out.mu = sl / pt->nact;
+    out.fobj = fobj;
+    return out;
+}
+
+/* The KKT blocks of the reduced Newton system: D_n (diagonal, both triangles) and B_n
+ * (rows of n, columns of n-1); identity rows and columns for fixed variables; their
+ * statically regularised copy in S0 is factorised. */
+static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp, b = ws->b;
+    const int has_eq = ws->dims.has_eq;
+    const int id[2] = {ws->dims.ix, ws->dims.iy};
+    const size_t nb = ws->nb;
+    const pattern_t *pt = &ws->pat;
+    const double *P = qp->P, *qf = qp->qf, *qd = qp->qd, *ee = qp->ee, *ef = qp->ef;
+    const unsigned char *active = qp->active, *fixed = qp->fixed;
+    const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
+    double *D = ws->D, *Bk = ws->Bk, *S0 = ws->S0;
+    memset(D, 0, sizeof(double) * nb * b);
+    memset(Bk, 0, sizeof(double) * nb * b);
+    for (int n = 0; n < n1; n++) {
+        double *Dn = D + (size_t)n * b * b;
+        const double *Pn = P + (size_t)n * k * k;
+        for (int u = 0; u < pt->nnzp; u++)
+            Dn[pt->nzp[u][0] * b + pt->nzp[u][1]] = Pn[pt->nzp[u][0] * k + pt->nzp[u][1]];
+        for (int i = 0; i < m; i++) {
+            size_t j = (size_t)n * m + i;
+            if (!active[j]) continue;
+            const double *gr = gfull + j * k;
+            const int *nzc = pt->nzc[i], nnzc = pt->nnzc[i];
+            const int *nzf = pt->nzf[i], nnzf = pt->nnzf[i];
+            double sig = lam[j] / s[j];
+            for (int u = 0; u < nnzc; u++) {
+                int a_ = nzc[u];
+                double ga = sig * gr[a_];
+                for (int w_ = 0; w_ < nnzc; w_++)
+                    Dn[a_ * b + nzc[w_]] += ga * gr[nzc[w_]];
+            }
+            if (n > 0 && nnzf) {
+                /* the terms in x_{n-1}: into D_{n-1} and the coupling block B_n */
+                const double *f = qf + j * k;
+                double *Dp = D + (size_t)(n - 1) * b * b, *Bn = Bk + (size_t)n * b * b;
+                for (int u = 0; u < nnzf; u++) {
+                    int a_ = nzf[u];
+                    double fa = sig * f[a_];
+                    for (int w_ = 0; w_ < nnzf; w_++)
+                        Dp[a_ * b + nzf[w_]] += fa * f[nzf[w_]];
+                }
+                for (int u = 0; u < nnzc; u++) {
+                    int a_ = nzc[u];
+                    double ga = sig * gr[a_];
+                    for (int w_ = 0; w_ < nnzf; w_++)
+                        Bn[a_ * b + nzf[w_]] += ga * f[nzf[w_]];
+                }
+            }
+            for (int t = 0; t < 2; t++) {
+                const double *d = qd + (j * 2 + t) * k;
+                const int *nzd = pt->nzd[i][t], nnzd = pt->nnzd[i][t];
+                for (int u = 0; u < nnzd; u++) {
+                    int a_ = nzd[u];
+                    double da = 2.0 * lam[j] * d[a_];
+                    for (int w_ = 0; w_ < nnzd; w_++)
+                        Dn[a_ * b + nzd[w_]] += da * d[nzd[w_]];
                 }
             }
         }
-        for (int n = 0; n < nsp; n++) {
-            size_t j = (size_t)n1 * m + n;
-            double gx = grad[j * 4], gy = grad[j * 4 + 1];
-            rd[(size_t)(n + 1) * k + ix] += lam[j] * gx;
-            rd[(size_t)(n + 1) * k + iy] += lam[j] * gy;
-            rd[(size_t)n * k + ix] -= lam[j] * gx;
-            rd[(size_t)n * k + iy] -= lam[j] * gy;
+        if (has_eq) {
+            for (int p = 0; p < k; p++) {
+                Dn[k * b + p] = ee[(size_t)n * k + p];
+                Dn[p * b + k] = ee[(size_t)n * k + p];
+            }
+            Dn[k * b + k] = 0.0;
+            if (n > 0) {
+                double *Bn = Bk + (size_t)n * b * b;
+                for (int p = 0; p < k; p++)
+                    Bn[k * b + p] = ef[(size_t)n * k + p];
+            }
         }
-        dres = 0.0;
-        for (size_t i = 0; i < (size_t)n1 * k; i++) {
-            if (fixed[i]) { rd[i] = 0.0; continue; }
-            if (fabs(rd[i]) > dres) dres = fabs(rd[i]);
+    }
+    for (int n = 0; n < nsp; n++) {
+        size_t j = (size_t)n1 * m + n;
+        double gv[2] = {grad[j * 4], grad[j * 4 + 1]};
+        double sig = lam[j] / s[j];
+        double *Da = D + (size_t)n * b * b, *Db = D + (size_t)(n + 1) * b * b;
+        double *Bn = Bk + (size_t)(n + 1) * b * b;
+        for (int a_ = 0; a_ < 2; a_++)
+            for (int p = 0; p < 2; p++) {
+                double v = sig * gv[a_] * gv[p] + (a_ == p ? 2.0 * lam[j] : 0.0);
+                Da[id[a_] * b + id[p]] += v;
+                Db[id[a_] * b + id[p]] += v;
+                Bn[id[a_] * b + id[p]] -= v;
+            }
+    }
+    for (int n = 0; n < n1; n++)
+        for (int i = 0; i < k; i++) {
+            if (!fixed[(size_t)n * k + i]) continue;
+            double *Dn = D + (size_t)n * b * b;
+            for (int p = 0; p < b; p++) { Dn[i * b + p] = 0.0; Dn[p * b + i] = 0.0; }
+            Dn[i * b + i] = 1.0;
+            double *Bn = Bk + (size_t)n * b * b;
+            for (int p = 0; p < b; p++) Bn[i * b + p] = 0.0;
+            if (n + 1 < n1) {
+                double *Bq = Bk + (size_t)(n + 1) * b * b;
+                for (int p = 0; p < b; p++) Bq[p * b + i] = 0.0;
+            }
         }
-        pres = 0.0;
-        double sl = 0.0;
-        for (int j = 0; j < ncon; j++) {
-            if (j < n1 * m && !active[j]) continue;
-            double v = fabs(g[j] + s[j]);
-            if (v > pres) pres = v;
-            sl += s[j] * lam[j];
-        }
+    memcpy(S0, D, sizeof(double) * nb * b);
+    for (int n = 0; n < n1; n++) {
+        double *Sn = S0 + (size_t)n * b * b;
+        for (int i = 0; i < k; i++)
+            Sn[i * b + i] += STATIC_REG;
         if (has_eq)
-            for (int n = 0; n < n1; n++) {
-                double v = -eh[n];
-                for (int p = 0; p < k; p++) {
-                    v += ee[(size_t)n * k + p] * x[(size_t)n * k + p];
-                    if (n > 0) v += ef[(size_t)n * k + p] * x[(size_t)(n - 1) * k + p];
-                }
-                re[n] = v;
-                if (fabs(v) > pres) pres = fabs(v);
-            }
-        mu = sl / nact;
-        if (!isfinite(pres) || !isfinite(dres) || !isfinite(mu)) { status = 2; break; }
-        double gscale = fmax(1.0, fabs(fobj));
-        if (pres <= tol_feas * pscale && dres <= tol_feas * dscale && sl <= tol_gap * gscale) {
-            status = 0;
+            Sn[k * b + k] -= STATIC_REG;
+    }
+}
+
+/* The complementarity target rc: s lam for the predictor (pass 0); for the corrector,
+ * Mehrotra's s lam + ds_a dlam_a - sigma mu with sigma = (mu_a / mu)^3 of the affine
+ * step (dsa, dla) taken to the boundary. */
+static void complementarity_rhs(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, int pass,
+                                double mu)
+{
+    const int ncon = ws->ncon;
+    const double *s = ws->s, *lam = ws->lam, *dsa = ws->dsa, *dla = ws->dla;
+    double *rc = ws->rc;
+    if (pass == 0) {
+        for (int j = 0; j < ncon; j++)
+            rc[j] = s[j] * lam[j];
+        return;
+    }
+    double aa = 1.0;
+    for (int j = 0; j < ncon; j++) {
+        if (dsa[j] < 0) aa = MIN_OF(aa, -s[j] / dsa[j]);
+        if (dla[j] < 0) aa = MIN_OF(aa, -lam[j] / dla[j]);
+    }
+    double sa = 0.0;
+    for (int j = 0; j < ncon; j++)
+        if (is_active(ws, qp, j))
+            sa += (s[j] + aa * dsa[j]) * (lam[j] + aa * dla[j]);
+    double sigma = sa / (mu * ws->pat.nact);
+    sigma = sigma * sigma * sigma;
+    if (sigma > 1.0) sigma = 1.0;
+    for (int j = 0; j < ncon; j++)
+        rc[j] = is_active(ws, qp, j) ? s[j] * lam[j] + dsa[j] * dla[j] - sigma * mu : 0.0;
+}
+
+/* rhs_x = -rd - J' (lam * rp - rc) / s ; rhs_y = -re; zero at fixed variables. */
+static void newton_rhs(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp, b = ws->b;
+    const int ix = ws->dims.ix, iy = ws->dims.iy;
+    const pattern_t *pt = &ws->pat;
+    const double *qf = qp->qf;
+    const unsigned char *active = qp->active;
+    const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
+    const double *g = ws->g, *rc = ws->rc, *rd = ws->rd, *re = ws->re;
+    double *rhs = ws->rhs;
+    for (int n = 0; n < n1; n++) {
+        double *rh = rhs + (size_t)n * b;
+        for (int p = 0; p < k; p++)
+            rh[p] = -rd[(size_t)n * k + p];
+        for (int i = 0; i < m; i++) {
+            size_t j = (size_t)n * m + i;
+            if (!active[j]) continue;
+            double f = (lam[j] * (g[j] + s[j]) - rc[j]) / s[j];
+            const double *gr = gfull + j * k;
+            for (int u = 0; u < pt->nnzc[i]; u++)
+                rh[pt->nzc[i][u]] -= gr[pt->nzc[i][u]] * f;
+            if (n > 0)   /* rh - b: the previous slot's block */
+                for (int u = 0; u < pt->nnzf[i]; u++)
+                    rh[pt->nzf[i][u] - b] -= qf[j * k + pt->nzf[i][u]] * f;
+        }
+        if (ws->dims.has_eq)
+            rh[k] = -re[n];
+    }
+    for (int n = 0; n < nsp; n++) {
+        size_t j = (size_t)n1 * m + n;
+        double f = (lam[j] * (g[j] + s[j]) - rc[j]) / s[j];
+        rhs[(size_t)(n + 1) * b + ix] -= grad[j * 4] * f;
+        rhs[(size_t)(n + 1) * b + iy] -= grad[j * 4 + 1] * f;
+        rhs[(size_t)n * b + ix] += grad[j * 4] * f;
+        rhs[(size_t)n * b + iy] += grad[j * 4 + 1] * f;
+    }
+    for (int n = 0; n < n1; n++)
+        for (int i = 0; i < k; i++)
+            if (qp->fixed[(size_t)n * k + i]) rhs[(size_t)n * b + i] = 0.0;
+}
+
+/* sol = K^-1 rhs with the regularised factor, then (once mu < REFINE_BELOW_MU; earlier the
+ * regularisation's error does not matter) iterative refinement against the unregularised
+ * matrix (D, Bk) until accurate enough or no longer improving. */
+static void solve_refined(slot_qcqp_ws *ws, double mu)
+{
+    const size_t nb = ws->nb;
+    const kkt_ops_t *ops = ws->ops;
+    double *sol = ws->sol, *res = ws->res;
+    const double *rhs = ws->rhs;
+    memcpy(sol, rhs, sizeof(double) * nb);
+    ops->solve(&ws->K, sol, ws->w);
+    double rnorm0 = 0.0, rprev = INFINITY;
+    for (size_t i = 0; i < nb; i++) rnorm0 = MAX_OF(rnorm0, fabs(rhs[i]));
+    int refine = mu < REFINE_BELOW_MU ? REFINE_STEPS : 0;
+    for (int rs = 0; rs < refine; rs++) {
+        ops->matvec(&ws->K, ws->D, sol, res);
+        double rn = 0.0;
+        for (size_t i = 0; i < nb; i++) {
+            res[i] = rhs[i] - res[i];
+            rn = MAX_OF(rn, fabs(res[i]));
+        }
+        if (rn <= REFINE_TOL * (1.0 + rnorm0) || rn > 0.5 * rprev) break;
+        rprev = rn;
+        ops->solve(&ws->K, res, ws->w);
+        for (size_t i = 0; i < nb; i++) sol[i] += res[i];
+    }
+}
+
+/* From the Newton step sol = (dx, dy): ds = -rp - J dx, dlam = (-rc - lam ds) / s. */
+static void slack_steps(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, double *dsx,
+                        double *dlx)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp, b = ws->b;
+    const int ix = ws->dims.ix, iy = ws->dims.iy;
+    const pattern_t *pt = &ws->pat;
+    const double *qf = qp->qf;
+    const unsigned char *active = qp->active;
+    const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
+    const double *g = ws->g, *rc = ws->rc, *sol = ws->sol;
+    for (int n = 0; n < n1; n++)
+        for (int i = 0; i < m; i++) {
+            size_t j = (size_t)n * m + i;
+            if (!active[j]) { dsx[j] = 0.0; dlx[j] = 0.0; continue; }
+            const double *gr = gfull + j * k;
+            double jd = 0.0;
+            for (int u = 0; u < pt->nnzc[i]; u++)
+                jd += gr[pt->nzc[i][u]] * sol[(size_t)n * b + pt->nzc[i][u]];
+            if (n > 0)
+                for (int u = 0; u < pt->nnzf[i]; u++)
+                    jd += qf[j * k + pt->nzf[i][u]] * sol[(size_t)(n - 1) * b + pt->nzf[i][u]];
+            dsx[j] = -(g[j] + s[j]) - jd;
+            dlx[j] = (-rc[j] - lam[j] * dsx[j]) / s[j];
+        }
+    for (int n = 0; n < nsp; n++) {
+        size_t j = (size_t)n1 * m + n;
+        double jd = grad[j * 4] * (sol[(size_t)(n + 1) * b + ix] - sol[(size_t)n * b + ix])
+                  + grad[j * 4 + 1] * (sol[(size_t)(n + 1) * b + iy] - sol[(size_t)n * b + iy]);
+        dsx[j] = -(g[j] + s[j]) - jd;
+        dlx[j] = (-rc[j] - lam[j] * dsx[j]) / s[j];
+    }
+}
+
+/* Step to the boundary with fraction 0.99; *limit = the constraint that limited it. */
+static double step_length(const slot_qcqp_ws *ws, int *limit)
+{
+    const double *s = ws->s, *lam = ws->lam, *ds = ws->ds, *dl = ws->dl;
+    double alpha = 1.0;
+    *limit = -1;
+    for (int j = 0; j < ws->ncon; j++) {
+        if (ds[j] < 0 && -0.99 * s[j] / ds[j] < alpha) {
+            alpha = -0.99 * s[j] / ds[j];
+            *limit = j;
+        }
+        if (dl[j] < 0 && -0.99 * lam[j] / dl[j] < alpha) {
+            alpha = -0.99 * lam[j] / dl[j];
+            *limit = j;
+        }
+    }
+    return alpha;
+}
+
+static void print_iteration(const slot_qcqp_ws *ws, const slot_qcqp_problem *qp, int iter,
+                            const residuals_t *r, double alpha, int limit)
+{
+    int wj = -1;
+    double wv = 0.0;
+    for (int j = 0; j < ws->ncon; j++) {
+        if (!is_active(ws, qp, j)) continue;
+        if (fabs(ws->g[j] + ws->s[j]) > wv) { wv = fabs(ws->g[j] + ws->s[j]); wj = j; }
+    }
+    fprintf(stderr, "slot_ipm %3d pres %.2e dres %.2e mu %.2e f %.10e alpha %.2e "
+            "(limited by constraint %d) worst primal residual: constraint %d\n",
+            iter, r->pres, r->dres, r->mu, r->fobj, alpha, limit, wj);
+}
+
+/* x, y, s, lam += alpha (dx, dy, ds, dlam); s and lam kept >= 1e-300. */
+static void take_step(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, double *x, double alpha)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, b = ws->b;
+    const double *sol = ws->sol, *ds = ws->ds, *dl = ws->dl;
+    double *s = ws->s, *lam = ws->lam, *y = ws->y;
+    for (int n = 0; n < n1; n++) {
+        for (int i = 0; i < k; i++)
+            if (!qp->fixed[(size_t)n * k + i])
+                x[(size_t)n * k + i] += alpha * sol[(size_t)n * b + i];
+        if (ws->dims.has_eq)
+            y[n] += alpha * sol[(size_t)n * b + k];
+    }
+    for (int j = 0; j < ws->ncon; j++) {
+        if (!is_active(ws, qp, j)) continue;
+        s[j] += alpha * ds[j];
+        lam[j] += alpha * dl[j];
+        if (s[j] < 1e-300) s[j] = 1e-300;
+        if (lam[j] < 1e-300) lam[j] = 1e-300;
+    }
+}
+
+/* One interior-point solve from x (and lam_warm, or cold); fills info except start.
+ * Residuals are relative (tolerance_scales), the gap s' lam to max(1, |objective|). */
+static slot_qcqp_status solve_attempt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp,
+                                      double *x, const double *lam_warm, double *lam_out,
+                                      const slot_qcqp_settings *set, slot_qcqp_info *info)
+{
+    const size_t nx = (size_t)ws->dims.n1 * ws->dims.k;
+    analyse_pattern(ws, qp);
+    memset(ws->y, 0, sizeof(double) * ws->dims.n1);
+    memset(ws->gfull, 0, sizeof(double) * (size_t)ws->dims.n1 * ws->dims.m * ws->dims.k);
+    eval_constraints(ws, qp, x);
+    start_point(ws, qp, lam_warm, set->warm_mu);
+    double pscale, dscale;
+    tolerance_scales(ws, qp, &pscale, &dscale);
+    double best = INFINITY;
+    residuals_t r = {0, 0, 0, 0, 0}, rbest = {0, 0, 0, 0, 0};
+    int since_best = 0, iter;
+    slot_qcqp_status status = SLOT_QCQP_MAX_ITER;
+    for (iter = 0; iter <= set->max_iter; iter++) {
+        r = residuals(ws, qp, x);
+        if (!isfinite(r.pres) || !isfinite(r.dres) || !isfinite(r.mu)) {
+            status = SLOT_QCQP_NUMERICAL;
+            break;
+        }
+        double gscale = fmax(1.0, fabs(r.fobj));
+        if (r.pres <= set->tol_feas * pscale && r.dres <= set->tol_feas * dscale
+            && r.sl <= set->tol_gap * gscale) {
+            status = SLOT_QCQP_SOLVED;
             break;
         }
         /* keep the best iterate: interior-point steps can break down once the
          * complementarity reaches round-off, before the residuals meet tight tolerances */
-        double merit = fmax(fmax(pres / pscale, dres / dscale), sl / gscale);
+        double merit = fmax(fmax(r.pres / pscale, r.dres / dscale), r.sl / gscale);
         if (merit < best) {
             best = merit;
-            memcpy(xbest, x, sizeof(double) * (size_t)n1 * k);
-            binfo[0] = pres; binfo[1] = dres; binfo[2] = mu; binfo[3] = fobj;
+            memcpy(ws->xbest, x, sizeof(double) * nx);
+            rbest = r;
             since_best = 0;
         } else if (++since_best >= STALL_ITERATIONS && best <= STALL_BELOW) {
             break;
         }
-        if (iter == max_iter) break;
+        if (iter == set->max_iter) break;
 
-        /* KKT blocks: D_n (diagonal) and B_n (n, n-1) */
-        memset(D, 0, sizeof(double) * nb * b);
-        memset(Bk, 0, sizeof(double) * nb * b);
-        for (int n = 0; n < n1; n++) {
-            double *Dn = D + (size_t)n * b * b;
-            const double *Pn = P + (size_t)n * k * k;
-            for (int u = 0; u < nnzp; u++)
-                Dn[nzp[u][0] * b + nzp[u][1]] = Pn[nzp[u][0] * k + nzp[u][1]];
-            for (int i = 0; i < m; i++) {
-                size_t j = (size_t)n * m + i;
-                if (!active[j]) continue;
-                const double *gr = gfull + j * k;
-                double sig = lam[j] / s[j];
-                for (int u = 0; u < nnzc[i]; u++) {
-                    int a_ = nzc[i][u];
-                    double ga = sig * gr[a_];
-                    for (int w_ = 0; w_ < nnzc[i]; w_++)
-                        Dn[a_ * b + nzc[i][w_]] += ga * gr[nzc[i][w_]];
-                }
-                if (n > 0 && nnzf[i]) {
-                    /* the terms in x_{n-1}: into D_{n-1} and the coupling block B_n */
-                    const double *f = qf + j * k;
-                    double *Dp = D + (size_t)(n - 1) * b * b, *Bn = Bk + (size_t)n * b * b;
-                    for (int u = 0; u < nnzf[i]; u++) {
-                        int a_ = nzf[i][u];
-                        double fa = sig * f[a_];
-                        for (int w_ = 0; w_ < nnzf[i]; w_++)
-                            Dp[a_ * b + nzf[i][w_]] += fa * f[nzf[i][w_]];
-                    }
-                    for (int u = 0; u < nnzc[i]; u++) {
-                        int a_ = nzc[i][u];
-                        double ga = sig * gr[a_];
-                        for (int w_ = 0; w_ < nnzf[i]; w_++)
-                            Bn[a_ * b + nzf[i][w_]] += ga * f[nzf[i][w_]];
-                    }
-                }
-                for (int t = 0; t < 2; t++) {
-                    const double *d = qd + (j * 2 + t) * k;
-                    for (int u = 0; u < nnzd[i][t]; u++) {
-                        int a_ = nzd[i][t][u];
-                        double da = 2.0 * lam[j] * d[a_];
-                        for (int w_ = 0; w_ < nnzd[i][t]; w_++)
-                            Dn[a_ * b + nzd[i][t][w_]] += da * d[nzd[i][t][w_]];
-                    }
-                }
-            }
-            if (has_eq) {
-                for (int p = 0; p < k; p++) {
-                    Dn[k * b + p] = ee[(size_t)n * k + p];
-                    Dn[p * b + k] = ee[(size_t)n * k + p];
-                }
-                Dn[k * b + k] = 0.0;
-                if (n > 0) {
-                    double *Bn = Bk + (size_t)n * b * b;
-                    for (int p = 0; p < k; p++)
-                        Bn[k * b + p] = ef[(size_t)n * k + p];
-                }
-            }
-        }
-        for (int n = 0; n < nsp; n++) {
-            size_t j = (size_t)n1 * m + n;
-            double gv[2] = {grad[j * 4], grad[j * 4 + 1]};
-            double sig = lam[j] / s[j];
-            int id[2] = {ix, iy};
-            double *Da = D + (size_t)n * b * b, *Db = D + (size_t)(n + 1) * b * b;
-            double *Bn = Bk + (size_t)(n + 1) * b * b;
-            for (int a_ = 0; a_ < 2; a_++)
-                for (int p = 0; p < 2; p++) {
-                    double v = sig * gv[a_] * gv[p] + (a_ == p ? 2.0 * lam[j] : 0.0);
-                    Da[id[a_] * b + id[p]] += v;
-                    Db[id[a_] * b + id[p]] += v;
-                    Bn[id[a_] * b + id[p]] -= v;
-                }
-        }
-        /* fixed variables: identity rows and columns */
-        for (int n = 0; n < n1; n++)
-            for (int i = 0; i < k; i++) {
-                if (!fixed[(size_t)n * k + i]) continue;
-                double *Dn = D + (size_t)n * b * b;
-                for (int p = 0; p < b; p++) { Dn[i * b + p] = 0.0; Dn[p * b + i] = 0.0; }
-                Dn[i * b + i] = 1.0;
-                double *Bn = Bk + (size_t)n * b * b;
-                for (int p = 0; p < b; p++) Bn[i * b + p] = 0.0;
-                if (n + 1 < n1) {
-                    double *Bq = Bk + (size_t)(n + 1) * b * b;
-                    for (int p = 0; p < b; p++) Bq[p * b + i] = 0.0;
-                }
-            }
-        memcpy(S0, D, sizeof(double) * nb * b);
-        for (int n = 0; n < n1; n++) {
-            double *Sn = S0 + (size_t)n * b * b;
-            for (int i = 0; i < k; i++)
-                Sn[i * b + i] += STATIC_REG;
-            if (has_eq)
-                Sn[k * b + k] -= STATIC_REG;
-        }
-        KKT_CALL(kkt_factor, &K, b, k, D);
-
+        assemble_kkt(ws, qp);
+        ws->ops->factor(&ws->K, ws->D);
         /* predictor (affine) and corrector */
-        double alpha = 0.0;
         for (int pass = 0; pass < 2; pass++) {
-            if (pass == 0) {
-                for (int j = 0; j < ncon; j++)
-                    rc[j] = s[j] * lam[j];
-            } else {
-                double aa = 1.0;
-                for (int j = 0; j < ncon; j++) {
-                    if (dsa[j] < 0) aa = MIN_OF(aa, -s[j] / dsa[j]);
-                    if (dla[j] < 0) aa = MIN_OF(aa, -lam[j] / dla[j]);
-                }
-                double sa = 0.0;
-                for (int j = 0; j < ncon; j++)
-                    if (j >= n1 * m || active[j])
-                        sa += (s[j] + aa * dsa[j]) * (lam[j] + aa * dla[j]);
-                double sigma = sa / (mu * nact);
-                sigma = sigma * sigma * sigma;
-                if (sigma > 1.0) sigma = 1.0;
-                for (int j = 0; j < ncon; j++)
-                    rc[j] = (j >= n1 * m || active[j])
-                        ? s[j] * lam[j] + dsa[j] * dla[j] - sigma * mu : 0.0;
-            }
-            /* rhs_x = -rd - J' (lam * rp - rc) / s ; rhs_y = -re */
-            for (int n = 0; n < n1; n++) {
-                double *rh = rhs + (size_t)n * b;
-                for (int p = 0; p < k; p++)
-                    rh[p] = -rd[(size_t)n * k + p];
-                for (int i = 0; i < m; i++) {
-                    size_t j = (size_t)n * m + i;
-                    if (!active[j]) continue;
-                    double f = (lam[j] * (g[j] + s[j]) - rc[j]) / s[j];
-                    const double *gr = gfull + j * k;
-                    for (int u = 0; u < nnzc[i]; u++)
-                        rh[nzc[i][u]] -= gr[nzc[i][u]] * f;
-                    if (n > 0)   /* rh - b: the previous slot's block */
-                        for (int u = 0; u < nnzf[i]; u++)
-                            rh[nzf[i][u] - b] -= qf[j * k + nzf[i][u]] * f;
-                }
-                if (has_eq)
-                    rh[k] = -re[n];
-            }
-            for (int n = 0; n < nsp; n++) {
-                size_t j = (size_t)n1 * m + n;
-                double f = (lam[j] * (g[j] + s[j]) - rc[j]) / s[j];
-                rhs[(size_t)(n + 1) * b + ix] -= grad[j * 4] * f;
-                rhs[(size_t)(n + 1) * b + iy] -= grad[j * 4 + 1] * f;
-                rhs[(size_t)n * b + ix] += grad[j * 4] * f;
-                rhs[(size_t)n * b + iy] += grad[j * 4 + 1] * f;
-            }
-            for (int n = 0; n < n1; n++)
-                for (int i = 0; i < k; i++)
-                    if (fixed[(size_t)n * k + i]) rhs[(size_t)n * b + i] = 0.0;
-            memcpy(sol, rhs, sizeof(double) * nb);
-            KKT_CALL(kkt_solve, &K, b, sol, w);
-            /* iterative refinement against the unregularised matrix (D, Bk) */
-            double rnorm0 = 0.0, rprev = INFINITY;
-            for (size_t i = 0; i < nb; i++) rnorm0 = MAX_OF(rnorm0, fabs(rhs[i]));
-            /* early on (mu large) the static regularisation's error does not matter */
-            int refine = mu < REFINE_BELOW_MU ? REFINE_STEPS : 0;
-            for (int rs = 0; rs < refine; rs++) {
-                KKT_CALL(kkt_matvec, &K, b, D, sol, res);
-                double rn = 0.0;
-                for (size_t i = 0; i < nb; i++) {
-                    res[i] = rhs[i] - res[i];
-                    rn = MAX_OF(rn, fabs(res[i]));
-                }
-                /* accurate enough, or no longer improving */
-                if (rn <= REFINE_TOL * (1.0 + rnorm0) || rn > 0.5 * rprev) break;
-                rprev = rn;
-                KKT_CALL(kkt_solve, &K, b, res, w);
-                for (size_t i = 0; i < nb; i++) sol[i] += res[i];
-            }
-            /* ds = -rp - J dx ; dlam = (-rc - lam ds) / s */
-            double *dsx = pass == 0 ? dsa : ds, *dlx = pass == 0 ? dla : dl;
-            for (int n = 0; n < n1; n++)
-                for (int i = 0; i < m; i++) {
-                    size_t j = (size_t)n * m + i;
-                    if (!active[j]) { dsx[j] = 0.0; dlx[j] = 0.0; continue; }
-                    const double *gr = gfull + j * k;
-                    double jd = 0.0;
-                    for (int u = 0; u < nnzc[i]; u++)
-                        jd += gr[nzc[i][u]] * sol[(size_t)n * b + nzc[i][u]];
-                    if (n > 0)
-                        for (int u = 0; u < nnzf[i]; u++)
-                            jd += qf[j * k + nzf[i][u]] * sol[(size_t)(n - 1) * b + nzf[i][u]];
-                    dsx[j] = -(g[j] + s[j]) - jd;
-                    dlx[j] = (-rc[j] - lam[j] * dsx[j]) / s[j];
-                }
-            for (int n = 0; n < nsp; n++) {
-                size_t j = (size_t)n1 * m + n;
-                double jd = grad[j * 4] * (sol[(size_t)(n + 1) * b + ix] - sol[(size_t)n * b + ix])
-                          + grad[j * 4 + 1] * (sol[(size_t)(n + 1) * b + iy] - sol[(size_t)n * b + iy]);
-                dsx[j] = -(g[j] + s[j]) - jd;
-                dlx[j] = (-rc[j] - lam[j] * dsx[j]) / s[j];
-            }
+            complementarity_rhs(ws, qp, pass, r.mu);
+            newton_rhs(ws, qp);
+            solve_refined(ws, r.mu);
+            slack_steps(ws, qp, pass == 0 ? ws->dsa : ws->ds, pass == 0 ? ws->dla : ws->dl);
         }
-        /* step to the boundary, fraction 0.99 */
-        alpha = 1.0;
-        int limit = -1;
-        for (int j = 0; j < ncon; j++) {
-            if (ds[j] < 0 && -0.99 * s[j] / ds[j] < alpha) {
-                alpha = -0.99 * s[j] / ds[j];
-                limit = j;
-            }
-            if (dl[j] < 0 && -0.99 * lam[j] / dl[j] < alpha) {
-                alpha = -0.99 * lam[j] / dl[j];
-                limit = j;
-            }
-        }
-        if (verbose) {
-            int wj = -1;
-            double wv = 0.0;
-            for (int j = 0; j < ncon; j++) {
-                if (j < n1 * m && !active[j]) continue;
-                if (fabs(g[j] + s[j]) > wv) { wv = fabs(g[j] + s[j]); wj = j; }
-            }
-            fprintf(stderr, "slot_ipm %3d pres %.2e dres %.2e mu %.2e f %.10e alpha %.2e "
-                    "(limited by constraint %d) worst primal residual: constraint %d\n",
-                    iter, pres, dres, mu, fobj, alpha, limit, wj);
-        }
-        for (int n = 0; n < n1; n++) {
-            for (int i = 0; i < k; i++)
-                if (!fixed[(size_t)n * k + i])
-                    x[(size_t)n * k + i] += alpha * sol[(size_t)n * b + i];
-            if (has_eq)
-                y[n] += alpha * sol[(size_t)n * b + k];
-        }
-        for (int j = 0; j < ncon; j++) {
-            if (j < n1 * m && !active[j]) continue;
-            s[j] += alpha * ds[j];
-            lam[j] += alpha * dl[j];
-            if (s[j] < 1e-300) s[j] = 1e-300;
-            if (lam[j] < 1e-300) lam[j] = 1e-300;
-        }
-        EVAL_CONSTRAINTS();
+        int limit;
+        double alpha = step_length(ws, &limit);
+        if (set->verbose)
+            print_iteration(ws, qp, iter, &r, alpha, limit);
+        take_step(ws, qp, x, alpha);
+        eval_constraints(ws, qp, x);
     }
-    if (status != 0 && best <= ALMOST) {
+    if (status != SLOT_QCQP_SOLVED && best <= ALMOST) {
         /* no progress or a breakdown after reaching the reduced tolerance: the best iterate */
-        memcpy(x, xbest, sizeof(double) * (size_t)n1 * k);
-        pres = binfo[0]; dres = binfo[1]; mu = binfo[2]; fobj = binfo[3];
-        status = 4;
+        memcpy(x, ws->xbest, sizeof(double) * nx);
+        r = rbest;
+        status = SLOT_QCQP_ALMOST_SOLVED;
     }
-    if (out_lam)
-        memcpy(out_lam, lam, sizeof(double) * ncon);
-    info[0] = iter;
-    info[1] = pres;
-    info[2] = dres;
-    info[3] = mu;
-    info[4] = fobj;
-done:
-    free(s); free(lam); free(g); free(grad); free(gfull); free(ds); free(dl); free(dsa);
-    free(dla); free(rc); free(y); free(rd); free(re); free(rhs); free(sol); free(w); free(D);
-    free(Bk); free(S0); free(xbest); free(res); free(Mc);
+    if (lam_out)
+        memcpy(lam_out, ws->lam, sizeof(double) * ws->ncon);
+    info->status = status;
+    info->iterations = iter;
+    info->primal_residual = r.pres;
+    info->dual_residual = r.dres;
+    info->mean_complementarity = r.mu;
+    info->objective = r.fobj;
     return status;
 }
 
-/* The exported solver: solve_body specialised for the trajectory step (k = 4, m = 3 or 4,
- * with the equality row) and the joint step (k = 6, m = 6, its energy state in a
- * constraint with a term in the previous slot), generic otherwise.  (The parameter list is
- * solve_body's: the body is inlined into each specialisation.) */
-int slot_qcqp_solve(int n1, int k, int m, int has_eq, int ix, int iy, double step2,
-                    const double *P, const double *c, const double *qd, const double *qe,
-                    const double *qa, const double *qb, const double *qf,
-                    const unsigned char *active,
-                    const double *ee, const double *ef, const double *eh,
-                    const unsigned char *fixed, double *x, int max_iter, double tol_feas,
-                    double tol_gap, int verbose, double *info, const double *warm_lam,
-                    double warm_mu, double *out_lam)
+static int converged(slot_qcqp_status status)
 {
-#define SLOT_SOLVE(K_, M_, E_, W_) solve_body(n1, K_, M_, E_, ix, iy, step2, P, c, qd, qe, \
-                                              qa, qb, qf, active, ee, ef, eh, fixed, x,       \
-                                              max_iter, tol_feas, tol_gap, verbose, info,     \
-                                              W_, warm_mu, out_lam)
-#define SLOT_DISPATCH(W_)                                                                \
-    (!has_eq && k == 6 && m == 6 ? SLOT_SOLVE(6, 6, 0, W_)                               \
-     : has_eq && k == 4 && m == 3 ? SLOT_SOLVE(4, 3, 1, W_)                              \
-     : has_eq && k == 4 && m == 4 ? SLOT_SOLVE(4, 4, 1, W_) : SLOT_SOLVE(k, m, has_eq, W_))
-    if (!warm_lam)
-        return SLOT_DISPATCH(NULL);
+    return status == SLOT_QCQP_SOLVED || status == SLOT_QCQP_ALMOST_SOLVED;
+}
+
+/* The attempts dispatch on the program's size: noinline entry points of solve_attempt for
+ * the trajectory step (k = 4 with the equality row) and the joint step (k = 6, m = 6)
+ * keep the call sites apart; the block kernels are specialised by kkt_variant. */
+slot_qcqp_status slot_qcqp_solve(const slot_qcqp_problem *qp, slot_qcqp_sol *sol,
+                                 const slot_qcqp_settings *set, slot_qcqp_ws *ws,
+                                 slot_qcqp_info *info)
+{
+    memset(info, 0, sizeof(*info));
+    info->status = SLOT_QCQP_BAD_SIZES;
+    if (!ws || !qp || !sol || !sol->x || !set || (qp->step2 >= 0.0) != (ws->dims.has_speed != 0))
+        return SLOT_QCQP_BAD_SIZES;
+    info->start = SLOT_QCQP_COLD;
+    if (!sol->lam_warm)
+        return solve_attempt(ws, qp, sol->x, NULL, sol->lam, set, info);
     /* a warm start that does not converge is retried from the cold start (the same x) */
-    size_t nx = (size_t)(n1 > 0 ? n1 : 0) * (size_t)(k > 0 ? k : 0);
-    double *x0 = malloc(sizeof(double) * (nx ? nx : 1));
-    if (!x0)
-        return 3;
-    memcpy(x0, x, sizeof(double) * nx);
-    int status = SLOT_DISPATCH(warm_lam);
-    if (status != 0 && status != 4) {
-        double used = info[0];
-        memcpy(x, x0, sizeof(double) * nx);
-        status = SLOT_DISPATCH(NULL);
-        info[0] += used;
-        info[5] = 2.0;          /* warm start failed, cold start used */
-    } else {
-        info[5] = 1.0;          /* warm start used */
+    const size_t nx = (size_t)ws->dims.n1 * ws->dims.k;
+    memcpy(ws->xstart, sol->x, sizeof(double) * nx);
+    slot_qcqp_status status = solve_attempt(ws, qp, sol->x, sol->lam_warm, sol->lam, set, info);
+    if (converged(status)) {
+        info->start = SLOT_QCQP_WARM;
+        return status;
     }
-    free(x0);
+    int used = info->iterations;
+    memcpy(sol->x, ws->xstart, sizeof(double) * nx);
+    status = solve_attempt(ws, qp, sol->x, NULL, sol->lam, set, info);
+    info->iterations += used;
+    info->start = SLOT_QCQP_WARM_RETRIED_COLD;
     return status;
-#undef SLOT_DISPATCH
-#undef SLOT_SOLVE
 }
 
 /*
@@ -937,4 +1182,13 @@ void tau_greedy_fill(int n1, const double *r, const double *w, const long long *
         if (!(wi < room) && j > dead_upto)
             dead_upto = j;
     }
+}
+
+void slot_qcqp_struct_sizes(size_t sizes[5])
+{
+    sizes[0] = sizeof(slot_qcqp_dims);
+    sizes[1] = sizeof(slot_qcqp_problem);
+    sizes[2] = sizeof(slot_qcqp_sol);
+    sizes[3] = sizeof(slot_qcqp_settings);
+    sizes[4] = sizeof(slot_qcqp_info);
 }

@@ -5,17 +5,21 @@ trajectory q the same way: the exact tau step (P1^tau / P2^tau, eqs. 19-22, by t
 polymatroid greedy of :func:`.tau_step.tau_greedy`), the exact eta step (P1^eta, eqs.
 33-35, :func:`.eta_step.eta_exact`), one or two rounds as :meth:`.planner.Planner._polish`
 decides, then :func:`.evaluate.evaluate_plan`.  ``_plan_candidate.c`` does all of it in one
-call with the same operations in the same order as that Python code (the same bits,
-test_candidate.py), about 60 instead of 250 microseconds per candidate at N = 200.
+call with the operations of that Python code (test_candidate.py holds it against them with
+tolerances), about 60 instead of 250 microseconds per candidate at N = 200.  Its API is
+``plan_candidate.h``; the scenario parameters are passed by the names the kernel reports.
 
 It covers the planner's default case only: (P1:b) implied (:func:`.trajectory_step.
 caching_implied`), ``solver.tau_method`` and ``solver.eta_method`` both ``exact``, tau
-free (not the fixed-tau benchmark).  :func:`scenario_parameters` returns None otherwise,
-and :func:`evaluate_candidate` returns None when the compiled greedy's tau breaks (P1:b)
-(the LP is then needed); the caller then runs the Python code.
+free (not the fixed-tau benchmark), a harvest model of :data:`KERNEL_HARVEST_MODELS`.
+:func:`scenario_parameters` returns None otherwise (with a warning for a harvest model the
+kernel lacks), and :func:`evaluate_candidate` returns None when the compiled greedy's tau
+breaks (P1:b) (the LP is then needed); the caller then runs the Python code.
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 
@@ -24,34 +28,106 @@ from .evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
 from .model import Scenario
 from .trajectory_step import caching_implied
 
+#: Harvest models (``harvest.model``) the kernel implements, and their codes there
+#: (PLAN_CANDIDATE_HARVEST_* of plan_candidate.h): linear eq. 7a, sigmoid eq. 7b.
+KERNEL_HARVEST_MODELS = {'linear': 0.0, 'nonlinear': 1.0}
+#: Return codes of plan_candidate (plan_candidate.h).
+_OK, _DECLINED, _NO_MEMORY, _BAD_PARAMETERS = 0, 1, 2, 3
+
+
+class CandidateKernelError(RuntimeError):
+    """The compiled kernel and this module disagree (parameters or model codes)."""
+
+
+def _parameter_values(sc: Scenario) -> dict[str, float]:
+    """Return the scalars the kernel may read, by name (plan_candidate.h).
+
+    Each is computed with the Python expression the numpy code evaluates, so that the
+    compiled arithmetic starts from the same values.
+    """
+    sigmoid = sc.harvest_model == 'nonlinear'
+    phi = sc.sigmoid_phi if sigmoid else 0.0
+    return {
+        'altitude_m2': sc.altitude_m ** 2,
+        'source_x_m': sc.source_xy_m[0], 'source_y_m': sc.source_xy_m[1],
+        'destination_x_m': sc.destination_xy_m[0], 'destination_y_m': sc.destination_xy_m[1],
+        'half_alpha': sc.path_loss_exponent / 2.0,
+        'neg_half_alpha': -sc.path_loss_exponent / 2.0,
+        'ref_gain': sc.ref_gain, 'source_power_w': sc.source_power_w,
+        'uplink_noise_w': sc.uplink_noise_w, 'bandwidth_hz': sc.bandwidth_hz,
+        'slot_s': sc.slot_s, 'slot_bandwidth': sc.slot_s * sc.bandwidth_hz,
+        'harvest_model': KERNEL_HARVEST_MODELS[sc.harvest_model],
+        'efficiency': sc.efficiency, 'neg_beta_per_w': -sc.beta_per_w,
+        'beta_nu': sc.beta_per_w * sc.nu_w,
+        'harvest_scale_w': sc.max_harvest_w / (1.0 - phi) if sigmoid else 0.0,
+        'sigmoid_phi': phi,
+        'slot_circuit_j': sc.slot_s * sc.circuit_power_w,
+        'circuit_power_w': sc.circuit_power_w, 'initial_energy_j': sc.initial_energy_j,
+        'cache_budget_bits': sc.cache_budget_bits, 'theta': sc.theta,
+        'theta_source_power_w': sc.theta * 1.0 * sc.source_power_w, 'eta_max': sc.eta_max,
+        'step_m': sc.step_m, 'start_x_m': sc.start_xy_m[0], 'start_y_m': sc.start_xy_m[1],
+        'end_x_m': sc.end_xy_m[0], 'end_y_m': sc.end_xy_m[1]}
+
+
+def kernel_parameters(sc: Scenario, lib: slot_ipm.Library) -> np.ndarray:
+    """Return the parameter array of ``lib``'s kernel for ``sc``, in its order.
+
+    CandidateKernelError when the kernel reads a parameter this module does not know.
+    """
+    values = _parameter_values(sc)
+    missing = [name for name in lib.candidate_parameters if name not in values]
+    if missing:
+        raise CandidateKernelError('{}: the candidate kernel reads parameters {} that '
+                                   'candidate.py does not provide'.format(lib.path, missing))
+    return np.array([values[name] for name in lib.candidate_parameters], dtype=np.float64)
+
 
 def scenario_parameters(sc: Scenario, tau_method: str = 'exact', eta_method: str = 'exact',
                         fixed_tau: bool = False) -> np.ndarray | None:
-    """Return the scalars ``_plan_candidate.c`` reads (its P_* layout), or None.
+    """Return the scalars ``_plan_candidate.c`` reads (plan_candidate.h), or None.
 
-    None when the compiled evaluation does not apply (see the module docstring).
-
-    Each is computed with the Python expression the numpy code evaluates, so that the
-    compiled arithmetic starts from the same bits.
+    None when the compiled evaluation does not apply (see the module docstring); for a
+    harvest model the kernel does not implement also a RuntimeWarning naming it, as the
+    candidates then take the slower numpy path.
     """
-    if (slot_ipm.PLAN_CANDIDATE is None or fixed_tau or tau_method != 'exact'
-            or eta_method != 'exact' or not caching_implied(sc)):
+    lib = slot_ipm.library()
+    if (lib is None or fixed_tau or tau_method != 'exact' or eta_method != 'exact'
+            or not caching_implied(sc)):
         return None
-    sigmoid = sc.harvest_model != 'linear'
-    phi = sc.sigmoid_phi if sigmoid else 0.0
-    values = [
-        sc.altitude_m ** 2, sc.source_xy_m[0], sc.source_xy_m[1],
-        sc.destination_xy_m[0], sc.destination_xy_m[1],
-        sc.path_loss_exponent / 2.0, -sc.path_loss_exponent / 2.0, sc.ref_gain,
-        sc.source_power_w, sc.uplink_noise_w, sc.bandwidth_hz, sc.slot_s,
-        sc.slot_s * sc.bandwidth_hz, 1.0 if sigmoid else 0.0,
-        sc.efficiency, -sc.beta_per_w, sc.beta_per_w * sc.nu_w,
-        sc.max_harvest_w / (1.0 - phi) if sigmoid else 0.0, phi,
-        sc.slot_s * sc.circuit_power_w, sc.circuit_power_w,
-        sc.initial_energy_j, sc.cache_budget_bits, sc.theta, sc.theta * 1.0 * sc.source_power_w,
-        sc.eta_max, sc.step_m, sc.start_xy_m[0], sc.start_xy_m[1],
-        sc.end_xy_m[0], sc.end_xy_m[1]]
-    return np.array(values, dtype=np.float64)
+    if sc.harvest_model not in KERNEL_HARVEST_MODELS:
+        warnings.warn('harvest.model {!r}: the compiled candidate kernel implements only {}; '
+                      'line-search candidates are evaluated in numpy'
+                      .format(sc.harvest_model, ', '.join(KERNEL_HARVEST_MODELS)),
+                      RuntimeWarning, stacklevel=2)
+        return None
+    return kernel_parameters(sc, lib)
+
+
+def _status(status: int, lib: slot_ipm.Library) -> None:
+    if status == _BAD_PARAMETERS:
+        raise CandidateKernelError('{}: the candidate kernel refused its parameters (count or '
+                                   'harvest model code)'.format(lib.path))
+    if status == _NO_MEMORY:
+        raise MemoryError('the candidate kernel could not allocate its buffers')
+
+
+def slot_terms(sc: Scenario, params: np.ndarray, q: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluate the kernel's own physics on ``q``: R_u (bit/s), P_h (W), d_su^a d_ud^a.
+
+    As :func:`.model.uplink_rate_bps`, :func:`.model.harvest_power_w` and the path-loss
+    product of :func:`.model.downlink_snr` (eq. 3, Lemma 1, eq. 7); for the tests.
+    """
+    lib = slot_ipm.library()
+    q = slot_ipm._contiguous(q, np.float64)
+    n1 = q.shape[0]
+    if q.shape != (n1, 2):
+        raise ValueError('q must have shape (n, 2); got {}'.format(q.shape))
+    ru, ph, path = np.empty(n1), np.empty(n1), np.empty(n1)
+    params = slot_ipm._contiguous(params, np.float64)
+    _status(lib.slot_terms(n1, params.size, params.ctypes.data, q.ctypes.data,
+                           ru.ctypes.data, ph.ctypes.data, path.ctypes.data), lib)
+    return ru, ph, path
 
 
 def evaluate_candidate(sc: Scenario, params: np.ndarray, q: np.ndarray, eta: np.ndarray
@@ -62,6 +138,7 @@ def evaluate_candidate(sc: Scenario, params: np.ndarray, q: np.ndarray, eta: np.
     None when the Python code must decide (see the module docstring).  ``params`` from
     :func:`scenario_parameters`; ``q`` shape (N + 1, 2), ``eta`` shape (N + 1,).
     """
+    lib = slot_ipm.library()
     n1 = sc.num_slots + 1
     q = slot_ipm._contiguous(q, np.float64)
     eta = slot_ipm._contiguous(eta, np.float64)
@@ -71,9 +148,10 @@ def evaluate_candidate(sc: Scenario, params: np.ndarray, q: np.ndarray, eta: np.
     tau_out = np.empty(n1)
     eta_out = np.empty(n1)
     out = np.empty(8)
-    status = slot_ipm.PLAN_CANDIDATE(n1, params.ctypes.data, q.ctypes.data, eta.ctypes.data,
-                                     tau_out.ctypes.data, eta_out.ctypes.data,
-                                     out.ctypes.data)
-    if status != 0:
+    status = lib.candidate(n1, params.size, params.ctypes.data, q.ctypes.data,
+                           eta.ctypes.data, tau_out.ctypes.data, eta_out.ctypes.data,
+                           out.ctypes.data)
+    if status == _DECLINED:
         return None
+    _status(status, lib)
     return tau_out, eta_out, plan_verdicts(sc, PlanNumbers(*out.tolist()), False)

@@ -17,16 +17,22 @@ The problem handed to :func:`solve` (arrays over slots n = 0..N, k variables per
           ee_n . x_n + ef_n . x_{n-1} = eh_n                                (has_eq)
           x_n[i] fixed at x0_n[i] where fixed_ni
 
-The library is built with the package (setup.py); when it is missing, :func:`available`
-is False and the steps use Clarabel (:mod:`.conic`) instead.
+The C API is ``slot_ipm.h`` (dims, settings, a workspace laid out once per size,
+``slot_qcqp_solve``, a status enum and an info struct); :class:`Dims`, :class:`Problem`,
+:class:`Solution`, :class:`Settings` and :class:`Info` mirror its structures, and
+:class:`Library` keeps one workspace per program size and thread.  The library is built
+with the package (setup.py); when it is missing, :func:`available` is False and the steps
+use Clarabel (:mod:`.conic`) instead.
 """
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses
+import enum
 import importlib.machinery
 from pathlib import Path
+import threading
 
 import numpy as np
 
@@ -34,50 +40,182 @@ import numpy as np
 MAX_ITERATIONS = 80
 TOL_FEAS = 1e-8
 TOL_GAP = 1e-8
-#: Complementarity s lam of a warm start (WarmStart): measured on the default plan, 1e-4 to
-#: 1e-6 all took about 40 % fewer iterations than the cold start; 1e-3 and above more
-#: often failed to converge (then retried cold), docs/performance.md item 29.
+#: Complementarity s lam of a warm start (WarmStart): 1e-4 to 1e-6 take markedly fewer
+#: iterations than the cold start on the default plan; 1e-3 and above more often fail to
+#: converge (then retried cold).
 WARM_MU = 1e-4
 
-_STATUS = {0: 'solved', 1: 'iteration limit', 2: 'numerical failure', 3: 'bad sizes',
-           4: 'almost solved'}
+
+class Status(enum.StrEnum):
+    """``slot_qcqp_status`` of slot_ipm.h (same names); the value is the text of reports."""
+
+    SOLVED = 'solved'
+    MAX_ITER = 'iteration limit'
+    NUMERICAL = 'numerical failure'
+    BAD_SIZES = 'bad sizes'
+    ALMOST_SOLVED = 'almost solved'
+
+    @property
+    def code(self) -> int:
+        """The C enum value."""
+        return _STATUS_ORDER.index(self)
 
 
-def _load():
+class Start(enum.StrEnum):
+    """``slot_qcqp_start`` of slot_ipm.h: how a solve started."""
+
+    COLD = 'cold'
+    WARM = 'warm'
+    WARM_RETRIED_COLD = 'warm, retried cold'
+
+
+#: The C enums in the order of their values 0, 1, ...
+_STATUS_ORDER = tuple(Status)
+_START_ORDER = tuple(Start)
+#: Statuses whose x is returned.
+CONVERGED = (Status.SOLVED, Status.ALMOST_SOLVED)
+
+_int, _double, _ptr = ctypes.c_int, ctypes.c_double, ctypes.c_void_p
+
+
+class Dims(ctypes.Structure):
+    """``slot_qcqp_dims``: the sizes a workspace is made for."""
+
+    _fields_ = [('n1', _int), ('k', _int), ('m', _int), ('has_eq', _int),
+                ('has_speed', _int), ('ix', _int), ('iy', _int)]
+
+
+class Problem(ctypes.Structure):
+    """``slot_qcqp_problem``: pointers to the arrays of a SlotQcqp, and step2."""
+
+    _fields_ = [(name, _ptr) for name in ('P', 'c', 'qd', 'qe', 'qa', 'qb', 'qf', 'active',
+                                          'ee', 'ef', 'eh', 'fixed')] + [('step2', _double)]
+
+
+class Solution(ctypes.Structure):
+    """``slot_qcqp_sol``: x (start in, solution out) and the multipliers."""
+
+    _fields_ = [('x', _ptr), ('lam_warm', _ptr), ('lam', _ptr)]
+
+
+class Settings(ctypes.Structure):
+    """``slot_qcqp_settings``."""
+
+    _fields_ = [('max_iter', _int), ('tol_feas', _double), ('tol_gap', _double),
+                ('warm_mu', _double), ('verbose', _int)]
+
+
+class Info(ctypes.Structure):
+    """``slot_qcqp_info``: the outcome of one solve."""
+
+    _fields_ = [('status', _int), ('start', _int), ('iterations', _int),
+                ('primal_residual', _double), ('dual_residual', _double),
+                ('mean_complementarity', _double), ('objective', _double)]
+
+
+_STRUCTS = (Dims, Problem, Solution, Settings, Info)
+
+
+class Library:
+    """The functions of one build of ``_slot_ipm`` (ctypes), and its workspaces.
+
+    Workspaces (slot_ipm.h) are made once per program size and thread: a dict per thread
+    from the Dims tuple to (buffer, workspace pointer).
+    """
+
+    def __init__(self, path: str | Path):
+        """Load the library at ``path``; OSError when it does not load or does not match."""
+        self.path = str(path)
+        cdll = ctypes.CDLL(self.path)
+        sizes = (ctypes.c_size_t * len(_STRUCTS))()
+        try:
+            cdll.slot_qcqp_struct_sizes.argtypes = [ctypes.c_void_p]
+        except AttributeError as err:
+            raise OSError('{}: not a slot_qcqp library of this version ({})'
+                          .format(self.path, err)) from None
+        cdll.slot_qcqp_struct_sizes(sizes)
+        mine = [ctypes.sizeof(s) for s in _STRUCTS]
+        if list(sizes) != mine:
+            raise OSError("{}: structure sizes {} do not match slot_ipm.py's {}"
+                          .format(self.path, list(sizes), mine))
+        self.memsize = cdll.slot_qcqp_ws_memsize
+        self.memsize.argtypes = [ctypes.POINTER(Dims)]
+        self.memsize.restype = ctypes.c_size_t
+        self.create = cdll.slot_qcqp_ws_create
+        self.create.argtypes = [ctypes.POINTER(Dims), _ptr, ctypes.c_size_t]
+        self.create.restype = _ptr
+        # the GIL is released while a solve runs (CDLL), so the planner's threads overlap
+        self.solve = cdll.slot_qcqp_solve
+        self.solve.argtypes = [ctypes.POINTER(Problem), ctypes.POINTER(Solution),
+                               ctypes.POINTER(Settings), _ptr, ctypes.POINTER(Info)]
+        self.solve.restype = _int
+        # the greedy and a line-search candidate take microseconds: called with the GIL held
+        # (PyDLL), as releasing it would hand the GIL to another planner thread for up to
+        # the switch interval
+        pydll = ctypes.PyDLL(self.path)
+        self.greedy = pydll.tau_greedy_fill
+        self.greedy.argtypes = [_int] + [_ptr] * 5
+        self.greedy.restype = None
+        self.candidate = pydll.plan_candidate
+        self.candidate.argtypes = [_int, _int] + [_ptr] * 6
+        self.candidate.restype = _int
+        self.slot_terms = pydll.plan_candidate_slot_terms
+        self.slot_terms.argtypes = [_int, _int] + [_ptr] * 5
+        self.slot_terms.restype = _int
+        names = pydll.plan_candidate_parameter_names
+        names.restype = ctypes.c_char_p
+        #: the scenario parameters plan_candidate reads, in its order (_plan_candidate.c)
+        self.candidate_parameters = tuple(names().decode().split(','))
+        self._local = threading.local()
+
+    def workspace(self, dims: Dims) -> int:
+        """Return the workspace for ``dims`` in this thread (made on first use)."""
+        key = (dims.n1, dims.k, dims.m, dims.has_eq, dims.has_speed, dims.ix, dims.iy)
+        spaces = getattr(self._local, 'spaces', None)
+        if spaces is None:
+            spaces = self._local.spaces = {}
+        entry = spaces.get(key)
+        if entry is None:
+            size = self.memsize(ctypes.byref(dims))
+            if size == 0:
+                raise SlotSolveError('slot IPM: bad sizes {}'.format(key))
+            buf = np.empty(size, dtype=np.uint8)
+            ws = self.create(ctypes.byref(dims), buf.ctypes.data, size)
+            if not ws:
+                raise SlotSolveError('slot IPM: no workspace for sizes {}'.format(key))
+            entry = spaces[key] = (buf, ws)
+        return entry[1]
+
+
+def library_path() -> Path | None:
+    """Find the built library next to this module (``_slot_ipm`` + a suffix), or None."""
     here = Path(__file__).resolve().parent
     for suffix in importlib.machinery.EXTENSION_SUFFIXES:
         path = here / ('_slot_ipm' + suffix)
         if path.is_file():
-            try:
-                lib = ctypes.CDLL(str(path))
-            except OSError:
-                return None, None, None
-            # raw pointers (c_void_p, from _pointer) rather than ndpointer argtypes: the
-            # checks of ndpointer cost about 3 us per array, a few ms per default plan
-            fn = lib.slot_qcqp_solve
-            ptr = ctypes.c_void_p
-            fn.argtypes = ([ctypes.c_int] * 6 + [ctypes.c_double] + [ptr] * 13
-                           + [ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int, ptr]
-                           + [ptr, ctypes.c_double, ptr])
-            fn.restype = ctypes.c_int
-            # the greedy takes microseconds: called with the GIL held (PyDLL), as releasing
-            # it would hand the GIL to another planner thread for up to the switch interval
-            greedy = ctypes.PyDLL(str(path)).tau_greedy_fill
-            greedy.argtypes = [ctypes.c_int] + [ptr] * 5
-            greedy.restype = None
-            # one line-search candidate (_plan_candidate.c, tens of microseconds): GIL held;
-            # a library built before it existed lacks it (numpy then evaluates candidates)
-            try:
-                candidate = ctypes.PyDLL(str(path)).plan_candidate
-            except AttributeError:
-                return fn, greedy, None
-            candidate.argtypes = [ctypes.c_int] + [ptr] * 6
-            candidate.restype = ctypes.c_int
-            return fn, greedy, candidate
-    return None, None, None
+            return path
+    return None
 
 
-_SOLVE, _GREEDY, PLAN_CANDIDATE = _load()
+def _load() -> Library | None:
+    path = library_path()
+    if path is None:
+        return None
+    try:
+        return Library(path)
+    except OSError:
+        return None
+
+
+#: The loaded library, or None when it is not built (tests may swap in another build).
+_LIB = _load()
+#: The compiled candidate evaluation of this build, or None (kept for reports and checks).
+PLAN_CANDIDATE = _LIB.candidate if _LIB is not None else None
+
+
+def library() -> Library | None:
+    """Return the library the solver functions use, or None when it is not built."""
+    return _LIB
 
 
 def _contiguous(a: np.ndarray, dtype) -> np.ndarray:
@@ -92,7 +230,7 @@ def _contiguous(a: np.ndarray, dtype) -> np.ndarray:
 
 def available() -> bool:
     """Tell whether the compiled solver was built and loads."""
-    return _SOLVE is not None
+    return _LIB is not None
 
 
 def describe_backend(backend: str) -> str:
@@ -168,13 +306,16 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     """
     if max_iterations is None:
         max_iterations = MAX_ITERATIONS
-    if _SOLVE is None:
+    lib = _LIB
+    if lib is None:
         raise SlotSolveError('the compiled solver _slot_ipm is not built')
     n1, k = prob.x0.shape
     m = prob.qb.shape[1]
+    step2 = float(prob.step2)
+    dims = Dims(n1, k, m, int(prob.has_eq), int(step2 >= 0.0), 0, 1)
+    ws = lib.workspace(dims)
     x = np.array(prob.x0, dtype=np.float64, order='C')
-    info = np.zeros(6)
-    ncon = n1 * m + (n1 - 1 if prob.step2 >= 0.0 and n1 > 1 else 0)
+    ncon = n1 * m + (n1 - 1 if step2 >= 0.0 and n1 > 1 else 0)
     lam_in = lam_out = None
     if warm is not None:
         warm.solves += 1
@@ -187,23 +328,27 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     keep.append(_contiguous(prob.active, np.uint8))
     keep += [_contiguous(a, np.float64) for a in (prob.ee, prob.ef, prob.eh)]
     keep.append(_contiguous(prob.fixed, np.uint8))
-    status = _SOLVE(n1, k, m, int(prob.has_eq), 0, 1, float(prob.step2),
-                    *[a.ctypes.data for a in keep], x.ctypes.data, int(max_iterations),
-                    TOL_FEAS, TOL_GAP, int(verbose), info.ctypes.data,
-                    lam_in.ctypes.data if lam_in is not None else None, WARM_MU,
-                    lam_out.ctypes.data if lam_out is not None else None)
+    problem = Problem(*[a.ctypes.data for a in keep], step2)
+    sol = Solution(x.ctypes.data, lam_in.ctypes.data if lam_in is not None else None,
+                   lam_out.ctypes.data if lam_out is not None else None)
+    settings = Settings(int(max_iterations), TOL_FEAS, TOL_GAP, WARM_MU, int(verbose))
+    info = Info()
+    lib.solve(ctypes.byref(problem), ctypes.byref(sol), ctypes.byref(settings), ws,
+              ctypes.byref(info))
+    status = _STATUS_ORDER[info.status]
+    start = _START_ORDER[info.start]
     if warm is not None:
-        warm.lam = lam_out if status in (0, 4) else None
-        warm.retried += int(info[5] == 2.0)
-    out = {'status': _STATUS.get(status, str(status)), 'iterations': int(info[0]),
-           'primal_residual': float(info[1]), 'dual_residual': float(info[2]),
-           'mean_complementarity': float(info[3]), 'objective': float(info[4]),
-           'start': {0.0: 'cold', 1.0: 'warm', 2.0: 'warm, retried cold'}[float(info[5])]}
-    if status not in (0, 4):
+        warm.lam = lam_out if status in CONVERGED else None
+        warm.retried += int(start is Start.WARM_RETRIED_COLD)
+    out = {'status': status, 'iterations': info.iterations,
+           'primal_residual': info.primal_residual, 'dual_residual': info.dual_residual,
+           'mean_complementarity': info.mean_complementarity, 'objective': info.objective,
+           'start': start}
+    if status not in CONVERGED:
         raise SlotSolveError('slot IPM: {} after {} iterations (primal residual {:.2e}, '
-                             'dual residual {:.2e})'.format(out['status'], out['iterations'],
-                                                            out['primal_residual'],
-                                                            out['dual_residual']))
+                             'dual residual {:.2e})'.format(status.value, info.iterations,
+                                                            info.primal_residual,
+                                                            info.dual_residual))
     return x, out
 
 
@@ -226,7 +371,8 @@ def tau_greedy_fill(r: np.ndarray, w: np.ndarray, order: np.ndarray, slack: np.n
     ``slack`` (E_0 + prefix sums of the harvest) is updated in place; returns tau before
     clipping.  Same operations in the same order as the Python loop (test_slot_ipm).
     """
-    if _GREEDY is None:
+    lib = _LIB
+    if lib is None:
         return None
     tau = np.zeros(r.size)
     r = _contiguous(r, np.float64)
@@ -234,6 +380,6 @@ def tau_greedy_fill(r: np.ndarray, w: np.ndarray, order: np.ndarray, slack: np.n
     order = _contiguous(order, np.int64)
     if not (slack.flags.c_contiguous and slack.dtype == np.float64):
         raise ValueError('slack must be a C-contiguous float64 array (updated in place)')
-    _GREEDY(r.size, r.ctypes.data, w.ctypes.data, order.ctypes.data, slack.ctypes.data,
-            tau.ctypes.data)
+    lib.greedy(r.size, r.ctypes.data, w.ctypes.data, order.ctypes.data, slack.ctypes.data,
+               tau.ctypes.data)
     return tau

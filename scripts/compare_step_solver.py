@@ -1,0 +1,159 @@
+#!/usr/bin/env python3
+"""Compare the compiled solver of this tree with that of another revision, in one run.
+
+Builds both libraries with setup.py's compiler flags into a temporary directory (each next
+to its own copy of the ``uavbc_ros`` package: the other revision's from ``git archive``,
+this tree's as it is on disk), and prints
+
+* the compile time of each C source, per revision (CPU and wall seconds of the compiler);
+* the default plan's solve time (``solve_time_s`` of ``plan_mission`` as ``uavbc bench``
+  measures it: one building call, then ``--repeats`` calls), the two revisions alternating
+  in ``--rounds`` child processes each so that a change of machine load hits both;
+* with ``--plans``, the largest relative difference of the plans (objective, q, tau and
+  eta) over the 33 reference scenarios of test/test_bcd_vs_ipopt.py, and how many are
+  bit-identical.
+
+Usage: ``python scripts/compare_step_solver.py [--ref main] [--plans]``.  Exit status 0,
+1 when a build or a child failed, 2 for invalid arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+from pathlib import Path
+import shutil
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'test'))
+
+from c_build import build_library  # noqa: E402  (test/c_build.py)
+
+CHILD = r"""
+import json, sys, time
+import numpy as np
+from uavbc_ros.core import slot_ipm
+from uavbc_ros.core.config import Config
+from uavbc_ros.core.planner import plan_mission, Planner
+task, arg = sys.argv[1], sys.argv[2]
+assert slot_ipm.available(), 'library not loaded'
+if task == 'time':
+    cfg = Config.from_flat({})
+    planner = Planner()
+    plan_mission(cfg, planner=planner)
+    times = [plan_mission(cfg, planner=planner).solve_time_s for _ in range(int(arg))]
+    print(json.dumps(times))
+else:
+    sys.path.insert(0, sys.argv[3])
+    from test_bcd_vs_ipopt import CASES
+    out = {}
+    for name, flat in CASES.items():
+        plan = plan_mission(Config.from_flat(flat), planner=Planner())
+        out[name + '/q'] = plan.q_xy_m
+        out[name + '/tau'] = plan.tau
+        out[name + '/eta'] = plan.eta
+        out[name + '/objective'] = np.array([plan.objective_bits])
+    np.savez(arg, **out)
+    print(json.dumps(len(CASES)))
+"""
+
+
+def _export_ref(ref: str, dest: Path) -> None:
+    data = subprocess.run(['git', '-C', str(REPO), 'archive', '--format=tar', ref,
+                           'uavbc_ros', 'setup.py'], check=True, capture_output=True).stdout
+    with tarfile.open(fileobj=io.BytesIO(data)) as tar:
+        tar.extractall(dest, filter='data')
+
+
+def _export_tree(dest: Path) -> None:
+    shutil.copytree(REPO / 'uavbc_ros', dest / 'uavbc_ros',
+                    ignore=shutil.ignore_patterns('*.so', '__pycache__', '*.o'))
+    shutil.copy2(REPO / 'setup.py', dest / 'setup.py')
+
+
+def _child(root: Path, *args: str) -> object:
+    env = dict(os.environ, PYTHONPATH=str(root), PYTHONDONTWRITEBYTECODE='1')
+    out = subprocess.run([sys.executable, '-c', CHILD, *args], cwd=root, env=env,
+                         check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _relative(a, b) -> float:
+    import numpy as np
+    scale = max(float(np.max(np.abs(a))), 1e-300)
+    return float(np.max(np.abs(a - b))) / scale
+
+
+def compare_plans(old_npz: Path, new_npz: Path) -> dict:
+    """Largest relative difference per quantity and the bit-identical scenario count."""
+    import numpy as np
+    old, new = np.load(old_npz), np.load(new_npz)
+    names = sorted({key.split('/')[0] for key in old.files})
+    worst = {'objective': 0.0, 'q': 0.0, 'tau': 0.0, 'eta': 0.0}
+    identical = 0
+    for name in names:
+        same = True
+        for part in worst:
+            a, b = old[name + '/' + part], new[name + '/' + part]
+            worst[part] = max(worst[part], _relative(a, b))
+            same = same and np.array_equal(a, b)
+        identical += same
+    return {'scenarios': len(names), 'bit_identical': identical, 'max_relative': worst}
+
+
+def main(argv=None) -> int:
+    """Build, time and compare; print the figures."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--ref', default='main', help='the other revision (default main)')
+    parser.add_argument('--repeats', type=int, default=5, help='plans per child (default 5)')
+    parser.add_argument('--rounds', type=int, default=3,
+                        help='child processes per revision, alternating (default 3)')
+    parser.add_argument('--plans', action='store_true',
+                        help='also compare the plans of the 33 reference scenarios')
+    args = parser.parse_args(argv)
+    if args.repeats < 1 or args.rounds < 1:
+        print('compare_step_solver: --repeats and --rounds must be >= 1', file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory(prefix='uavbc-compare-') as tmp:
+        roots = {args.ref: Path(tmp) / 'ref', 'this tree': Path(tmp) / 'tree'}
+        try:
+            _export_ref(args.ref, roots[args.ref])
+            _export_tree(roots['this tree'])
+            for label, root in roots.items():
+                _, seconds = build_library(root / 'uavbc_ros' / 'core', root)
+                for src, (wall, cpu) in seconds.items():
+                    print('compile {:<12} {:<34} {:7.1f} s CPU {:7.1f} s wall'.format(
+                        label, src, cpu, wall), flush=True)
+            times = {label: [] for label in roots}
+            for _ in range(args.rounds):
+                for label, root in roots.items():
+                    times[label] += _child(root, 'time', str(args.repeats))
+            for label in roots:
+                print('default plan {:<12} median {:.4f} s  min {:.4f} s  ({} plans)'.format(
+                    label, statistics.median(times[label]), min(times[label]),
+                    len(times[label])), flush=True)
+            ratio = statistics.median(times['this tree']) / statistics.median(times[args.ref])
+            print('plan time ratio this tree / {}: {:.3f}'.format(args.ref, ratio), flush=True)
+            if args.plans:
+                files = {label: Path(tmp) / (root.name + '.npz') for label, root in roots.items()}
+                for label, root in roots.items():
+                    _child(root, 'plans', str(files[label]), str(REPO / 'test'))
+                result = compare_plans(files[args.ref], files['this tree'])
+                print('plans: {scenarios} scenarios, {bit_identical} bit-identical; largest '
+                      'relative difference {max_relative}'.format(**result))
+        except subprocess.CalledProcessError as err:
+            print('compare_step_solver: {} failed:\n{}'.format(
+                ' '.join(map(str, err.cmd[:3])), err.stderr), file=sys.stderr)
+            return 1
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
