@@ -1099,9 +1099,7 @@ static int converged(slot_qcqp_status status)
     return status == SLOT_QCQP_SOLVED || status == SLOT_QCQP_ALMOST_SOLVED;
 }
 
-/* The attempts dispatch on the program's size: noinline entry points of solve_attempt for
- * the trajectory step (k = 4 with the equality row) and the joint step (k = 6, m = 6)
- * keep the call sites apart; the block kernels are specialised by kkt_variant. */
+/* A warm start that does not converge is retried cold from the same x (ws->xstart). */
 slot_qcqp_status slot_qcqp_solve(const slot_qcqp_problem *qp, slot_qcqp_sol *sol,
                                  const slot_qcqp_settings *set, slot_qcqp_ws *ws,
                                  slot_qcqp_info *info)
@@ -1113,7 +1111,6 @@ slot_qcqp_status slot_qcqp_solve(const slot_qcqp_problem *qp, slot_qcqp_sol *sol
     info->start = SLOT_QCQP_COLD;
     if (!sol->lam_warm)
         return solve_attempt(ws, qp, sol->x, NULL, sol->lam, set, info);
-    /* a warm start that does not converge is retried from the cold start (the same x) */
     const size_t nx = (size_t)ws->dims.n1 * ws->dims.k;
     memcpy(ws->xstart, sol->x, sizeof(double) * nx);
     slot_qcqp_status status = solve_attempt(ws, qp, sol->x, sol->lam_warm, sol->lam, set, info);
