@@ -86,7 +86,10 @@ def test_the_c_enums_and_the_python_enums_agree():
 
 @needs_library
 def test_one_workspace_per_size_and_thread(monkeypatch):
-    """Three solves of one size create one workspace; another size a second one."""
+    """Three solves of one size create one workspace; another size a second one.
+
+    Of the sizes, only the WORKSPACES_PER_THREAD used last are kept.
+    """
     lib = slot_ipm.library()
     monkeypatch.setattr(lib, '_local', type(lib._local)())     # this test's own cache
     created = []
@@ -102,6 +105,14 @@ def test_one_workspace_per_size_and_thread(monkeypatch):
         assert info['status'] in slot_ipm.CONVERGED
         np.testing.assert_allclose(x[:, 2], np.cumsum(x[:, 0]), atol=1e-9)
         assert len(created) == (1 if solve < 3 else 2)
+    # a mission's replans shorten the horizon: only the sizes used last are kept
+    monkeypatch.setattr(slot_ipm, 'WORKSPACES_PER_THREAD', 2)
+    for n1 in (10, 11, 12):
+        prob = slot_ipm.SlotQcqp.empty(n1, 3, 1)     # min |x|^2, nothing active
+        prob.P[:] = np.eye(3)
+        prob.has_eq = False
+        assert np.array_equal(slot_ipm.solve(prob)[0], np.zeros((n1, 3)))
+    assert list(lib._local.spaces) == [(11, 3, 1, 0, 0, 0, 1), (12, 3, 1, 0, 0, 0, 1)]
 
 
 @needs_library

@@ -27,6 +27,7 @@ use Clarabel (:mod:`.conic`) instead.
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import dataclasses
 import enum
@@ -44,6 +45,8 @@ TOL_GAP = 1e-8
 #: iterations than the cold start on the default plan; 1e-3 and above more often fail to
 #: converge (then retried cold).
 WARM_MU = 1e-4
+#: Workspaces kept per thread: the trajectory and joint steps of the sizes used last.
+WORKSPACES_PER_THREAD = 8
 
 
 class Status(enum.StrEnum):
@@ -57,7 +60,7 @@ class Status(enum.StrEnum):
 
     @property
     def code(self) -> int:
-        """The C enum value."""
+        """Return the C enum value."""
         return _STATUS_ORDER.index(self)
 
 
@@ -119,8 +122,10 @@ _STRUCTS = (Dims, Problem, Solution, Settings, Info)
 class Library:
     """The functions of one build of ``_slot_ipm`` (ctypes), and its workspaces.
 
-    Workspaces (slot_ipm.h) are made once per program size and thread: a dict per thread
-    from the Dims tuple to (buffer, workspace pointer).
+    Workspaces (slot_ipm.h) are made once per program size and thread and kept for the
+    :data:`WORKSPACES_PER_THREAD` sizes used last (replans shorten the horizon, so sizes
+    keep changing over a mission): per thread, an ordered dict from the Dims tuple to
+    (buffer, workspace pointer).
     """
 
     def __init__(self, path: str | Path):
@@ -173,9 +178,11 @@ class Library:
         key = (dims.n1, dims.k, dims.m, dims.has_eq, dims.has_speed, dims.ix, dims.iy)
         spaces = getattr(self._local, 'spaces', None)
         if spaces is None:
-            spaces = self._local.spaces = {}
+            spaces = self._local.spaces = collections.OrderedDict()
         entry = spaces.get(key)
-        if entry is None:
+        if entry is not None:
+            spaces.move_to_end(key)
+        else:
             size = self.memsize(ctypes.byref(dims))
             if size == 0:
                 raise SlotSolveError('slot IPM: bad sizes {}'.format(key))
@@ -184,6 +191,8 @@ class Library:
             if not ws:
                 raise SlotSolveError('slot IPM: no workspace for sizes {}'.format(key))
             entry = spaces[key] = (buf, ws)
+            while len(spaces) > WORKSPACES_PER_THREAD:
+                spaces.popitem(last=False)
         return entry[1]
 
 
