@@ -50,12 +50,15 @@ def test_the_solver_allocates_nothing(tmp_path):
 
 
 def test_the_default_plan_with_contraction_is_the_default_plan(monkeypatch):
-    """Same value (1e-6 relative), feasible, q within 1 mm: round-off changes nothing more."""
+    """Same value (1e-9 relative), feasible, q within 1 um: round-off changes nothing more.
+
+    (On x86-64 with FMA the two plans differ by about 1e-15 relative.)
+    """
     cfg = Config.from_flat({})
     normal = plan_mission(cfg, planner=Planner())
     monkeypatch.setattr(slot_ipm, '_LIB', c_build.contraction_library())
     contracted = plan_mission(cfg, planner=Planner())
     assert contracted.feasible and normal.feasible
-    assert contracted.objective_bits == pytest.approx(normal.objective_bits, rel=1e-6)
-    np.testing.assert_allclose(contracted.q_xy_m, normal.q_xy_m, atol=1e-3)
-    np.testing.assert_allclose(contracted.tau, normal.tau, atol=1e-3)
+    assert contracted.objective_bits == pytest.approx(normal.objective_bits, rel=1e-9)
+    np.testing.assert_allclose(contracted.q_xy_m, normal.q_xy_m, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(contracted.tau, normal.tau, rtol=0, atol=1e-6)
