@@ -7,8 +7,10 @@ this tree's as it is on disk), and prints
 
 * the compile time of each C source, per revision (CPU and wall seconds of the compiler);
 * the default plan's solve time (``solve_time_s`` of ``plan_mission`` as ``uavbc bench``
-  measures it: one building call, then ``--repeats`` calls), the two revisions alternating
-  in ``--rounds`` child processes each so that a change of machine load hits both;
+  measures it: one building call, then ``--repeats`` calls) and the process CPU time of
+  each call (all threads; less sensitive to the load of a shared machine), the two
+  revisions alternating in ``--rounds`` child processes each so that a change of machine
+  load hits both;
 * with ``--plans``, the largest relative difference of the plans (objective, q, tau and
   eta) over the 33 reference scenarios of test/test_bcd_vs_ipopt.py, and how many are
   bit-identical.
@@ -48,7 +50,11 @@ if task == 'time':
     cfg = Config.from_flat({})
     planner = Planner()
     plan_mission(cfg, planner=planner)
-    times = [plan_mission(cfg, planner=planner).solve_time_s for _ in range(int(arg))]
+    times = []
+    for _ in range(int(arg)):
+        cpu = time.process_time()
+        wall = plan_mission(cfg, planner=planner).solve_time_s
+        times.append((wall, time.process_time() - cpu))
     print(json.dumps(times))
 else:
     sys.path.insert(0, sys.argv[3])
@@ -135,12 +141,18 @@ def main(argv=None) -> int:
             for _ in range(args.rounds):
                 for label, root in roots.items():
                     times[label] += _child(root, 'time', str(args.repeats))
+            medians = {}
             for label in roots:
-                print('default plan {:<12} median {:.4f} s  min {:.4f} s  ({} plans)'.format(
-                    label, statistics.median(times[label]), min(times[label]),
-                    len(times[label])), flush=True)
-            ratio = statistics.median(times['this tree']) / statistics.median(times[args.ref])
-            print('plan time ratio this tree / {}: {:.3f}'.format(args.ref, ratio), flush=True)
+                wall = [t[0] for t in times[label]]
+                cpu = [t[1] for t in times[label]]
+                medians[label] = (statistics.median(wall), statistics.median(cpu))
+                print('default plan {:<12} median {:.4f} s (min {:.4f}), CPU median {:.4f} s '
+                      '(min {:.4f}), {} plans'.format(label, medians[label][0], min(wall),
+                                                      medians[label][1], min(cpu), len(wall)),
+                      flush=True)
+            print('plan time ratio this tree / {}: {:.3f} (CPU {:.3f})'.format(
+                args.ref, medians['this tree'][0] / medians[args.ref][0],
+                medians['this tree'][1] / medians[args.ref][1]), flush=True)
             if args.plans:
                 files = {label: Path(tmp) / (root.name + '.npz') for label, root in roots.items()}
                 for label, root in roots.items():
