@@ -11,6 +11,8 @@ this tree's as it is on disk), and prints
   each call (all threads; less sensitive to the load of a shared machine), the two
   revisions alternating in ``--rounds`` child processes each so that a change of machine
   load hits both;
+* the step programs of two default plans (LEH, NLEH) solved by both libraries in one
+  process: how many solutions are bit-identical, and the CPU time of a pass over them;
 * with ``--plans``, the largest relative difference of the plans (objective, q, tau and
   eta) over the 33 reference scenarios of test/test_bcd_vs_ipopt.py, and how many are
   bit-identical.
@@ -46,7 +48,44 @@ from uavbc_ros.core.config import Config
 from uavbc_ros.core.planner import plan_mission, Planner
 task, arg = sys.argv[1], sys.argv[2]
 assert slot_ipm.available(), 'library not loaded'
-if task == 'time':
+if task == 'solver':
+    # the step programs of two default plans (LEH, NLEH), solved by both libraries here
+    import copy, importlib.util
+    spec = importlib.util.spec_from_file_location('ref_slot_ipm', arg)
+    ref = importlib.util.module_from_spec(spec)
+    sys.modules['ref_slot_ipm'] = ref
+    spec.loader.exec_module(ref)
+    assert ref.available(), 'reference library not loaded'
+    progs, real = [], slot_ipm.solve
+
+    def recording(prob, max_iterations=None, verbose=False, warm=None):
+        progs.append(copy.deepcopy(prob))
+        return real(prob, max_iterations, verbose, warm)
+    slot_ipm.solve = recording
+    for flat in ({}, {'harvest.model': 'nonlinear'}):
+        plan_mission(Config.from_flat(flat), planner=Planner())
+    slot_ipm.solve = real
+
+    def solve_all(mod):
+        out = []
+        for p in progs:
+            if mod is ref:
+                p = ref.SlotQcqp(**{f: getattr(p, f) for f in p.__dataclass_fields__})
+            try:
+                out.append(mod.solve(p)[0])
+            except Exception as err:   # a failed solve is compared as its message
+                out.append(type(err).__name__)
+        return out
+    same = sum(np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b
+               for a, b in zip(solve_all(ref), solve_all(slot_ipm)))
+    cpu = {'ref': [], 'tree': []}
+    for _ in range(int(sys.argv[3])):
+        for name, mod in (('ref', ref), ('tree', slot_ipm)):
+            start = time.process_time()
+            solve_all(mod)
+            cpu[name].append(time.process_time() - start)
+    print(json.dumps({'programs': len(progs), 'bit_identical': int(same), 'cpu': cpu}))
+elif task == 'time':
     cfg = Config.from_flat({})
     planner = Planner()
     plan_mission(cfg, planner=planner)
@@ -153,6 +192,15 @@ def main(argv=None) -> int:
             print('plan time ratio this tree / {}: {:.3f} (CPU {:.3f})'.format(
                 args.ref, medians['this tree'][0] / medians[args.ref][0],
                 medians['this tree'][1] / medians[args.ref][1]), flush=True)
+            result = _child(roots['this tree'], 'solver',
+                            str(roots[args.ref] / 'uavbc_ros' / 'core' / 'slot_ipm.py'),
+                            str(args.repeats))
+            ref_cpu = statistics.median(result['cpu']['ref'])
+            tree_cpu = statistics.median(result['cpu']['tree'])
+            print('step programs of two default plans: {} of {} solutions bit-identical; '
+                  'CPU per pass median {} {:.4f} s, this tree {:.4f} s, ratio {:.3f}'.format(
+                      result['bit_identical'], result['programs'], args.ref, ref_cpu,
+                      tree_cpu, tree_cpu / ref_cpu), flush=True)
             if args.plans:
                 files = {label: Path(tmp) / (root.name + '.npz') for label, root in roots.items()}
                 for label, root in roots.items():

@@ -212,7 +212,7 @@ def _load() -> Library | None:
         return None
     try:
         return Library(path)
-    except OSError:
+    except (OSError, AttributeError):     # not loadable, or a build without some function
         return None
 
 
