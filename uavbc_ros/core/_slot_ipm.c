@@ -717,19 +717,103 @@ static residuals_t residuals(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, cons
     return out;
 }
 
+/* Add constraint j = (n, i) to the KKT blocks: sig g g' + 2 lam sum_t d_t d_t' into D_n, and
+ * its terms in x_{n-1} into D_{n-1} and the coupling block B_n. */
+static void add_constraint_terms(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, int n, int i)
+{
+    const int k = ws->dims.k, m = ws->dims.m, b = ws->b;
+    const size_t j = (size_t)n * m + i;
+    const pattern_t *pt = &ws->pat;
+    const double *gr = ws->gfull + j * k, *lam = ws->lam;
+    const int *nzc = pt->nzc[i], nnzc = pt->nnzc[i];
+    const int *nzf = pt->nzf[i], nnzf = pt->nnzf[i];
+    double *Dn = ws->D + (size_t)n * b * b;
+    double sig = lam[j] / ws->s[j];
+    for (int u = 0; u < nnzc; u++) {
+        int a_ = nzc[u];
+        double ga = sig * gr[a_];
+        for (int w_ = 0; w_ < nnzc; w_++)
+            Dn[a_ * b + nzc[w_]] += ga * gr[nzc[w_]];
+    }
+    if (n > 0 && nnzf) {
+        const double *f = qp->qf + j * k;
+        double *Dp = ws->D + (size_t)(n - 1) * b * b, *Bn = ws->Bk + (size_t)n * b * b;
+        for (int u = 0; u < nnzf; u++) {
+            int a_ = nzf[u];
+            double fa = sig * f[a_];
+            for (int w_ = 0; w_ < nnzf; w_++)
+                Dp[a_ * b + nzf[w_]] += fa * f[nzf[w_]];
+        }
+        for (int u = 0; u < nnzc; u++) {
+            int a_ = nzc[u];
+            double ga = sig * gr[a_];
+            for (int w_ = 0; w_ < nnzf; w_++)
+                Bn[a_ * b + nzf[w_]] += ga * f[nzf[w_]];
+        }
+    }
+    for (int t = 0; t < 2; t++) {
+        const double *d = qp->qd + (j * 2 + t) * k;
+        const int *nzd = pt->nzd[i][t], nnzd = pt->nnzd[i][t];
+        for (int u = 0; u < nnzd; u++) {
+            int a_ = nzd[u];
+            double da = 2.0 * lam[j] * d[a_];
+            for (int w_ = 0; w_ < nnzd; w_++)
+                Dn[a_ * b + nzd[w_]] += da * d[nzd[w_]];
+        }
+    }
+}
+
+/* The speed constraints between slots n and n + 1: into D_n, D_{n+1} and B_{n+1}. */
+static void add_speed_terms(slot_qcqp_ws *ws)
+{
+    const int n1 = ws->dims.n1, m = ws->dims.m, b = ws->b;
+    const int id[2] = {ws->dims.ix, ws->dims.iy};
+    const double *grad = ws->grad, *lam = ws->lam, *s = ws->s;
+    for (int n = 0; n < ws->nsp; n++) {
+        size_t j = (size_t)n1 * m + n;
+        double gv[2] = {grad[j * 4], grad[j * 4 + 1]};
+        double sig = lam[j] / s[j];
+        double *Da = ws->D + (size_t)n * b * b, *Db = ws->D + (size_t)(n + 1) * b * b;
+        double *Bn = ws->Bk + (size_t)(n + 1) * b * b;
+        for (int a_ = 0; a_ < 2; a_++)
+            for (int p = 0; p < 2; p++) {
+                double v = sig * gv[a_] * gv[p] + (a_ == p ? 2.0 * lam[j] : 0.0);
+                Da[id[a_] * b + id[p]] += v;
+                Db[id[a_] * b + id[p]] += v;
+                Bn[id[a_] * b + id[p]] -= v;
+            }
+    }
+}
+
+/* Fixed variables: identity rows and columns, no couplings. */
+static void fix_variables(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
+{
+    const int n1 = ws->dims.n1, k = ws->dims.k, b = ws->b;
+    for (int n = 0; n < n1; n++)
+        for (int i = 0; i < k; i++) {
+            if (!qp->fixed[(size_t)n * k + i]) continue;
+            double *Dn = ws->D + (size_t)n * b * b;
+            for (int p = 0; p < b; p++) { Dn[i * b + p] = 0.0; Dn[p * b + i] = 0.0; }
+            Dn[i * b + i] = 1.0;
+            double *Bn = ws->Bk + (size_t)n * b * b;
+            for (int p = 0; p < b; p++) Bn[i * b + p] = 0.0;
+            if (n + 1 < n1) {
+                double *Bq = ws->Bk + (size_t)(n + 1) * b * b;
+                for (int p = 0; p < b; p++) Bq[p * b + i] = 0.0;
+            }
+        }
+}
+
 /* The KKT blocks of the reduced Newton system: D_n (diagonal, both triangles) and B_n
- * (rows of n, columns of n-1); identity rows and columns for fixed variables; their
- * statically regularised copy in S0 is factorised. */
+ * (rows of n, columns of n-1), then their statically regularised copy in S0, which the
+ * factorisation overwrites. */
 static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
 {
-    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp, b = ws->b;
+    const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, b = ws->b;
     const int has_eq = ws->dims.has_eq;
-    const int id[2] = {ws->dims.ix, ws->dims.iy};
     const size_t nb = ws->nb;
     const pattern_t *pt = &ws->pat;
-    const double *P = qp->P, *qf = qp->qf, *qd = qp->qd, *ee = qp->ee, *ef = qp->ef;
-    const unsigned char *active = qp->active, *fixed = qp->fixed;
-    const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
+    const double *P = qp->P, *ee = qp->ee, *ef = qp->ef;
     double *D = ws->D, *Bk = ws->Bk, *S0 = ws->S0;
     memset(D, 0, sizeof(double) * nb * b);
     memset(Bk, 0, sizeof(double) * nb * b);
@@ -738,47 +822,9 @@ static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
         const double *Pn = P + (size_t)n * k * k;
         for (int u = 0; u < pt->nnzp; u++)
             Dn[pt->nzp[u][0] * b + pt->nzp[u][1]] = Pn[pt->nzp[u][0] * k + pt->nzp[u][1]];
-        for (int i = 0; i < m; i++) {
-            size_t j = (size_t)n * m + i;
-            if (!active[j]) continue;
-            const double *gr = gfull + j * k;
-            const int *nzc = pt->nzc[i], nnzc = pt->nnzc[i];
-            const int *nzf = pt->nzf[i], nnzf = pt->nnzf[i];
-            double sig = lam[j] / s[j];
-            for (int u = 0; u < nnzc; u++) {
-                int a_ = nzc[u];
-                double ga = sig * gr[a_];
-                for (int w_ = 0; w_ < nnzc; w_++)
-                    Dn[a_ * b + nzc[w_]] += ga * gr[nzc[w_]];
-            }
-            if (n > 0 && nnzf) {
-                /* the terms in x_{n-1}: into D_{n-1} and the coupling block B_n */
-                const double *f = qf + j * k;
-                double *Dp = D + (size_t)(n - 1) * b * b, *Bn = Bk + (size_t)n * b * b;
-                for (int u = 0; u < nnzf; u++) {
-                    int a_ = nzf[u];
-                    double fa = sig * f[a_];
-                    for (int w_ = 0; w_ < nnzf; w_++)
-                        Dp[a_ * b + nzf[w_]] += fa * f[nzf[w_]];
-                }
-                for (int u = 0; u < nnzc; u++) {
-                    int a_ = nzc[u];
-                    double ga = sig * gr[a_];
-                    for (int w_ = 0; w_ < nnzf; w_++)
-                        Bn[a_ * b + nzf[w_]] += ga * f[nzf[w_]];
-                }
-            }
-            for (int t = 0; t < 2; t++) {
-                const double *d = qd + (j * 2 + t) * k;
-                const int *nzd = pt->nzd[i][t], nnzd = pt->nnzd[i][t];
-                for (int u = 0; u < nnzd; u++) {
-                    int a_ = nzd[u];
-                    double da = 2.0 * lam[j] * d[a_];
-                    for (int w_ = 0; w_ < nnzd; w_++)
-                        Dn[a_ * b + nzd[w_]] += da * d[nzd[w_]];
-                }
-            }
-        }
+        for (int i = 0; i < m; i++)
+            if (qp->active[(size_t)n * m + i])
+                add_constraint_terms(ws, qp, n, i);
         if (has_eq) {
             for (int p = 0; p < k; p++) {
                 Dn[k * b + p] = ee[(size_t)n * k + p];
@@ -792,33 +838,8 @@ static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
             }
         }
     }
-    for (int n = 0; n < nsp; n++) {
-        size_t j = (size_t)n1 * m + n;
-        double gv[2] = {grad[j * 4], grad[j * 4 + 1]};
-        double sig = lam[j] / s[j];
-        double *Da = D + (size_t)n * b * b, *Db = D + (size_t)(n + 1) * b * b;
-        double *Bn = Bk + (size_t)(n + 1) * b * b;
-        for (int a_ = 0; a_ < 2; a_++)
-            for (int p = 0; p < 2; p++) {
-                double v = sig * gv[a_] * gv[p] + (a_ == p ? 2.0 * lam[j] : 0.0);
-                Da[id[a_] * b + id[p]] += v;
-                Db[id[a_] * b + id[p]] += v;
-                Bn[id[a_] * b + id[p]] -= v;
-            }
-    }
-    for (int n = 0; n < n1; n++)
-        for (int i = 0; i < k; i++) {
-            if (!fixed[(size_t)n * k + i]) continue;
-            double *Dn = D + (size_t)n * b * b;
-            for (int p = 0; p < b; p++) { Dn[i * b + p] = 0.0; Dn[p * b + i] = 0.0; }
-            Dn[i * b + i] = 1.0;
-            double *Bn = Bk + (size_t)n * b * b;
-            for (int p = 0; p < b; p++) Bn[i * b + p] = 0.0;
-            if (n + 1 < n1) {
-                double *Bq = Bk + (size_t)(n + 1) * b * b;
-                for (int p = 0; p < b; p++) Bq[p * b + i] = 0.0;
-            }
-        }
+    add_speed_terms(ws);
+    fix_variables(ws, qp);
     memcpy(S0, D, sizeof(double) * nb * b);
     for (int n = 0; n < n1; n++) {
         double *Sn = S0 + (size_t)n * b * b;
