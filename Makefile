@@ -24,6 +24,7 @@ venv: $(STAMP)
 
 $(RUNTIME_STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml \
 		package.xml uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c \
+		uavbc_ros/core/slot_ipm.h uavbc_ros/core/plan_candidate.h \
 		scripts/build_interfaces.py $(wildcard interfaces/*/msg/*.msg) \
 		$(wildcard interfaces/*/CMakeLists.txt interfaces/*/package.xml)
 	@test -x $(BIN)/python || { \
