@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, Header
 
 from uavbc_ros.core.config import ConfigError, load_config
 from uavbc_ros.core.model import (downlink_rate_bps, harvest_power_w, Scenario,
@@ -24,6 +24,7 @@ from uavbc_ros.core.model import (downlink_rate_bps, harvest_power_w, Scenario,
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.backscatter_controller import BackscatterController
 from uavbc_ros.nodes.channel_sim import ChannelSim
+from uavbc_ros.nodes.lockstep import ack_qos
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
@@ -175,6 +176,86 @@ def test_controller_pose_timeout_falls_back_and_resumes(harness):
     assert ctrl.pose_fresh
     assert cv.command_from_msg(rec.last('backscatter/command')).mode == cv.Mode.BACKSCATTER
     assert ctrl.slot_executor.bits.bits > bits_during_gap + 30.0
+
+
+def test_controller_credits_no_bits_while_the_channel_is_stale(harness):
+    # issue 20 D5: bits only for time covered by fresh rate samples; a stale channel is a
+    # WARN; when the channel returns, the outage is not credited afterwards
+    h = harness
+    ctrl = _controller(h, channel_timeout_s=0.3)
+    rec, pose_pub, harvest_pub, rate_pub = _controller_io(h)
+    n = 12
+    _latched_inputs(h, np.zeros((n, 2)), np.ones(n), np.full(n, 0.25))
+    h.now_s = START_S - 0.5
+    h.settle()
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None)
+    channel = {'on': True}
+
+    def inputs(t):
+        pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), t))
+        if channel['on']:
+            harvest_pub.publish(cv.float_msg(1e-4))
+            rate_pub.publish(cv.float_msg(100.0))
+    h.run_until(START_S + 1.0, before_step=inputs)
+    bits = ctrl.slot_executor.bits
+    assert 50.0 < bits.bits <= 100.0 + 1e-9   # the free clock: the controller may lag
+    at_stop = bits.bits
+    channel['on'] = False
+    h.run_until(START_S + 2.0, before_step=inputs)
+    # std_msgs/Float64 has no stamp: samples still queued when the channel stopped are
+    # stamped at their (late) reception, then channel_timeout_s of the last one is held
+    at_gap_middle = bits.bits
+    assert at_gap_middle < at_stop + 100.0 * 0.8
+    h.run_until(START_S + 3.0, before_step=inputs)
+    assert bits.bits == at_gap_middle          # nothing credited while stale
+    at_gap_end = bits.bits
+    assert ctrl.slot_executor.uncovered_total_s > 1.0
+    assert h.wait_for(lambda: rec.last('diagnostics') is not None and 'channel stale' in
+                      rec.last('diagnostics').status[0].message)
+    diag = rec.last('diagnostics')
+    assert diag.status[0].level == b'\x01'
+    assert float(_diag_values(diag)['uncovered_total_s']) > 1.0
+    channel['on'] = True
+    h.run_until(START_S + 4.0, before_step=inputs)
+    # 1 s of fresh samples (and at most channel_timeout_s held after the last): the 2 s
+    # outage (200 bit) is not credited when the rate comes back
+    assert 50.0 < bits.bits - at_gap_end < 100.0 * (1.0 + 0.3) + 1e-9
+    assert min(m.data for m in rec.msgs['energy_j']) >= 0.0
+
+
+def test_controller_lockstep_waits_for_the_channel_and_reports(harness):
+    h = harness
+    ctrl = _controller(h, lockstep=True)
+    rec, pose_pub, harvest_pub, rate_pub = _controller_io(h)
+    acks = []
+    h.node.create_subscription(Header, 'lockstep/ack',
+                               lambda m: acks.append(cv.lockstep_ack_from_msg(m)), ack_qos())
+    n = 4
+    _latched_inputs(h, np.zeros((n, 2)), np.ones(n), np.full(n, 0.2))
+    h.now_s = START_S
+    h.settle()
+    assert h.wait_for(lambda: ('backscatter_controller', START_S) in acks)
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None)
+    pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), START_S))
+    assert h.wait_for(lambda: ctrl.pose_fresh or ctrl._pose_xy is not None)
+    # the next step is not processed before the channel's samples of the last one
+    h.publish_clock(START_S + 0.1)
+    h.spin_wall(0.5)
+    assert ctrl.lockstep.waiting_for_s() == pytest.approx(START_S + 0.1)
+    assert max(t for _, t in acks) == pytest.approx(START_S)
+    commands = len(rec.msgs['backscatter/command'])
+    assert commands >= 1    # one command per processed step, none while waiting
+    harvest_pub.publish(cv.float_msg(1e-5))
+    rate_pub.publish(cv.float_msg(1000.0))
+    assert h.wait_for(lambda: max(t for _, t in acks) == pytest.approx(START_S + 0.1))
+    # [START_S, START_S + 0.1) backscattered at the samples of START_S: exactly 100 bit
+    assert ctrl.slot_executor.bits.bits == pytest.approx(100.0, rel=1e-9)
+    assert h.wait_for(lambda: len(rec.msgs['backscatter/command']) == commands + 1)
+    # a step already processed is answered with its ack again
+    before = len(acks)
+    h.publish_clock(START_S + 0.1)
+    assert h.wait_for(lambda: len(acks) > before)
+    assert acks[-1] == ('backscatter_controller', pytest.approx(START_S + 0.1))
 
 
 def test_controller_rejects_malformed_schedules_and_keeps_last_good(harness):

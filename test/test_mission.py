@@ -1,8 +1,11 @@
 """Full missions with ``uavbc mission``: five processes over real DDS, /clock at a speed-up.
 
-Shortened scenario (T = 20 s, 41 slots) at 10x real time, so one mission takes ~8 s wall.
-The summary is what the runner observed on the topics (plan, schedule, pose, energy_j,
-delivered_bits, diagnostics).
+Shortened scenario (T = 20 s, 41 slots).  The missions run in lockstep (the default): the
+runner advances /clock only when vehicle_sim, channel_sim and backscatter_controller have
+processed the previous step, so the bits and energies asserted here do not depend on
+machine load; one mission (Rician fading, recorded) keeps the free-running clock
+(--no-lockstep).  The summary is what the runner observed on the topics (plan, schedule,
+pose, energy_j, delivered_bits, diagnostics, lockstep/ack).
 """
 
 import json
@@ -16,7 +19,8 @@ import time
 import pytest
 
 BIN = Path(sys.executable).parent
-SHORT = ['--set', 'scenario.duration_s=20', '--speed', '10', '--quiet']
+SHORT = ['--set', 'scenario.duration_s=20', '--speed', 'max', '--quiet']
+NO_FADING = ['--set', 'channel.fading=none']
 
 
 def mission(tmp_path: Path, *args: str, timeout_s: float = 180.0):
@@ -45,14 +49,15 @@ def check_common(done, data):
 
 
 def test_mission_without_fading_or_wind_delivers_the_planned_bits(tmp_path):
-    # At 4x, not 10x: wall latency L is a lag of speed x L in ROS time, and at 10x on a
-    # loaded machine that alone moved the delivered bits by -3.3 % .. +2.7 % (30 missions);
-    # at 4x they stayed within -0.66 % .. -0.81 % (16 missions), the systematic offset of a
-    # vehicle that moves within its slots (docs/execution.md).
-    done, data = mission(tmp_path, '--speed', '4')
+    # Lockstep: no latency becomes ROS time.  What is left between plan and delivery is
+    # the model's discretisation (slot n is evaluated at q_n, the vehicle moves within the
+    # slot: about -0.9 %), and as_flown_bits (the model on the flown poses) takes it out.
+    done, data = mission(tmp_path, *NO_FADING)
     check_common(done, data)
+    assert data['lockstep'] and data['lockstep_steps'] > 400
     assert data['planned_bits'] > 1e6
-    assert data['delivered_bits'] == pytest.approx(data['planned_bits'], rel=0.01)
+    assert data['delivered_bits'] == pytest.approx(data['planned_bits'], rel=0.02)
+    assert data['delivered_bits'] == pytest.approx(data['as_flown_bits'], rel=5e-4)
     assert data['replans'] == 0 and data['failed_replans'] == 0
     assert data['max_deviation_m'] < 0.1
     assert data['max_speed_mps'] <= data['speed_limit_mps'] * 1.001
@@ -67,11 +72,28 @@ def test_mission_with_wind_replans_and_respects_speed_and_energy(tmp_path):
     assert data['planned_bits'] != data['initial_planned_bits']
 
 
+def test_lockstep_missions_deliver_the_same_bits_at_any_speed(tmp_path):
+    first_dir, second_dir = tmp_path / 'a', tmp_path / 'b'
+    first_dir.mkdir()
+    second_dir.mkdir()
+    done, first = mission(first_dir, *NO_FADING)
+    check_common(done, first)
+    done, second = mission(second_dir, *NO_FADING, '--speed', '10')
+    check_common(done, second)
+    assert first['speed'] == 'max' and second['speed'] == 10.0
+    assert second['delivered_bits'] == pytest.approx(first['delivered_bits'], rel=1e-9)
+    assert second['min_energy_j'] == pytest.approx(first['min_energy_j'], rel=1e-9, abs=1e-15)
+    assert second['final_energy_j'] == pytest.approx(first['final_energy_j'], rel=1e-9)
+
+
 def test_mission_with_rician_fading_reports_the_gap_and_records_a_bag(tmp_path):
+    # the free-running clock of --no-lockstep, end to end
     bag = tmp_path / 'bag'
     done, data = mission(tmp_path, '--set', 'channel.fading=rician', '--set',
-                         'channel.rician_k_db=3', '--bag', str(bag))
+                         'channel.rician_k_db=3', '--bag', str(bag), '--no-lockstep',
+                         '--speed', '10')
     check_common(done, data)
+    assert not data['lockstep']
     assert data['fading'] == 'rician'
     assert data['nodes']['recorder']['ok']
     assert data['gap_bits'] == pytest.approx(data['delivered_bits'] - data['planned_bits'])
@@ -93,6 +115,12 @@ def test_mission_fails_when_a_node_fails(tmp_path):
     (['--set', 'scenario.duration_s=10.3'], 'whole number'),
     (['--config', '/nonexistent/uavbc.yaml'], 'does not exist'),
     (['--speed', '0'], '--speed'),
+    (['--speed', 'fast'], '--speed must be a number in (0, 1000] or max'),
+    (['--speed', 'nan'], '--speed must be a number in (0, 1000] or max'),
+    (['--speed', 'max', '--no-lockstep'], '--speed max needs lockstep'),
+    (['--lockstep-timeout', '0'], '--lockstep-timeout'),
+    (['--lockstep-step', '5'], '--lockstep-step'),
+    (['--param', 'lockstep=false'], 'set by the runner'),
     (['--param', 'scenario.altitude_m=3'], 'given with --set'),
 ])
 def test_mission_bad_input_exits_2_with_one_line(tmp_path, args, reason):
@@ -123,3 +151,71 @@ def test_mission_interrupted_stops_every_node(tmp_path):
     assert len(data['nodes']) == 4
     for name, info in data['nodes'].items():
         assert info['ok'] and info['exit_code'] == 0, (name, info)
+
+
+def _children(pid):
+    """Pids and command lines of the processes whose parent is ``pid``."""
+    out = {}
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            fields = stat.read_text().rsplit(')', 1)[1].split()
+            if int(fields[1]) == pid:
+                cmd = (stat.parent / 'cmdline').read_bytes().replace(b'\0', b' ').decode()
+                out[int(stat.parent.name)] = cmd
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    state = Path('/proc/{}/stat'.format(pid)).read_text().rsplit(')', 1)[1].split()[0]
+    return state != 'Z'
+
+
+def _mission_with_fault(tmp_path, fault, *extra):
+    """Start a lockstep mission, apply ``fault(pid of channel_sim)`` mid-flight, finish it."""
+    summary = tmp_path / 'summary.json'
+    proc = subprocess.Popen([str(BIN / 'uavbc'), 'mission', '--set', 'scenario.duration_s=20',
+                             '--speed', '2', '--summary-json', str(summary), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=dict(os.environ))
+    deadline = time.monotonic() + 120.0
+    while time.monotonic() < deadline and proc.poll() is None:
+        # progress lines: the nodes are up and the clock steps
+        if proc.stderr.readline().startswith('mission: sim'):
+            break
+    children = _children(proc.pid)
+    channel = [pid for pid, cmd in children.items() if 'channel_sim' in cmd]
+    assert len(channel) == 1, children
+    fault(channel[0])
+    out, err = proc.communicate(timeout=120)
+    assert all(not _alive(pid) for pid in children), [children[p] for p in children
+                                                      if _alive(p)]
+    return proc.returncode, out, err, json.loads(summary.read_text())
+
+
+def test_lockstep_node_that_dies_stops_the_mission_naming_it(tmp_path):
+    code, out, err, data = _mission_with_fault(
+        tmp_path, lambda pid: os.kill(pid, signal.SIGKILL))
+    assert code == 1, out + err
+    failure = [line for line in err.splitlines() if line.startswith('uavbc mission:')]
+    assert failure and 'node channel_sim exited with status -9' in failure[0], err
+    assert not data['ok'] and not data['mission_completed']
+    assert data['nodes']['channel_sim']['exit_code'] == -signal.SIGKILL
+
+
+def test_lockstep_node_that_never_reports_stops_the_mission_naming_it(tmp_path):
+    code, out, err, data = _mission_with_fault(
+        tmp_path, lambda pid: os.kill(pid, signal.SIGSTOP), '--lockstep-timeout', '3')
+    assert code == 1, out + err
+    failure = [line for line in err.splitlines() if line.startswith('uavbc mission:')]
+    assert len(failure) == 1, err
+    assert 'lockstep: node channel_sim did not report ROS time' in failure[0]
+    assert 'within 3 s' in failure[0]
+    assert not data['ok'] and not data['mission_completed']
+    # the stopped node was continued and stopped like the others
+    assert data['nodes']['channel_sim']['exit_code'] is not None

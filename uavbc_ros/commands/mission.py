@@ -5,12 +5,24 @@ The runner validates the configuration, writes it to a ``ros__parameters`` file,
 ``recorder`` with ``--bag``) as separate processes on localhost DDS with a private
 ``ROS_DOMAIN_ID``, all with ``use_sim_time:=true``.  It publishes ``/clock`` itself
 (rclpy, in-process): held at t = 1 s until every node is up and the first plan is latched,
-then advancing at ``--speed`` times real time until the mission ends (schedule start +
-(N + 1) slot_s) or a node dies.  It then stops every process (SIGINT, then SIGTERM/SIGKILL
-after timeouts) and prints a summary computed from what it observed on the topics:
+then advancing until the mission ends (schedule start + (N + 1) slot_s) or a node dies.
+
+In lockstep (the default, ``--lockstep``) the simulated nodes (``vehicle_sim``,
+``channel_sim``, ``backscatter_controller``, started with ``lockstep:=true``) tick once per
+``/clock`` step and report the time they have processed on ``lockstep/ack``; the runner
+publishes the next step (``--lockstep-step``, cut at every phase boundary of the schedule) only
+when all three have reported the current one, no earlier than ``--speed`` allows
+(``--speed max``: as fast as the nodes go).  A node that dies, or does not report within
+``--lockstep-timeout`` wall seconds, stops the mission with a message naming it.  The
+delivered bits then do not depend on message latency or machine load.  ``--no-lockstep``
+runs the free clock of earlier versions: ``--speed`` times real time.
+
+At the end the runner stops every process (SIGINT, then SIGTERM/SIGKILL after timeouts)
+and prints a summary computed from what it observed on the topics:
 
 * planned bits (final plan and schedule, evaluated with the core model; also the first
-  plan's), delivered bits (last ``delivered_bits``), their gap;
+  plan's), delivered bits (last ``delivered_bits``), their gap, and ``as_flown_bits`` (the
+  schedule evaluated with the model on the poses actually flown);
 * the minimum of ``energy_j`` (energy causality: it must never be negative);
 * replans (plan_id of the final schedule minus the first one; failed replans from the
   planner's diagnostics);
@@ -41,6 +53,7 @@ from typing import Any
 
 from uavbc_ros.commands.common import add_config_arguments, config_from_args, fail
 from uavbc_ros.core.config import Config, ConfigError, parse_set_options, SCHEMA
+from uavbc_ros.nodes.lockstep import ACK_TOPIC
 import yaml
 
 EXIT_OK = 0
@@ -73,6 +86,16 @@ READY_SUBSCRIPTIONS = {
 }
 #: Wall time the nodes get after everything is matched, before /clock runs [s].
 SETTLE_S = 0.5
+#: The simulated nodes that take part in lockstep (they report on lockstep/ack).
+LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller')
+#: Default lockstep step of ROS time [s] (vehicle_sim's 20 Hz pose rate); every step is
+#: also cut at the phase boundaries of the schedule, so the mode is constant within a step.
+LOCKSTEP_STEP_S = 0.05
+#: Wall period of re-sending the current step while waiting for the reports [s].
+LOCKSTEP_RESEND_S = 0.05
+#: Default wall-clock watchdog of one lockstep step [s]: a step normally takes milliseconds;
+#: this only has to outlast a stalled machine, not a slow one.
+LOCKSTEP_TIMEOUT_S = 30.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -83,8 +106,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='node parameter passed to every node, e.g. --param '
                              'vehicle.wind_mps=[2.0,0.0] or --param replan.deviation_m=1.5 '
                              '(repeatable; see docs/interfaces.md)')
-    parser.add_argument('--speed', type=float, default=10.0, metavar='X',
-                        help='simulated time runs X times faster than real time (default 10)')
+    parser.add_argument('--speed', default='10', metavar='X',
+                        help='simulated time runs at most X times faster than real time '
+                             '(default 10); "max": as fast as the nodes allow (lockstep only)')
+    parser.add_argument('--lockstep', action=argparse.BooleanOptionalAction, default=True,
+                        help='advance /clock only when every simulated node has processed '
+                             'the previous step (default); --no-lockstep: free-running clock')
+    parser.add_argument('--lockstep-step', type=float, default=LOCKSTEP_STEP_S, metavar='S',
+                        help='ROS time of one lockstep step; every simulated node ticks once '
+                             'per step (default {:g}, also cut at every phase boundary of the '
+                             'schedule)'.format(LOCKSTEP_STEP_S))
+    parser.add_argument('--lockstep-timeout', type=float, default=LOCKSTEP_TIMEOUT_S,
+                        metavar='S',
+                        help='wall seconds a simulated node may take to report one lockstep '
+                             'step before the mission is stopped (default {:g})'.format(
+                                 LOCKSTEP_TIMEOUT_S))
     parser.add_argument('--bag', metavar='DIR',
                         help='also record the mission into a rosbag2 directory DIR (recorder '
                              'node)')
@@ -107,8 +143,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 class MissionOptions:
     """Validated options of one mission run."""
 
-    speed: float = 10.0
+    speed: float = 10.0   # math.inf: --speed max
     clock_hz: float = 200.0
+    lockstep: bool = True
+    lockstep_timeout_s: float = LOCKSTEP_TIMEOUT_S
+    lockstep_step_s: float = LOCKSTEP_STEP_S
     domain_id: int = 0
     bag_dir: Path | None = None
     summary_json: Path | None = None
@@ -138,8 +177,18 @@ def run(args: argparse.Namespace) -> int:
 
 def options_from_args(args: argparse.Namespace) -> MissionOptions:
     """Check the non-config options; raises ConfigError naming the option."""
-    if not (math.isfinite(args.speed) and 0.0 < args.speed <= 1000.0):
-        raise ConfigError('--speed must be in (0, 1000], got {!r}'.format(args.speed))
+    speed = parse_speed(args.speed)
+    lockstep = bool(getattr(args, 'lockstep', True))
+    if math.isinf(speed) and not lockstep:
+        raise ConfigError('--speed max needs lockstep (drop --no-lockstep)')
+    lockstep_timeout = float(getattr(args, 'lockstep_timeout', LOCKSTEP_TIMEOUT_S))
+    if not (math.isfinite(lockstep_timeout) and 0.0 < lockstep_timeout <= 3600.0):
+        raise ConfigError('--lockstep-timeout must be in (0, 3600] s, got {!r}'.format(
+            lockstep_timeout))
+    lockstep_step = float(getattr(args, 'lockstep_step', LOCKSTEP_STEP_S))
+    if not (math.isfinite(lockstep_step) and 1e-3 <= lockstep_step <= 1.0):
+        raise ConfigError('--lockstep-step must be in [0.001, 1] s, got {!r}'.format(
+            lockstep_step))
     if not (math.isfinite(args.clock_hz) and 1.0 <= args.clock_hz <= 2000.0):
         raise ConfigError('--clock-hz must be in [1, 2000], got {!r}'.format(args.clock_hz))
     if not (math.isfinite(args.startup_timeout) and args.startup_timeout > 0.0):
@@ -175,12 +224,28 @@ def options_from_args(args: argparse.Namespace) -> MissionOptions:
             log_dir.mkdir(parents=True, exist_ok=True)
         except OSError as err:
             raise ConfigError('--log-dir {}: {}'.format(log_dir, err.strerror)) from None
-    return MissionOptions(speed=float(args.speed), clock_hz=float(args.clock_hz),
+    return MissionOptions(speed=speed, clock_hz=float(args.clock_hz),
+                          lockstep=lockstep, lockstep_timeout_s=lockstep_timeout,
+                          lockstep_step_s=lockstep_step,
                           domain_id=int(domain), bag_dir=bag, summary_json=summary,
                           log_dir=log_dir,
                           node_params=node_params,
                           startup_timeout_s=float(args.startup_timeout),
                           progress=not args.quiet)
+
+
+def parse_speed(text: Any) -> float:
+    """``--speed``: a number in (0, 1000] or ``max`` (math.inf); ConfigError otherwise."""
+    if isinstance(text, str) and text.strip().lower() == 'max':
+        return math.inf
+    try:
+        speed = float(text)
+    except (TypeError, ValueError):
+        speed = math.nan
+    if not (math.isfinite(speed) and 0.0 < speed <= 1000.0):
+        raise ConfigError('--speed must be a number in (0, 1000] or max, got {!r}'.format(
+            str(text)[:40]))
+    return speed
 
 
 def parse_node_params(items: list[str]) -> dict[str, Any]:
@@ -191,6 +256,9 @@ def parse_node_params(items: list[str]) -> dict[str, Any]:
             raise ConfigError('--param {}: configuration keys are given with --set'.format(key))
         if key == 'use_sim_time':
             raise ConfigError('--param use_sim_time: the runner always uses simulated time')
+        if key == 'lockstep':
+            raise ConfigError('--param lockstep: set by the runner; use --lockstep / '
+                              '--no-lockstep')
         if not key or any(not part.replace('_', 'a').isalnum() for part in key.split('.')):
             raise ConfigError('--param {!r}: not a valid parameter name'.format(key))
         if isinstance(value, list):
@@ -253,9 +321,16 @@ class MissionRunner:
     # --- processes ----------------------------------------------------------------------
     def _write_params(self) -> Path:
         from uavbc_ros.nodes.ros_params import config_to_ros_yaml_dict
-        extra = speed_scaled_params(self.options.speed)
+        if self.options.lockstep:
+            # ROS time stands still while a node works: no latency turns into ROS time, so
+            # the freshness timeouts keep their real-time values; every pose is awaited.
+            extra = speed_scaled_params(1.0)
+            extra['pose_qos'] = 'reliable'
+        else:
+            extra = speed_scaled_params(self.options.speed)
         extra.update(self.options.node_params)
         extra['use_sim_time'] = True
+        extra['lockstep'] = bool(self.options.lockstep)
         data = config_to_ros_yaml_dict(self.cfg, '/**', extra)
         path = self.log_dir / 'mission_params.yaml'
         path.write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
@@ -295,6 +370,7 @@ class MissionRunner:
         alive = [n for n in self.nodes if n.proc.poll() is None]
         for node in alive:
             node.stopped_by_runner = True
+            _signal(node.proc, signal.SIGCONT)  # a stopped node (never reported) too
             _signal(node.proc, signal.SIGINT)
         _wait_all(alive, sigint_timeout_s)
         alive = [n for n in alive if n.proc.poll() is None]
@@ -324,13 +400,20 @@ class MissionRunner:
         rclpy.init(context=context, domain_id=self.options.domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
         previous_term = signal.signal(signal.SIGTERM, _raise_interrupt)
-        observer = MissionObserver(self.cfg, context)
+        observer = MissionObserver(self.cfg, context, lockstep=self.options.lockstep)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(observer)
         spin = threading.Thread(target=_spin, args=(executor,), daemon=True,
                                 name='mission-spin')
         spin.start()
-        clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
+        if self.options.lockstep:
+            # The ack callbacks run on the spin thread: hand the GIL over quickly.
+            sys.setswitchinterval(5e-4)
+            clock = LockstepClock(observer, set(LOCKSTEP_NODES), self.options.speed,
+                                  self.options.lockstep_timeout_s, self._dead,
+                                  self._death_text)
+        else:
+            clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
         failure = ''
         try:
             clock.start()
@@ -339,7 +422,7 @@ class MissionRunner:
             if self.options.bag_dir is not None:
                 self._start(RECORDER[0], RECORDER[1], params_file,
                             ['-p', 'bag_dir:={}'.format(self.options.bag_dir)])
-            failure = self._wait_ready(observer)
+            failure = self._wait_ready(observer, clock)
             if not failure:
                 failure = self._fly(observer, clock)
         except KeyboardInterrupt:
@@ -359,7 +442,10 @@ class MissionRunner:
         summary = observer.summary()
         summary.update(self._node_report(failure))
         summary['wall_time_s'] = time.monotonic() - wall0
-        summary['speed'] = self.options.speed
+        summary['speed'] = 'max' if math.isinf(self.options.speed) else self.options.speed
+        summary['lockstep'] = bool(self.options.lockstep)
+        if self.options.lockstep:
+            summary.update(clock.flight_stats())
         summary['domain_id'] = self.options.domain_id
         summary['bag_dir'] = str(self.options.bag_dir) if self.options.bag_dir else None
         summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed'])
@@ -370,15 +456,24 @@ class MissionRunner:
             summary['log_dir'] = str(self.log_dir)
         return summary
 
-    def _wait_ready(self, observer) -> str:
+    def _wait_ready(self, observer, clock) -> str:
         """Wait until every node is up and the first plan is latched; '' or the failure."""
         required = set(MISSION_NODES) | ({RECORDER[0]} if self.options.bag_dir else set())
+        deadline = time.monotonic() + self.options.startup_timeout_s
+        if self.options.lockstep:
+            # Nothing is published before the first /clock: every lockstep message of the
+            # first step must find its readers matched.
+            failure = self._wait_lockstep_matched(observer, required, deadline)
+            if failure:
+                return failure
+            failure = clock.start_at(SIM_START_S, deadline)
+            if failure:
+                return failure
         # The planner's own count of matched plan/schedule subscriptions: vehicle,
         # controller and this observer (+ recorder) must have the latched plan before
         # the clock runs, or the vehicle starts late and cannot catch up at V_max.
         extra = 1 if self.options.bag_dir else 0
         want_matches = (3 + extra, 2 + extra)
-        deadline = time.monotonic() + self.options.startup_timeout_s
         ready_since = None
         while time.monotonic() < deadline:
             dead = self._dead()
@@ -397,13 +492,67 @@ class MissionRunner:
             else:
                 ready_since = None
             time.sleep(0.05)
+            clock.keep_alive()
         missing = sorted(required - observer.node_names())
         return 'nodes not ready within {:g} s (missing: {}; plan latched: {})'.format(
             self.options.startup_timeout_s, ', '.join(missing) or 'none',
             'yes' if observer.has_schedule() else 'no')
 
+    def _wait_lockstep_matched(self, observer, required: set[str], deadline: float) -> str:
+        """Lockstep: wait until the step topics are matched, before any /clock."""
+        ready_since = None
+        while time.monotonic() < deadline:
+            dead = self._dead()
+            if dead:
+                return self._death_text(dead)
+            up = (required <= observer.node_names()
+                  and all(observer.count_publishers(t) >= 1 for t in READY_PUBLISHERS)
+                  and all(nodes <= observer.subscriber_nodes(t)
+                          for t, nodes in READY_SUBSCRIPTIONS.items())
+                  and set(LOCKSTEP_NODES) <= observer.subscriber_nodes('/clock')
+                  and observer.count_publishers(ACK_TOPIC) >= len(LOCKSTEP_NODES))
+            if up:
+                ready_since = ready_since or time.monotonic()
+                if time.monotonic() - ready_since >= SETTLE_S:
+                    return ''
+            else:
+                ready_since = None
+            time.sleep(0.05)
+        missing = sorted(required - observer.node_names())
+        return 'nodes not ready within {:g} s (missing: {}; lockstep topics matched: no)'.format(
+            self.options.startup_timeout_s, ', '.join(missing) or 'none')
+
+    def _fly_lockstep(self, observer, clock: 'LockstepClock') -> str:
+        """Lockstep: step /clock until the mission end; '' or the failure."""
+        from uavbc_ros.core.stamped import lockstep_next_s, phase_boundaries_s
+        end_s = observer.mission_end_s()
+        stop_s = end_s + 2.0 * self.cfg.scenario.slot_s
+        progress = Progress(self.options.progress, end_s - observer.mission_start_s())
+        clock.run()
+        sched, boundaries = None, None
+        last_print = 0.0
+        while clock.now_s() < stop_s - 1e-9:
+            latest = observer.latest_schedule()
+            if latest is not sched:
+                sched = latest
+                boundaries = phase_boundaries_s(sched.start_time_s, sched.slot_s, sched.tau)
+            failure = clock.advance(min(lockstep_next_s(
+                clock.now_s(), self.options.lockstep_step_s, boundaries), stop_s))
+            if failure:
+                progress.done()
+                return failure
+            if time.monotonic() - last_print > 0.5:
+                last_print = time.monotonic()
+                progress.show(clock.now_s() - observer.mission_start_s())
+        progress.show(end_s - observer.mission_start_s())
+        progress.done()
+        observer.mark_completed()
+        return ''
+
     def _fly(self, observer, clock: 'ClockDriver') -> str:
         """Advance /clock until the mission end; '' or the failure."""
+        if self.options.lockstep:
+            return self._fly_lockstep(observer, clock)
         end_s = observer.mission_end_s()
         slot_s = self.cfg.scenario.slot_s
         stop_s = end_s + 2.0 * slot_s  # let the controller account for the last slot
@@ -474,6 +623,9 @@ class ClockDriver:
         """Start publishing (time held at SIM_START_S)."""
         self._thread.start()
 
+    def keep_alive(self) -> None:
+        """Nothing to do: the thread publishes all the time."""
+
     def run(self) -> None:
         """Let time advance from now on."""
         with self._lock:
@@ -496,6 +648,96 @@ class ClockDriver:
         while not self._stop.is_set():
             self._observer.publish_clock(self.now_s())
             self._stop.wait(self._period_s)
+
+
+class LockstepClock:
+    """/clock in lockstep: the next step only when every lockstep node reported this one.
+
+    ``advance(t)`` waits until the wall time the speed allows, publishes t, and waits for
+    the reports of every node of ``nodes`` (re-sending t every LOCKSTEP_RESEND_S), checking
+    the processes all the while: a dead node, or none of its reports within ``timeout_s``
+    wall seconds, ends the wait with the failure text.
+    """
+
+    def __init__(self, observer, nodes: set[str], speed: float, timeout_s: float, dead,
+                 death_text):
+        self._observer = observer
+        self._nodes = set(nodes)
+        self._speed = speed
+        self._timeout_s = timeout_s
+        self._dead = dead
+        self._death_text = death_text
+        self._now_s = SIM_START_S
+        self._published = False
+        self._base: tuple[float, float] | None = None
+        self._last_send = 0.0
+        self.steps = 0
+        self._steps_at_run = 0
+
+    def start(self) -> None:
+        """Nothing is published before :meth:`start_at`."""
+
+    def stop(self) -> None:
+        """Time stays where it is (nothing to stop: no thread)."""
+
+    def now_s(self) -> float:
+        """Return the current step [s]."""
+        return self._now_s
+
+    def keep_alive(self) -> None:
+        """Re-send the current step (a lost /clock message must not stall a node)."""
+        if self._published and time.monotonic() - self._last_send >= LOCKSTEP_RESEND_S:
+            self._send()
+
+    def _send(self) -> None:
+        self._last_send = time.monotonic()
+        self._observer.publish_clock(self._now_s)
+
+    def start_at(self, t_s: float, deadline: float) -> str:
+        """Publish the first step and wait for its reports until ``deadline``."""
+        return self._step(t_s, max(deadline - time.monotonic(), 0.0))
+
+    def run(self) -> None:
+        """Pace the following steps at ``speed`` from now on."""
+        self._base = (time.monotonic(), self._now_s)
+        self._steps_at_run = self.steps
+
+    def flight_stats(self) -> dict[str, Any]:
+        """Return the steps since :meth:`run` and their mean wall time (for the summary)."""
+        if self._base is None:
+            return {'lockstep_steps': self.steps, 'lockstep_step_wall_ms': None}
+        steps = self.steps - self._steps_at_run
+        wall = time.monotonic() - self._base[0]
+        return {'lockstep_steps': steps,
+                'lockstep_step_wall_ms': 1e3 * wall / steps if steps else None}
+
+    def advance(self, t_s: float) -> str:
+        """Publish step ``t_s`` and wait for every report; '' or the failure."""
+        if self._base is not None and math.isfinite(self._speed):
+            due = self._base[0] + (t_s - self._base[1]) / self._speed
+            pause = due - time.monotonic()
+            if pause > 0.0:
+                time.sleep(pause)
+        return self._step(t_s, self._timeout_s)
+
+    def _step(self, t_s: float, timeout_s: float) -> str:
+        self._now_s = t_s
+        self._published = True
+        self._send()
+        self.steps += 1
+        waited_from = time.monotonic()
+        while True:
+            missing = self._observer.wait_acks(self._nodes, t_s, LOCKSTEP_RESEND_S)
+            if not missing:
+                return ''
+            dead = self._dead()
+            if dead:
+                return self._death_text(dead)
+            if time.monotonic() - waited_from > timeout_s:
+                return ('lockstep: node {} did not report ROS time {:.3f} s within {:g} s '
+                        '(--lockstep-timeout); the mission was stopped'.format(
+                            ', '.join(sorted(missing)), t_s, timeout_s))
+            self._send()
 
 
 class Progress:
@@ -536,14 +778,16 @@ def format_summary(summary: dict[str, Any]) -> str:
         return fmt.format(value) if isinstance(value, (int, float)) and value is not None \
             else 'n/a'
     lines = [
-        'mission {} ({} slots of {:g} s, speed x{:g}, wall {:.1f} s)'.format(
+        'mission {} ({} slots of {:g} s, speed {}{}, wall {:.1f} s)'.format(
             'completed' if summary['ok'] else 'FAILED', summary.get('num_slots'),
-            summary.get('slot_s', 0.0), summary.get('speed', 0.0),
-            summary.get('wall_time_s', 0.0)),
+            summary.get('slot_s', 0.0), _speed_text(summary.get('speed')),
+            ', lockstep' if summary.get('lockstep') else '', summary.get('wall_time_s', 0.0)),
         '  planned bits      {} (first plan {})'.format(num('planned_bits'),
                                                         num('initial_planned_bits')),
         '  delivered bits    {} (gap {} bit, {} %)'.format(
             num('delivered_bits'), num('gap_bits'), num('gap_percent', '{:.3g}')),
+        '  as flown bits     {} (delivered - as flown: {} %)'.format(
+            num('as_flown_bits'), num('as_flown_gap_percent', '{:.3g}')),
         '  minimum energy    {} J (energy never negative: {})'.format(
             num('min_energy_j'), summary.get('energy_never_negative')),
         '  replans           {} (failed {})'.format(summary.get('replans'),
@@ -559,6 +803,10 @@ def format_summary(summary: dict[str, Any]) -> str:
     if summary.get('log_dir'):
         lines.append('  logs              {}'.format(summary['log_dir']))
     return '\n'.join(lines)
+
+
+def _speed_text(speed: Any) -> str:
+    return 'max' if speed == 'max' else 'x{:g}'.format(speed or 0.0)
 
 
 def _raise_interrupt(signum, frame) -> None:

@@ -113,20 +113,26 @@ class EnergyBuffer:
 class DeliveredBits:
     """Cumulative bits delivered over the backscatter link: the integral of rate dt.
 
-    ``add(duration_s, rate_bps)`` integrates one backscatter interval at the latest rate
-    sample of the (simulated or measured) channel.  The channel answers a new backscatter
-    command one message later, so the rate sample at the head of a backscatter run is
-    still 0 (the channel's harvest-mode value): time backscattered while the sample is 0 is
-    held as *pending* and credited at the first positive sample of the same run (the rate
-    of a phase is its first measurement).  ``end_run()`` (a harvest interval) drops time
-    that never got a positive sample: with no measured rate, nothing is counted.
+    ``add(duration_s, rate_bps)`` integrates one backscatter interval at the rate sample
+    valid in it.  With a free-running clock the channel answers a new backscatter command
+    one message later, so the rate sample at the head of a backscatter run is still 0 (the
+    channel's harvest-mode value): that head is held as *pending* and credited at the first
+    positive sample of the same run, but only while the pending time is at most
+    ``max_pending_s`` (a channel that takes longer has not answered: the head is dropped).
+    ``end_run()`` (a harvest interval) drops pending time that never got a positive sample.
+    ``uncovered(duration_s)`` is backscatter time with no fresh rate sample at all (a stale
+    or silent channel): it is counted in ``uncovered_s`` and never credited.
     """
 
-    def __init__(self) -> None:
-        """Start at 0 bits."""
+    def __init__(self, max_pending_s: float = math.inf) -> None:
+        """Start at 0 bits; a run head of more than ``max_pending_s`` is never credited."""
         self.bits = 0.0
         self.pending_s = 0.0
         self.backscatter_s = 0.0
+        self.uncovered_s = 0.0
+        self.dropped_pending_s = 0.0
+        self.max_pending_s = float(max_pending_s)
+        self._head_dropped = False
 
     def add(self, duration_s: float, rate_bps: float) -> float:
         """Integrate ``rate_bps`` over ``duration_s`` of backscatter; returns bits added."""
@@ -134,13 +140,30 @@ class DeliveredBits:
         rate_bps = float(rate_bps)
         self.backscatter_s += duration_s
         if not math.isfinite(rate_bps) or rate_bps <= 0.0:
+            if self._head_dropped:
+                self.dropped_pending_s += duration_s
+                return 0.0
             self.pending_s += duration_s
+            if self.pending_s > self.max_pending_s:
+                self.dropped_pending_s += self.pending_s
+                self.pending_s = 0.0
+                self._head_dropped = True
             return 0.0
         added = rate_bps * (duration_s + self.pending_s)
         self.pending_s = 0.0
+        self._head_dropped = False
         self.bits += added
         return added
+
+    def uncovered(self, duration_s: float) -> None:
+        """Backscatter time without a fresh rate sample: counted, never credited."""
+        duration_s = max(0.0, float(duration_s))
+        self.backscatter_s += duration_s
+        self.uncovered_s += duration_s
+        self.pending_s = 0.0
+        self._head_dropped = True
 
     def end_run(self) -> None:
         """End a backscatter run: forget pending time that never saw a positive rate."""
         self.pending_s = 0.0
+        self._head_dropped = False

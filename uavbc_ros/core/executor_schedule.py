@@ -21,6 +21,7 @@ import math
 import numpy as np
 
 from .energy_buffer import BufferParams, DeliveredBits, EnergyBuffer
+from .stamped import ConstantHold
 
 
 class ScheduleError(ValueError):
@@ -186,7 +187,9 @@ class AdvanceReport:
     ``backscatter_s`` is the time actually backscattered, ``shortened_s`` the scheduled
     backscatter time the buffer could not pay for, ``held_s`` the scheduled backscatter
     time the caller's safety hold turned into harvesting, ``harvested_j`` the energy stored
-    and ``bits`` the bits delivered in the interval.
+    and ``bits`` the bits delivered in the interval; ``uncovered_s`` is backscatter time
+    with no fresh rate sample (no bit credited) and ``unpowered_s`` harvest time with no
+    fresh harvested-power sample (nothing stored).
     """
 
     command: Command
@@ -195,6 +198,8 @@ class AdvanceReport:
     held_s: float
     harvested_j: float
     bits: float
+    uncovered_s: float = 0.0
+    unpowered_s: float = 0.0
 
 
 class SlotExecutor:
@@ -210,13 +215,19 @@ class SlotExecutor:
       harvested instead and counted in ``held_s``.
     """
 
-    def __init__(self, params: BufferParams):
-        """Empty executor (no schedule: harvest-only) with a buffer at its initial energy."""
+    def __init__(self, params: BufferParams, max_pending_s: float = math.inf):
+        """Empty executor (no schedule: harvest-only) with a buffer at its initial energy.
+
+        ``max_pending_s`` bounds the head of a backscatter run that waits for its first
+        positive rate sample (:class:`~.energy_buffer.DeliveredBits`).
+        """
         self.buffer = EnergyBuffer(params)
-        self.bits = DeliveredBits()
+        self.bits = DeliveredBits(max_pending_s)
         self.schedule: Schedule | None = None
         self.shortened_total_s = 0.0
         self.held_total_s = 0.0
+        self.uncovered_total_s = 0.0
+        self.unpowered_total_s = 0.0
         self.last_shortened_slot = -1
         self.last_shortened_s = 0.0
         self._exhausted: tuple[int, int] | None = None
@@ -237,41 +248,63 @@ class SlotExecutor:
             return Command(Mode.BACKSCATTER, phase.eta, phase.slot)
         return Command(Mode.HARVEST, 0.0, phase.slot)
 
-    def advance(self, t0_s: float, t1_s: float, harvest_power_w: float, rate_bps: float,
+    def advance(self, t0_s: float, t1_s: float, harvest_power_w, rate_bps,
                 allow_backscatter: bool = True) -> AdvanceReport:
-        """Integrate [t0_s, t1_s) with the latest channel samples; returns what happened."""
-        backscatter_s = shortened_s = held_s = harvested_j = bits = 0.0
+        """Integrate [t0_s, t1_s); returns what happened.
+
+        ``harvest_power_w`` and ``rate_bps`` are numbers (constant over the interval) or
+        holds with a ``pieces(t0, t1)`` method (:class:`~.stamped.SampleHold`): each
+        schedule piece is then cut at the sample stamps and integrated with the sample
+        valid there.  A piece without a fresh sample (value None) stores no energy
+        (``unpowered_s``) or credits no bit (``uncovered_s``; the circuit power is still
+        spent: the UB backscatters as commanded).
+        """
+        harvest = harvest_power_w if hasattr(harvest_power_w, 'pieces') \
+            else ConstantHold(harvest_power_w)
+        rate = rate_bps if hasattr(rate_bps, 'pieces') else ConstantHold(rate_bps)
+        totals = {'backscatter_s': 0.0, 'shortened_s': 0.0, 'held_s': 0.0,
+                  'harvested_j': 0.0, 'bits': 0.0, 'uncovered_s': 0.0, 'unpowered_s': 0.0}
         for piece in segments(self.schedule, t0_s, t1_s):
-            duration = piece.duration_s
-            if piece.mode == Mode.HARVEST:
-                harvested_j += self.buffer.harvest(duration, harvest_power_w)
-                self.bits.end_run()
-                continue
-            if not allow_backscatter:
-                held_s += duration
-                harvested_j += self.buffer.harvest(duration, harvest_power_w)
+            if piece.mode == Mode.HARVEST or not allow_backscatter:
+                if piece.mode != Mode.HARVEST:
+                    totals['held_s'] += piece.duration_s
+                self._harvest(harvest, piece.start_s, piece.end_s, totals)
                 self.bits.end_run()
                 continue
             key = self._slot_key(piece.slot)
-            if self._exhausted == key:
-                shortened_s += duration
-                self._note_shortened(piece.slot, duration)
-                harvested_j += self.buffer.harvest(duration, harvest_power_w)
-                continue
-            granted = self.buffer.backscatter(duration)
-            backscatter_s += granted
-            bits += self.bits.add(granted, rate_bps)
-            if granted < duration:
-                self._exhausted = key
-                rest = duration - granted
-                shortened_s += rest
-                self._note_shortened(piece.slot, rest)
-                harvested_j += self.buffer.harvest(rest, harvest_power_w)
-                self.bits.end_run()
-        self.shortened_total_s += shortened_s
-        self.held_total_s += held_s
-        return AdvanceReport(self.command_at(t1_s, allow_backscatter), backscatter_s,
-                             shortened_s, held_s, harvested_j, bits)
+            for lo, hi, value in rate.pieces(piece.start_s, piece.end_s):
+                duration = hi - lo
+                if self._exhausted == key:
+                    totals['shortened_s'] += duration
+                    self._note_shortened(piece.slot, duration)
+                    self._harvest(harvest, lo, hi, totals)
+                    continue
+                granted = self.buffer.backscatter(duration)
+                totals['backscatter_s'] += granted
+                if value is None:
+                    self.bits.uncovered(granted)
+                    totals['uncovered_s'] += granted
+                else:
+                    totals['bits'] += self.bits.add(granted, value)
+                if granted < duration:
+                    self._exhausted = key
+                    rest = duration - granted
+                    totals['shortened_s'] += rest
+                    self._note_shortened(piece.slot, rest)
+                    self._harvest(harvest, lo + granted, hi, totals)
+                    self.bits.end_run()
+        self.shortened_total_s += totals['shortened_s']
+        self.held_total_s += totals['held_s']
+        self.uncovered_total_s += totals['uncovered_s']
+        self.unpowered_total_s += totals['unpowered_s']
+        return AdvanceReport(self.command_at(t1_s, allow_backscatter), **totals)
+
+    def _harvest(self, hold, t0_s: float, t1_s: float, totals: dict) -> None:
+        for lo, hi, value in hold.pieces(t0_s, t1_s):
+            if value is None:
+                totals['unpowered_s'] += hi - lo
+            else:
+                totals['harvested_j'] += self.buffer.harvest(hi - lo, value)
 
     def _note_shortened(self, slot: int, duration_s: float) -> None:
         if slot != self.last_shortened_slot:

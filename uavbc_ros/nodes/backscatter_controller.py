@@ -43,6 +43,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import conversions as cv
+from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import PoseInput, PoseRejections
@@ -52,6 +53,7 @@ from ..core.config import ConfigError, Field
 from ..core.energy_buffer import BufferParams
 from ..core.executor_schedule import (Mode, Schedule, ScheduleError, SlotExecutor,
                                       validate_schedule)
+from ..core.stamped import SampleHold
 
 NODE_NAME = 'backscatter_controller'
 #: Configuration keys this node reads (declared read-only).
@@ -77,6 +79,7 @@ NODE_PARAMETERS = {
     'schedule_timing_tol_s': Field('float', 1e-3, 'largest difference between the '
                                    'schedule start / slot and the plan stamps', 's', low=0.0,
                                    high=10.0),
+    'lockstep': LOCKSTEP_FIELD,
 }
 
 
@@ -99,7 +102,8 @@ class BackscatterController(PoseRejections, Node):
         except ValueError as err:
             raise ConfigError(str(err)) from None
         self._eta_max = float(cfg.backscatter.eta_max)
-        self._slots = SlotExecutor(params)
+        timeout_s = self._p['channel_timeout_s']
+        self._slots = SlotExecutor(params, max_pending_s=timeout_s)
         self._plan: cv.PathPlan | None = None
         self._candidate_plan: cv.PathPlan | None = None
         self._candidate_schedule: Schedule | None = None
@@ -114,10 +118,11 @@ class BackscatterController(PoseRejections, Node):
         self._pose_input = PoseInput(self.get_logger(), self._p['frame_id'],
                                      max_age_s=self._p['pose_timeout_s'],
                                      max_future_s=self._p['pose_timeout_s'])
-        self._harvest_w = 0.0
-        self._harvest_rx_s: float | None = None
-        self._rate_bps = 0.0
-        self._rate_rx_s: float | None = None
+        # Stamped channel samples, integrated by the time they refer to (core.stamped).
+        self._harvest = SampleHold(timeout_s)
+        self._rate = SampleHold(timeout_s)
+        self._sample_rejections = 0
+        self._stale_warned = False
         self._command = self._slots.command_at(0.0)
         self._last_report = None
 
@@ -140,7 +145,11 @@ class BackscatterController(PoseRejections, Node):
                                  pose_subscription_qos(self._p['pose_qos']))
         self.create_subscription(Float64, 'harvested_power_w', self._on_harvest, stream_qos())
         self.create_subscription(Float64, 'rate_bps', self._on_rate, stream_qos())
-        self.create_timer(1.0 / self._p['rate_hz'], self._tick)
+        self.lockstep: LockstepStepper | None = None
+        if self._p['lockstep']:
+            self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
+        else:
+            self.create_timer(1.0 / self._p['rate_hz'], self._tick)
         self.create_timer(self._p['diagnostics_period_s'], self._publish_diagnostics)
         self.get_logger().info(
             'harvest-only until a valid schedule arrives (capacity {:g} J, initial {:g} J, '
@@ -246,17 +255,34 @@ class BackscatterController(PoseRejections, Node):
             self._pose_xy = accepted[1][:2].copy()
             self._pose_rx_s = now
 
+    def _sample_stamp_s(self) -> float:
+        """Stamp of a std_msgs/Float64 channel sample, which carries none.
+
+        In lockstep the channel publishes one sample per step, after the controller's step
+        and before the next one: it refers to the last processed step.  Otherwise the
+        reception time.
+        """
+        if self.lockstep is not None and self.lockstep.processed_s is not None:
+            return self.lockstep.processed_s
+        return now_s(self)
+
+    def _on_sample(self, hold: SampleHold, msg, name: str) -> None:
+        try:
+            sample = cv.sample_from_msg(msg, name, low=0.0, stamp_s=self._sample_stamp_s())
+        except ValueError as err:
+            self._sample_rejections += 1
+            self.get_logger().warning('ignored {} sample: {}'.format(name, err),
+                                      throttle_duration_sec=5.0)
+            return
+        hold.add(sample)
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
     def _on_harvest(self, msg: Float64) -> None:
-        value = float(msg.data)
-        if math.isfinite(value) and value >= 0.0:
-            self._harvest_w = value
-            self._harvest_rx_s = now_s(self)
+        self._on_sample(self._harvest, msg, 'harvested_power_w')
 
     def _on_rate(self, msg: Float64) -> None:
-        value = float(msg.data)
-        if math.isfinite(value) and value >= 0.0:
-            self._rate_bps = value
-            self._rate_rx_s = now_s(self)
+        self._on_sample(self._rate, msg, 'rate_bps')
 
     # --- execution --------------------------------------------------------------------
     def _fresh(self, rx_s: float | None, now: float, timeout_s: float) -> bool:
@@ -268,8 +294,19 @@ class BackscatterController(PoseRejections, Node):
             return math.inf
         return (now_s(self) if now is None else now) - self._pose_rx_s
 
+    def _lockstep_step(self, t_s: float) -> bool:
+        """One lockstep tick at t_s, once the channel's samples of the last step are in."""
+        last = self._last_t
+        if last is not None and last < t_s and not (self._harvest.covers(last)
+                                                    and self._rate.covers(last)):
+            return False
+        self._tick_at(t_s)
+        return True
+
     def _tick(self) -> None:
-        now = now_s(self)
+        self._tick_at(now_s(self))
+
+    def _tick_at(self, now: float) -> None:
         if now <= 0.0:
             return  # use_sim_time and no /clock yet
         fresh = self._fresh(self._pose_rx_s, now, self._p['pose_timeout_s'])
@@ -283,16 +320,14 @@ class BackscatterController(PoseRejections, Node):
                     'no pose for {:.2f} s (> pose_timeout_s {:g}): harvest-only fallback'.format(
                         now - self._pose_rx_s, self._p['pose_timeout_s']))
             self._pose_fresh = fresh
-        timeout = self._p['channel_timeout_s']
-        harvest_w = self._harvest_w if self._fresh(self._harvest_rx_s, now, timeout) else 0.0
-        rate_bps = self._rate_bps if self._fresh(self._rate_rx_s, now, timeout) else 0.0
         if self._last_t is not None and not 0.0 <= now - self._last_t <= self._p['max_gap_s']:
             self.get_logger().warning('ROS time jumped by {:+.3f} s (> max_gap_s): not '
                                       'integrated'.format(now - self._last_t))
             self._last_t = None
         if self._last_t is not None and now > self._last_t:
-            report = self._slots.advance(self._last_t, now, harvest_w, rate_bps,
+            report = self._slots.advance(self._last_t, now, self._harvest, self._rate,
                                          allow_backscatter=fresh)
+            self._warn_stale(report, now)
             if report.shortened_s > 0.0:
                 self.get_logger().warning(
                     'energy buffer empty: backscatter of slot {} shortened by {:.4f} s'.format(
@@ -303,12 +338,31 @@ class BackscatterController(PoseRejections, Node):
         else:
             self._command = self._slots.command_at(now, allow_backscatter=fresh)
         self._last_t = now
+        self._harvest.prune(now)
+        self._rate.prune(now)
         cmd = self._command
         self._pub_command.publish(cv.command_to_msg(cv.Command(
             mode=cv.Mode(int(cmd.mode)), eta=cmd.eta, slot_index=max(0, cmd.slot))))
         self._pub_energy.publish(cv.float_msg(self._slots.buffer.energy_j))
         self._pub_bits.publish(cv.float_msg(self._slots.bits.bits))
         self._published += 1
+
+    def _warn_stale(self, report, now: float) -> None:
+        stale = report.uncovered_s > 0.0
+        if stale and not self._stale_warned:
+            self.get_logger().warning(
+                'no fresh rate_bps sample for {:.3f} s of backscatter (older than '
+                'channel_timeout_s {:g}): no bits credited for it'.format(
+                    report.uncovered_s, self._p['channel_timeout_s']))
+        elif not stale and self._stale_warned and report.backscatter_s > 0.0:
+            self.get_logger().info('rate_bps samples are fresh again')
+        if report.backscatter_s > 0.0 or stale:
+            self._stale_warned = stale
+
+    def channel_age_s(self, hold: SampleHold, now: float) -> float:
+        """Age of the newest sample of ``hold`` at ``now`` (inf before the first)."""
+        last = hold.latest
+        return math.inf if last is None else now - last.stamp_s
 
     def plan_deviation_m(self, now: float) -> float:
         """Distance of the last pose from the plan at ``now`` (NaN without both)."""
@@ -327,6 +381,10 @@ class BackscatterController(PoseRejections, Node):
             level, message = DiagnosticStatus.OK, 'harvest-only: no valid schedule yet'
         elif not self._pose_fresh:
             level, message = DiagnosticStatus.WARN, 'harvest-only fallback: no fresh pose'
+        elif self._stale_warned or self.channel_age_s(self._rate, now) > \
+                self._p['channel_timeout_s']:
+            level, message = (DiagnosticStatus.WARN,
+                              'channel stale: no fresh rate_bps, no bits credited')
         elif ex.last_shortened_s > 0.0 and ex.last_shortened_slot == cmd.slot:
             level, message = DiagnosticStatus.WARN, 'energy buffer empty: backscatter shortened'
         else:
@@ -345,6 +403,13 @@ class BackscatterController(PoseRejections, Node):
             'shortened_last_s': ex.last_shortened_s,
             'shortened_total_s': ex.shortened_total_s,
             'held_total_s': ex.held_total_s,
+            'uncovered_total_s': ex.uncovered_total_s,
+            'unpowered_total_s': ex.unpowered_total_s,
+            'dropped_pending_s': ex.bits.dropped_pending_s,
+            'rate_age_s': self.channel_age_s(self._rate, now),
+            'harvest_age_s': self.channel_age_s(self._harvest, now),
+            'rejected_samples': self._sample_rejections + self._harvest.refused
+            + self._rate.refused,
             'pose_age_s': self.pose_age_s(now),
             'pose_fresh': self._pose_fresh,
             'plan_deviation_m': self.plan_deviation_m(now),
@@ -354,6 +419,7 @@ class BackscatterController(PoseRejections, Node):
             'rejected_poses': self.pose_rejections,
             'last_pose_rejection': self.last_pose_rejection,
             'published_samples': self._published,
+            'lockstep_steps': self.lockstep.steps if self.lockstep is not None else 0,
         }
         status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message, values)
         self._pub_diag.publish(cv.diagnostic_array(now, [status]))

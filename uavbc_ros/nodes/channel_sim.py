@@ -32,6 +32,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64, Float64MultiArray
 
 from . import conversions as cv
+from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import PoseInput, PoseRejections
@@ -52,6 +53,7 @@ NODE_PARAMETERS = {
     'frame_id': Field('str', cv.DEFAULT_FRAME_ID, 'expected frame of the pose', ''),
     'diagnostics_period_s': Field('float', 1.0, 'period of the diagnostics message', 's',
                                   low=0.0, low_open=True, high=3600.0),
+    'lockstep': LOCKSTEP_FIELD,
 }
 
 
@@ -72,6 +74,10 @@ class ChannelSim(PoseRejections, Node):
         self._eta = 0.0
         self._last: ChannelSample | None = None
         self._updates = 0
+        self._pose_stamp_s: float | None = None
+        # lockstep: a command has arrived since the last step (the controller sends exactly
+        # one per step, before the channel's step can run)
+        self._command_new = False
         self._pub_harvest = self.create_publisher(Float64, 'harvested_power_w', stream_qos())
         self._pub_rate = self.create_publisher(Float64, 'rate_bps', stream_qos())
         self._pub_uplink = self.create_publisher(Float64, 'uplink_rate_bps', stream_qos())
@@ -80,7 +86,11 @@ class ChannelSim(PoseRejections, Node):
                                  pose_subscription_qos(self._p['pose_qos']))
         self.create_subscription(Float64MultiArray, 'backscatter/command', self._on_command,
                                  stream_qos())
-        self.create_timer(1.0 / self._p['rate_hz'], self._update)
+        self.lockstep: LockstepStepper | None = None
+        if self._p['lockstep']:
+            self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
+        else:
+            self.create_timer(1.0 / self._p['rate_hz'], self._update)
         self.create_timer(self._p['diagnostics_period_s'], self._publish_diagnostics)
         self.get_logger().info('SIMULATED channel: fading {}, harvest model {}, {:g} Hz'.format(
             self._cfg.channel.fading, self._cfg.harvest.model, self._p['rate_hz']))
@@ -103,7 +113,9 @@ class ChannelSim(PoseRejections, Node):
     def _on_pose(self, msg: PoseStamped) -> None:
         accepted = self._pose_input.accept(msg, now_s(self))
         if accepted is not None:
-            self._xyz = accepted[1]
+            self._pose_stamp_s, self._xyz = accepted
+            if self.lockstep is not None:
+                self.lockstep.poll()
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:
@@ -114,8 +126,20 @@ class ChannelSim(PoseRejections, Node):
             return
         changed = command.mode != self._mode or command.eta != self._eta
         self._mode, self._eta = command.mode, command.eta
-        if changed:
+        if self.lockstep is not None:
+            self._command_new = True
+            self.lockstep.poll()
+        elif changed:
             self._update()
+
+    def _lockstep_step(self, t_s: float) -> bool:
+        """One lockstep tick at t_s: needs the pose of t_s and the controller's command."""
+        if self._pose_stamp_s is None or self._pose_stamp_s < t_s - 1e-9 or \
+                not self._command_new:
+            return False
+        self._command_new = False
+        self._update(t_s)
+        return True
 
     def _scenario_at_pose(self) -> Scenario:
         z = float(self._xyz[2])
@@ -123,7 +147,7 @@ class ChannelSim(PoseRejections, Node):
             return self._sc.replace(altitude_m=z)
         return self._sc
 
-    def _update(self) -> None:
+    def _update(self, stamp_s: float | None = None) -> None:
         if self._xyz is None:
             return
         cfg = self._cfg

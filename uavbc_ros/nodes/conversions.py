@@ -24,7 +24,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
+
+from ..core.stamped import StampedSample
 
 #: Layout constants of the ``schedule`` topic (see docs/interfaces.md).
 SCHEDULE_HEADER_LEN = 3
@@ -323,6 +325,35 @@ def float_from_msg(msg: Float64, name: str = 'value', low: float | None = None) 
     if low is not None and value < low:
         raise ValueError('{} must be >= {:g}, got {!r}'.format(name, low, value))
     return value
+
+
+def sample_from_msg(msg, name: str = 'value', low: float | None = 0.0,
+                    stamp_s: float | None = None) -> StampedSample:
+    """Convert a scalar telemetry message to a validated :class:`StampedSample`.
+
+    The value must be finite and >= ``low``.  A message with a ``header`` carries the ROS
+    time it refers to; a std_msgs/Float64 has none, and the receiver's ``stamp_s`` (the
+    time the sample is known to refer to, else its reception time) is used.
+    """
+    value = float_from_msg(msg, name, low)
+    header = getattr(msg, 'header', None)
+    if header is not None:
+        return StampedSample(time_from_msg(header.stamp), value)
+    if stamp_s is None:
+        raise ValueError('{}: a std_msgs/Float64 sample needs a stamp from the receiver'
+                         .format(name))
+    return StampedSample(float(stamp_s), value)
+
+
+# --- lockstep ---------------------------------------------------------------------------
+def lockstep_ack(node_name: str, t_s: float) -> Header:
+    """``lockstep/ack`` message: frame_id = node name, stamp = ROS time fully processed."""
+    return Header(frame_id=node_name, stamp=time_to_msg(t_s))
+
+
+def lockstep_ack_from_msg(msg: Header) -> tuple[str, float]:
+    """``lockstep/ack`` message -> (node name, processed ROS time [s])."""
+    return msg.frame_id, time_from_msg(msg.stamp)
 
 
 # --- timeline helpers -------------------------------------------------------------------

@@ -8,7 +8,13 @@ context.  It uses wall-clock ROS time itself (it is the clock source) and record
 * ``pose``: distance from the plan in force (linear between q_n and q_{n+1}, as the
   vehicle's reference) and the speed between consecutive poses;
 * ``energy_j`` (minimum, negative samples), ``delivered_bits`` (last value);
-* the planner's ``diagnostics`` (failed replans, status).
+* the planner's ``diagnostics`` (failed replans, status);
+* in lockstep, ``lockstep/ack`` (the ROS time each simulated node has fully processed),
+  which the runner waits for before the next ``/clock`` step.
+
+The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
+evaluated with the model on the positions actually flown
+(:func:`uavbc_ros.core.stamped.as_flown_bits`).
 """
 
 from __future__ import annotations
@@ -25,18 +31,24 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64, Float64MultiArray, Header
 
 from . import conversions as cv
+from .lockstep import ack_qos, ACK_TOPIC, clock_qos
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
-from ..core.model import Scenario
+from ..core.model import downlink_rate_bps, Scenario
+from ..core.stamped import as_flown_bits
 
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
 DIAG_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+#: Pose subscription in lockstep: reliable and deep, so that no flown pose is missed.
+LOCKSTEP_POSE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE,
+                               history=HistoryPolicy.KEEP_LAST)
 #: Poses closer in time than this are not used for the speed estimate [s].
 MIN_SPEED_DT_S = 1e-3
 
@@ -44,9 +56,13 @@ MIN_SPEED_DT_S = 1e-3
 class MissionObserver(Node):
     """Clock source and passive observer of one mission (module docstring)."""
 
-    def __init__(self, cfg: Config, context: Context):
+    def __init__(self, cfg: Config, context: Context, lockstep: bool = False):
         super().__init__('uavbc_mission', context=context)
         self.cfg = cfg
+        self.lockstep = lockstep
+        self._acks: dict[str, float] = {}
+        self._ack_cond = threading.Condition()
+        self._pose_log: list[tuple[float, float, float]] = []
         self._sc = Scenario.from_config(cfg)
         self._lock = threading.Lock()
         self._frozen = False
@@ -66,10 +82,16 @@ class MissionObserver(Node):
         self._delivered = math.nan
         self._planner_diag: dict[str, str] = {}
         self._rejected: dict[str, int] = {}
-        self._pub_clock = self.create_publisher(Clock, '/clock', CLOCK_QOS)
+        # lockstep: every step must reach every node (reliable; a reliable writer serves the
+        # nodes' best-effort time sources too) and every pose must be seen for as_flown_bits
+        self._pub_clock = self.create_publisher(Clock, '/clock',
+                                                clock_qos() if lockstep else CLOCK_QOS)
         self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
         self.create_subscription(Float64MultiArray, 'schedule', self._on_schedule, LATCHED_QOS)
-        self.create_subscription(PoseStamped, 'pose', self._on_pose, POSE_QOS['sensor_data'])
+        self.create_subscription(PoseStamped, 'pose', self._on_pose,
+                                 LOCKSTEP_POSE_QOS if lockstep else POSE_QOS['sensor_data'])
+        if lockstep:
+            self.create_subscription(Header, ACK_TOPIC, self._on_ack, ack_qos())
         self.create_subscription(Float64, 'energy_j', self._on_energy, SCALAR_QOS)
         self.create_subscription(Float64, 'delivered_bits', self._on_delivered, SCALAR_QOS)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, DIAG_QOS)
@@ -78,6 +100,29 @@ class MissionObserver(Node):
     def publish_clock(self, t_s: float) -> None:
         """Publish /clock = t_s."""
         self._pub_clock.publish(Clock(clock=cv.time_to_msg(t_s)))
+
+    def acks(self) -> dict[str, float]:
+        """Latest ROS time each lockstep node reported as processed."""
+        with self._ack_cond:
+            return dict(self._acks)
+
+    def wait_acks(self, names: set[str], t_s: float, timeout_s: float) -> set[str]:
+        """Wait up to ``timeout_s`` (wall) until every node of ``names`` has processed t_s.
+
+        Returns the nodes still missing (empty when all reported).
+        """
+        def missing() -> set[str]:
+            return {n for n in names if self._acks.get(n, -math.inf) < t_s - 1e-9}
+        with self._ack_cond:
+            self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
+            return missing()
+
+    def _on_ack(self, msg: Header) -> None:
+        name, t_s = cv.lockstep_ack_from_msg(msg)
+        with self._ack_cond:
+            if t_s > self._acks.get(name, -math.inf):
+                self._acks[name] = t_s
+                self._ack_cond.notify_all()
 
     def node_names(self) -> set[str]:
         """Names of the nodes currently discovered."""
@@ -104,6 +149,11 @@ class MissionObserver(Node):
         """Mission start (ROS time) of the latest schedule."""
         with self._lock:
             return self._schedules[-1].start_time_s
+
+    def latest_schedule(self) -> cv.Schedule:
+        """Return the latest schedule received."""
+        with self._lock:
+            return self._schedules[-1]
 
     def mission_end_s(self) -> float:
         """Mission end (ROS time): start + (N + 1) slot_s of the latest schedule."""
@@ -160,6 +210,8 @@ class MissionObserver(Node):
             if self._frozen:
                 return
             self._poses += 1
+            if not self._pose_log or stamp > self._pose_log[-1][0]:
+                self._pose_log.append((stamp, float(pos[0]), float(pos[1])))
             last = self._last_pose
             if last is not None and stamp - last[0] >= MIN_SPEED_DT_S:
                 speed = float(np.linalg.norm(pos[:2] - last[1][:2])) / (stamp - last[0])
@@ -212,13 +264,22 @@ class MissionObserver(Node):
         return float(np.sum(delivered_bits_per_slot(self._sc, plan.q_xy_m, sched.tau,
                                                     sched.eta)))
 
+    def _as_flown(self, sched: cv.Schedule) -> float:
+        if not self._pose_log:
+            return math.nan
+        log = np.asarray(self._pose_log)
+        return as_flown_bits(lambda xy, eta: downlink_rate_bps(self._sc, xy, eta),
+                             sched.start_time_s, sched.slot_s, sched.tau, sched.eta,
+                             log[:, 0], log[:, 1:3])
+
     def summary(self) -> dict[str, Any]:
         """Everything observed, as a JSON-ready dictionary."""
         with self._lock:
-            planned = initial = math.nan
+            planned = initial = as_flown = math.nan
             replans = 0
             if self._plans and self._schedules:
                 planned = self._bits(self._plans[-1], self._schedules[-1])
+                as_flown = self._as_flown(self._schedules[-1])
                 initial = self._bits(*self._first_pair)
                 replans = self._schedules[-1].plan_id - self._schedules[0].plan_id
             delivered = self._delivered
@@ -230,6 +291,9 @@ class MissionObserver(Node):
                 'initial_planned_bits': _num(initial),
                 'delivered_bits': _num(delivered),
                 'gap_bits': _num(gap),
+                'as_flown_bits': _num(as_flown),
+                'as_flown_gap_percent': _num(100.0 * (delivered - as_flown) / as_flown)
+                if as_flown and math.isfinite(as_flown) else None,
                 'gap_percent': _num(100.0 * gap / planned) if planned and
                 math.isfinite(planned) else None,
                 'min_energy_j': _num(self._energy_min),

@@ -1,7 +1,8 @@
 """QoS profiles of the uavbc_ros topic contract (``docs/interfaces.md``).
 
 * ``plan``, ``schedule``: reliable, transient_local, depth 1 (latched for late joiners).
-* ``pose``: publishers use sensor-data QoS (best effort, volatile, depth 5); subscribers
+* ``pose``: publishers use sensor-data QoS (best effort, volatile, depth 5; vehicle_sim in
+  lockstep: reliable, depth 10, which best-effort readers match too); subscribers
   choose with a ``pose_qos`` parameter: ``sensor_data`` (default; matches both best-effort
   and reliable publishers such as MAVROS and ArduPilot DDS) or ``reliable``.
 * scalars (``energy_j``, ``delivered_bits``, ``harvested_power_w``, ``rate_bps``,
@@ -40,6 +41,16 @@ def sensor_qos() -> QoSProfile:
                       depth=qos_profile_sensor_data.depth,
                       reliability=qos_profile_sensor_data.reliability,
                       durability=qos_profile_sensor_data.durability)
+
+
+def reliable_pose_qos() -> QoSProfile:
+    """Reliable, volatile, depth 10: the ``pose`` writer of vehicle_sim in lockstep.
+
+    A reliable writer matches best-effort readers too, so every ``pose_qos`` still works.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
 
 
 def pose_subscription_qos(choice: str) -> QoSProfile:

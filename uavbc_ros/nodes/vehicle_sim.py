@@ -23,9 +23,10 @@ import numpy as np
 from rclpy.node import Node
 
 from . import conversions as cv
+from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .qos import latched_qos, sensor_qos, stream_qos
+from .qos import latched_qos, reliable_pose_qos, sensor_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
 from ..core.kinematics import KinematicVehicle, TimedPath, VehicleParams
@@ -49,6 +50,7 @@ NODE_PARAMETERS = {
     'max_gap_s': Field('float', 30.0, 'ROS time gaps longer than this (clock jumps) are '
                        'skipped instead of integrated', 's', low=0.0, low_open=True,
                        high=1.0e6),
+    'lockstep': LOCKSTEP_FIELD,
 }
 
 
@@ -79,10 +81,17 @@ class VehicleSim(Node):
         self._last_plan_rejection = ''
         self._last_t: float | None = None
         self._max_speed_seen = 0.0
-        self._pub_pose = self.create_publisher(PoseStamped, 'pose', sensor_qos())
+        # In lockstep every pose is awaited by the channel: reliable (a reliable writer also
+        # serves best-effort readers); otherwise sensor-data QoS as any autopilot.
+        self._pub_pose = self.create_publisher(
+            PoseStamped, 'pose', reliable_pose_qos() if self._p['lockstep'] else sensor_qos())
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
         self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
-        self.create_timer(1.0 / self._p['rate_hz'], self._tick)
+        self.lockstep: LockstepStepper | None = None
+        if self._p['lockstep']:
+            self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
+        else:
+            self.create_timer(1.0 / self._p['rate_hz'], self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
             'SIMULATED vehicle holding at {} until a plan arrives (V_max {:g} m/s, wind {} '
@@ -116,8 +125,14 @@ class VehicleSim(Node):
         self.get_logger().info('SIMULATED vehicle following a plan of {} poses from t = '
                                '{:.3f} s'.format(plan.num_slots + 1, plan.start_time_s))
 
+    def _lockstep_step(self, t_s: float) -> bool:
+        self._tick_at(t_s)
+        return True
+
     def _tick(self) -> None:
-        now = now_s(self)
+        self._tick_at(now_s(self))
+
+    def _tick_at(self, now: float) -> None:
         if now <= 0.0:
             return  # use_sim_time and no /clock yet
         if self._last_t is not None and 0.0 < now - self._last_t <= self._p['max_gap_s']:

@@ -1,0 +1,90 @@
+"""Lockstep participation of the simulated nodes (parameter ``lockstep``, set by the runner).
+
+With ``lockstep: true`` a node does not tick on its own timer.  It subscribes to ``/clock``
+(reliable) and, for every new clock time t, runs one tick at t as soon as its inputs for t
+are there, then reports on ``lockstep/ack`` (std_msgs/Header, stamp = t, frame_id = the
+node name; reliable, volatile, depth 100) that it has fully processed t.  The runner
+advances ``/clock`` only when every simulated node has reported the current time, as
+Gazebo / PX4 SITL lockstep does.  A clock time the node has already processed (the runner
+re-sends a step while it waits) is answered with the ack again.
+
+With ``lockstep: false`` (the default, and on a real vehicle) nothing here is created: the
+node runs on its ``rate_hz`` timer exactly as without lockstep.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+
+from . import conversions as cv
+from ..core.config import Field
+from ..core.stamped import STAMP_EPS_S
+
+#: Topic of the lockstep reports.
+ACK_TOPIC = 'lockstep/ack'
+#: The node parameter that switches lockstep on (declared read-only by each simulated node).
+LOCKSTEP_FIELD = Field('bool', False, 'tick once per /clock step and report the processed ROS '
+                       'time on lockstep/ack (set by uavbc mission)', '')
+
+
+def ack_qos() -> QoSProfile:
+    """Reliable, volatile, keep-last depth 100 (``lockstep/ack``)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+def clock_qos() -> QoSProfile:
+    """Reliable, volatile, keep-last depth 10 (the lockstep ``/clock``)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
+class LockstepStepper:
+    """Runs ``step(t)`` once per new ``/clock`` time and reports it on ``lockstep/ack``.
+
+    ``step(t)`` returns True when it has done the tick at t, False when an input for t is
+    still missing; the node then calls :meth:`poll` whenever an input arrives.
+    """
+
+    def __init__(self, node: Node, name: str, step: Callable[[float], bool]):
+        """Subscribe to ``/clock`` and create the ack publisher on ``node``."""
+        self._name = name
+        self._step = step
+        self.target_s: float | None = None
+        self.processed_s: float | None = None
+        self.steps = 0
+        self._pub = node.create_publisher(Header, ACK_TOPIC, ack_qos())
+        node.create_subscription(Clock, '/clock', self._on_clock, clock_qos())
+
+    def _on_clock(self, msg: Clock) -> None:
+        t_s = cv.time_from_msg(msg.clock)
+        if self.processed_s is not None and t_s <= self.processed_s + STAMP_EPS_S:
+            self._pub.publish(cv.lockstep_ack(self._name, self.processed_s))
+            return
+        if self.target_s is None or t_s > self.target_s:
+            self.target_s = t_s
+        self.poll()
+
+    def waiting_for_s(self) -> float | None:
+        """Return the clock time not yet processed (None when up to date)."""
+        if self.target_s is None:
+            return None
+        if self.processed_s is not None and self.target_s <= self.processed_s + STAMP_EPS_S:
+            return None
+        return self.target_s
+
+    def poll(self) -> None:
+        """Run the pending tick if its inputs are there, then report it."""
+        t_s = self.waiting_for_s()
+        if t_s is None or not self._step(t_s):
+            return
+        self.processed_s = t_s
+        self.steps += 1
+        self._pub.publish(cv.lockstep_ack(self._name, t_s))
