@@ -80,6 +80,7 @@
     diagnostics_period_s: 0.5  # period of the diagnostics message [s]
     max_gap_s: 30.0  # longer ROS time gaps between ticks (clock jumps) are not integrated [s]
     schedule_timing_tol_s: 0.001  # largest difference between the schedule start / slot and the plan stamps [s]
+    lockstep: false  # tick once per /clock step and report the processed ROS time on lockstep/ack (set by uavbc mission)
 /**/channel_sim:
   ros__parameters:
     rate_hz: 50.0  # publication rate of the channel values [Hz]
@@ -87,6 +88,7 @@
     use_pose_altitude: true  # take the altitude from the pose z (> 0) instead of scenario.altitude_m
     frame_id: map  # expected frame of the pose
     diagnostics_period_s: 1.0  # period of the diagnostics message [s]
+    lockstep: false  # tick once per /clock step and report the processed ROS time on lockstep/ack (set by uavbc mission)
 /**/vehicle_sim:
   ros__parameters:
     rate_hz: 20.0  # pose publication rate [Hz]
@@ -97,6 +99,7 @@
     vehicle.position_gain_per_s: 1.0  # position-error feedback gain [1/s]
     vehicle.seed: 0  # seed of the gusts
     max_gap_s: 30.0  # ROS time gaps longer than this (clock jumps) are skipped instead of integrated [s]
+    lockstep: false  # tick once per /clock step and report the processed ROS time on lockstep/ack (set by uavbc mission)
 /**/setpoint_bridge:
   ros__parameters:
     rate_hz: 20.0  # setpoint rate (>= 10 Hz for offboard/guided control) [Hz]

@@ -100,7 +100,8 @@ def run(args) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64, Float64MultiArray
+    from std_msgs.msg import Float64MultiArray
+    from uavbc_interfaces.msg import Float64Stamped
 
     from uavbc_ros.nodes import conversions as cv
     from uavbc_ros.nodes.qos import latched_qos, stream_qos
@@ -152,8 +153,8 @@ def run(args) -> dict:
     def on_plan(msg):
         state['plans'] += 1
         state['plan_msg'] = msg
-    node.create_subscription(Float64, 'energy_j', on_energy, stream_qos())
-    node.create_subscription(Float64, 'delivered_bits', on_bits, stream_qos())
+    node.create_subscription(Float64Stamped, 'energy_j', on_energy, stream_qos())
+    node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, stream_qos())
     node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, stream_qos())
     node.create_subscription(Float64MultiArray, 'schedule', on_schedule, latched_qos())
     node.create_subscription(cv.Path, 'plan', on_plan, latched_qos())

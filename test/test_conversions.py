@@ -6,7 +6,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
+from uavbc_ros.core.stamped import StampedSample
 from uavbc_ros.nodes import conversions as cv
 
 
@@ -133,7 +135,26 @@ def test_schedule_checks_eta_max_and_slot_count():
 
 def test_command_round_trip_and_validation():
     cmd = cv.Command(cv.Mode.BACKSCATTER, 0.42, 17)
-    msg = cv.command_to_msg(cmd)
+    msg = cv.command_to_msg(cmd, stamp_s=12.5, plan_id=3)
+    assert isinstance(msg, BackscatterCommand)
+    assert (msg.mode, msg.eta, msg.slot, msg.plan_id) == (BackscatterCommand.MODE_BACKSCATTER,
+                                                          0.42, 17, 3)
+    assert cv.time_from_msg(msg.header.stamp) == 12.5
+    assert cv.command_from_msg(msg) == cv.Command(cv.Mode.BACKSCATTER, 0.42, 17, 12.5, 3)
+    for field, value, reason in (('mode', 2, 'mode'), ('eta', 1.0, 'eta'),
+                                 ('eta', math.nan, 'eta'), ('slot', -1, 'slot_index')):
+        bad = cv.command_to_msg(cmd, stamp_s=1.0)
+        setattr(bad, field, value)
+        with pytest.raises(ValueError, match=reason):
+            cv.command_from_msg(bad)
+    with pytest.raises(ValueError, match='eta'):
+        cv.command_to_msg(cv.Command(cv.Mode.HARVEST, -0.1, 0))
+
+
+def test_legacy_command_layout_is_still_read():
+    # Float64MultiArray [mode, eta, slot]: the layout of backscatter/command in older bags
+    cmd = cv.Command(cv.Mode.BACKSCATTER, 0.42, 17)
+    msg = cv.command_to_array_msg(cmd)
     assert msg.layout.dim[0].label == 'mode_eta_slot' and msg.layout.dim[0].size == 3
     assert list(msg.data) == [1.0, 0.42, 17.0]
     assert cv.command_from_msg(msg) == cmd
@@ -145,8 +166,22 @@ def test_command_round_trip_and_validation():
         bad.data = data
         with pytest.raises(ValueError, match=reason):
             cv.command_from_msg(bad)
-    with pytest.raises(ValueError, match='eta'):
-        cv.command_to_msg(cv.Command(cv.Mode.HARVEST, -0.1, 0))
+
+
+def test_stamped_samples_carry_the_time_they_refer_to():
+    msg = cv.stamped_msg(2.5, 7.25)
+    assert isinstance(msg, Float64Stamped)
+    assert cv.sample_from_msg(msg, 'rate_bps') == StampedSample(7.25, 2.5)
+    with pytest.raises(ValueError, match='rate_bps must be >= 0'):
+        cv.sample_from_msg(cv.stamped_msg(-1.0, 1.0), 'rate_bps')
+    with pytest.raises(ValueError, match='finite'):
+        cv.sample_from_msg(cv.stamped_msg(math.inf, 1.0), 'rate_bps')
+    # a std_msgs/Float64 has no stamp: only with the receiver's
+    assert cv.sample_from_msg(Float64(data=1.0), stamp_s=3.0) == StampedSample(3.0, 1.0)
+    with pytest.raises(ValueError, match='stamp'):
+        cv.sample_from_msg(Float64(data=1.0))
+    ack = cv.lockstep_ack('channel_sim', 4.5)
+    assert cv.lockstep_ack_from_msg(ack) == ('channel_sim', 4.5)
 
 
 def test_pose_and_float_validation():

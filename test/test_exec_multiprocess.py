@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.planner import plan_mission
@@ -81,15 +82,15 @@ def test_vehicle_channel_controller_execute_plan(processes):
 
     def now():
         return node.get_clock().now().nanoseconds * 1e-9
-    node.create_subscription(Float64, 'energy_j', lambda m: got['energy_j'].append(m.data),
+    node.create_subscription(Float64Stamped, 'energy_j', lambda m: got['energy_j'].append(m.data),
                              stream_qos())
-    node.create_subscription(Float64, 'delivered_bits',
+    node.create_subscription(Float64Stamped, 'delivered_bits',
                              lambda m: got['delivered_bits'].append((now(), m.data)),
                              stream_qos())
     node.create_subscription(PoseStamped, 'pose', lambda m: got['pose'].append(m), sensor_qos())
-    node.create_subscription(Float64, 'rate_bps', lambda m: got['rate_bps'].append(m.data),
+    node.create_subscription(Float64Stamped, 'rate_bps', lambda m: got['rate_bps'].append(m.data),
                              stream_qos())
-    node.create_subscription(Float64MultiArray, 'backscatter/command',
+    node.create_subscription(BackscatterCommand, 'backscatter/command',
                              lambda m: got['command'].append((now(), cv.command_from_msg(m))),
                              stream_qos())
 

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64, Float64MultiArray, Header
+from std_msgs.msg import Float64MultiArray, Header
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.core.config import ConfigError, load_config
 from uavbc_ros.core.model import (downlink_rate_bps, harvest_power_w, Scenario,
@@ -78,13 +79,13 @@ def _controller(h, **params):
 
 
 def _controller_io(h):
-    rec = Recorder(h.node, [('backscatter/command', Float64MultiArray, stream_qos()),
-                            ('energy_j', Float64, stream_qos()),
-                            ('delivered_bits', Float64, stream_qos()),
+    rec = Recorder(h.node, [('backscatter/command', BackscatterCommand, stream_qos()),
+                            ('energy_j', Float64Stamped, stream_qos()),
+                            ('delivered_bits', Float64Stamped, stream_qos()),
                             ('diagnostics', DiagnosticArray, stream_qos())])
     pose_pub = h.node.create_publisher(PoseStamped, 'pose', sensor_qos())
-    harvest_pub = h.node.create_publisher(Float64, 'harvested_power_w', stream_qos())
-    rate_pub = h.node.create_publisher(Float64, 'rate_bps', stream_qos())
+    harvest_pub = h.node.create_publisher(Float64Stamped, 'harvested_power_w', stream_qos())
+    rate_pub = h.node.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
     return rec, pose_pub, harvest_pub, rate_pub
 
 
@@ -100,8 +101,8 @@ def test_controller_executes_schedule_and_integrates_bits(harness):
 
     def inputs(t):
         pose_pub.publish(cv.pose_to_msg((0.0, 10.0, 10.0), t))
-        harvest_pub.publish(cv.float_msg(1e-5))
-        rate_pub.publish(cv.float_msg(1000.0))
+        harvest_pub.publish(cv.stamped_msg(1e-5, t))
+        rate_pub.publish(cv.stamped_msg(1000.0, t))
     h.run_until(START_S - 1.0, step_s=0.1, before_step=inputs)
     commands = len(rec.msgs['backscatter/command'])
     h.run_until(START_S + 2.5, before_step=inputs)
@@ -131,8 +132,8 @@ def test_controller_shortens_backscatter_on_empty_buffer(harness):
 
     def inputs(t):
         pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), t))
-        harvest_pub.publish(cv.float_msg(1e-7))  # 0.25 s harvest pays 0.025 s backscatter
-        rate_pub.publish(cv.float_msg(100.0))
+        harvest_pub.publish(cv.stamped_msg(1e-7, t))  # 0.25 s harvest pays 0.025 s backscatter
+        rate_pub.publish(cv.stamped_msg(100.0, t))
     h.run_until(START_S + 1.2, before_step=inputs)
     ex = ctrl.slot_executor
     assert ex.shortened_total_s > 0.3
@@ -156,8 +157,8 @@ def test_controller_pose_timeout_falls_back_and_resumes(harness):
     def inputs(t):
         if poses_on['on']:
             pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), t))
-        harvest_pub.publish(cv.float_msg(1e-4))
-        rate_pub.publish(cv.float_msg(100.0))
+        harvest_pub.publish(cv.stamped_msg(1e-4, t))
+        rate_pub.publish(cv.stamped_msg(100.0, t))
     h.run_until(START_S + 1.0, before_step=inputs)
     assert cv.command_from_msg(rec.last('backscatter/command')).mode == cv.Mode.BACKSCATTER
     poses_on['on'] = False
@@ -194,16 +195,15 @@ def test_controller_credits_no_bits_while_the_channel_is_stale(harness):
     def inputs(t):
         pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), t))
         if channel['on']:
-            harvest_pub.publish(cv.float_msg(1e-4))
-            rate_pub.publish(cv.float_msg(100.0))
+            harvest_pub.publish(cv.stamped_msg(1e-4, t))
+            rate_pub.publish(cv.stamped_msg(100.0, t))
     h.run_until(START_S + 1.0, before_step=inputs)
     bits = ctrl.slot_executor.bits
     assert 50.0 < bits.bits <= 100.0 + 1e-9   # the free clock: the controller may lag
     at_stop = bits.bits
     channel['on'] = False
     h.run_until(START_S + 2.0, before_step=inputs)
-    # std_msgs/Float64 has no stamp: samples still queued when the channel stopped are
-    # stamped at their (late) reception, then channel_timeout_s of the last one is held
+    # the last sample (stamped at the stop) is held for channel_timeout_s, then nothing
     at_gap_middle = bits.bits
     assert at_gap_middle < at_stop + 100.0 * 0.8
     h.run_until(START_S + 3.0, before_step=inputs)
@@ -245,8 +245,8 @@ def test_controller_lockstep_waits_for_the_channel_and_reports(harness):
     assert max(t for _, t in acks) == pytest.approx(START_S)
     commands = len(rec.msgs['backscatter/command'])
     assert commands >= 1    # one command per processed step, none while waiting
-    harvest_pub.publish(cv.float_msg(1e-5))
-    rate_pub.publish(cv.float_msg(1000.0))
+    harvest_pub.publish(cv.stamped_msg(1e-5, START_S))
+    rate_pub.publish(cv.stamped_msg(1000.0, START_S))
     assert h.wait_for(lambda: max(t for _, t in acks) == pytest.approx(START_S + 0.1))
     # [START_S, START_S + 0.1) backscattered at the samples of START_S: exactly 100 bit
     assert ctrl.slot_executor.bits.bits == pytest.approx(100.0, rel=1e-9)
@@ -325,12 +325,12 @@ def _channel(h, **params):
 
 
 def _channel_io(h):
-    rec = Recorder(h.node, [('harvested_power_w', Float64, stream_qos()),
-                            ('rate_bps', Float64, stream_qos()),
-                            ('uplink_rate_bps', Float64, stream_qos()),
+    rec = Recorder(h.node, [('harvested_power_w', Float64Stamped, stream_qos()),
+                            ('rate_bps', Float64Stamped, stream_qos()),
+                            ('uplink_rate_bps', Float64Stamped, stream_qos()),
                             ('diagnostics', DiagnosticArray, stream_qos())])
     pose_pub = h.node.create_publisher(PoseStamped, 'pose', sensor_qos())
-    cmd_pub = h.node.create_publisher(Float64MultiArray, 'backscatter/command', stream_qos())
+    cmd_pub = h.node.create_publisher(BackscatterCommand, 'backscatter/command', stream_qos())
     return rec, pose_pub, cmd_pub
 
 

@@ -28,7 +28,8 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from process_harness import NodeProcess, Probe
 import pytest
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
@@ -74,12 +75,13 @@ class Io:
         self.probe = probe
         n = probe.node
         self.pose_pub = n.create_publisher(PoseStamped, pose_topic, sensor_qos())
-        self.harvest_pub = n.create_publisher(Float64, 'harvested_power_w', stream_qos())
-        self.rate_pub = n.create_publisher(Float64, 'rate_bps', stream_qos())
-        self.commands = probe.record('backscatter/command', Float64MultiArray, stream_qos(),
+        self.harvest_pub = n.create_publisher(Float64Stamped, 'harvested_power_w', stream_qos())
+        self.rate_pub = n.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
+        self.commands = probe.record('backscatter/command', BackscatterCommand, stream_qos(),
                                      convert=cv.command_from_msg)
-        self.energy = probe.record('energy_j', Float64, stream_qos(), convert=lambda m: m.data)
-        self.bits = probe.record('delivered_bits', Float64, stream_qos(),
+        self.energy = probe.record('energy_j', Float64Stamped, stream_qos(),
+                                   convert=lambda m: m.data)
+        self.bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
                                  convert=lambda m: m.data)
         self.diag = probe.record('diagnostics', DiagnosticArray, stream_qos(),
                                  convert=controller_diag)
@@ -106,8 +108,8 @@ class Io:
             xy = cv.planned_xy_at(plan.q_xy_m, plan.slot_s, now - plan.start_time_s)
         if self.poses_on:
             self.pose_pub.publish(cv.pose_to_msg((xy[0], xy[1], 10.0), now))
-        self.harvest_pub.publish(cv.float_msg(HARVEST_W))
-        self.rate_pub.publish(cv.float_msg(RATE_BPS))
+        self.harvest_pub.publish(cv.stamped_msg(HARVEST_W, now))
+        self.rate_pub.publish(cv.stamped_msg(RATE_BPS, now))
 
     def run(self, seconds):
         self.probe.spin_until(lambda: False, seconds, every=self.tick)
@@ -293,8 +295,8 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
             counts['out'] += 1
             lossy.publish(msg)
     probe.node.create_subscription(PoseStamped, 'pose', relay, sensor_qos())
-    energy = probe.record('energy_j', Float64, stream_qos(), convert=lambda m: m.data)
-    bits = probe.record('delivered_bits', Float64, stream_qos(), convert=lambda m: m.data)
+    energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
+    bits = probe.record('delivered_bits', Float64Stamped, stream_qos(), convert=lambda m: m.data)
     plans = probe.record('plan', cv.Path, latched_qos())
     schedules = probe.record('schedule', Float64MultiArray, latched_qos())
     diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
@@ -330,8 +332,8 @@ def test_clock_jumping_back_crashes_no_node(tmp_path, procs, probe):
              NodeProcess('setpoint_bridge', tmp_path, sets)]
     procs += [p.start() for p in nodes]
     ctrl = nodes[1]
-    energy = probe.record('energy_j', Float64, stream_qos(), convert=lambda m: m.data)
-    bits = probe.record('delivered_bits', Float64, stream_qos(), convert=lambda m: m.data)
+    energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
+    bits = probe.record('delivered_bits', Float64Stamped, stream_qos(), convert=lambda m: m.data)
     diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
     schedules = probe.record('schedule', Float64MultiArray, latched_qos())
     clock = {'t': 100.0, 'wall': time.monotonic()}

@@ -21,7 +21,7 @@ PARAMS = REPO / 'config' / 'uavbc_ros.yaml'
 LAUNCH = REPO / 'launch' / 'uavbc.launch.py'
 CONTRACT_TOPICS = ('plan', 'schedule', 'diagnostics', 'pose', 'energy_j', 'delivered_bits',
                    'harvested_power_w', 'rate_bps', 'uplink_rate_bps', 'backscatter/command',
-                   'setpoint/pose', 'setpoint/velocity', '/clock')
+                   'setpoint/pose', 'setpoint/velocity', '/clock', 'lockstep/ack')
 
 
 def test_generated_parameter_tables_and_yaml_are_up_to_date():
@@ -39,7 +39,9 @@ def test_doc_names_every_topic_key_and_parameter():
     for name in NODE_PARAMETERS:
         assert '`{}`'.format(name) in text, name
     for field in ("label='tau_eta'", "label='slot'", "label='mode_eta_slot'",
-                  '`layout.data_offset` | 3'):
+                  '`layout.data_offset` | 3', 'uavbc_interfaces/Float64Stamped',
+                  'uavbc_interfaces/BackscatterCommand', '`header.stamp`', '`plan_id`',
+                  'Migration from the Float64 layouts'):
         assert field in text, field
 
 

@@ -27,7 +27,8 @@ from rclpy.duration import Duration
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.analysis.bag import iter_raw, read_info
 from uavbc_ros.cli import main as uavbc_main
@@ -50,7 +51,8 @@ DELIVERED = [0.0, 800.0, 2500.0, 4000.0, 9000.0]
 POSE_DY_M = 0.2
 N_POSES = 20
 TYPES = {'plan': PathMsg, 'schedule': Float64MultiArray, 'pose': PoseStamped,
-         'energy_j': Float64, 'delivered_bits': Float64, 'backscatter/command': Float64MultiArray,
+         'energy_j': Float64Stamped, 'delivered_bits': Float64Stamped,
+         'backscatter/command': BackscatterCommand,
          'diagnostics': DiagnosticArray}
 QOS = {'plan': latched_qos, 'schedule': latched_qos, 'pose': sensor_qos}
 
@@ -122,11 +124,11 @@ def recording(tmp_path_factory):
             x, y = _planned_xy(stamp)
             pubs['pose'].publish(cv.pose_to_msg((x, y + POSE_DY_M, 10.0), stamp))
             if k % 2 == 0:
-                pubs['energy_j'].publish(cv.float_msg(ENERGY[k // 2]))
+                pubs['energy_j'].publish(cv.stamped_msg(ENERGY[k // 2], stamp))
             if k % 4 == 0:
-                pubs['delivered_bits'].publish(cv.float_msg(DELIVERED[k // 4]))
+                pubs['delivered_bits'].publish(cv.stamped_msg(DELIVERED[k // 4], stamp))
                 pubs['backscatter/command'].publish(cv.command_to_msg(cv.Command(
-                    cv.Mode((k // 4) % 2), 0.5 * ((k // 4) % 2), k // 4)))
+                    cv.Mode((k // 4) % 2), 0.5 * ((k // 4) % 2), k // 4), stamp_s=stamp))
             if k == 10:  # a replan: new schedule (plan_id 1) and the plan again
                 pubs['plan'].publish(cv.plan_to_path(PLAN_Q, 10.0, START_S, SLOT_S))
                 pubs['schedule'].publish(cv.schedule_to_msg(cv.Schedule(
@@ -288,7 +290,7 @@ def test_replay_over_dds_to_another_process(recording, tmp_path):
     out = tmp_path / 'listener.json'
     listener = subprocess.Popen(
         [sys.executable, str(HERE / 'replay_listener.py'), str(out), '40',
-         '/ub1/energy_j=std_msgs/msg/Float64=reliable',
+         '/ub1/energy_j=uavbc_interfaces/msg/Float64Stamped=reliable',
          '/ub1/plan=nav_msgs/msg/Path=latched',
          '/ub1/pose=geometry_msgs/msg/PoseStamped=best_effort',
          '/clock=rosgraph_msgs/msg/Clock=best_effort'],

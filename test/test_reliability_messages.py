@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.core.pose_gate import PoseGate
 from uavbc_ros.nodes import conversions as cv
@@ -95,9 +96,9 @@ def test_controller_rejects_bad_poses_and_keeps_backscattering_on_good_ones(harn
     sched_pub.publish(cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 0, np.ones(n),
                                                      np.full(n, 0.2))))
     pose_pub = h.node.create_publisher(PoseStamped, 'pose', sensor_qos())
-    rate_pub = h.node.create_publisher(Float64, 'rate_bps', stream_qos())
+    rate_pub = h.node.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
     commands = []
-    h.node.create_subscription(Float64MultiArray, 'backscatter/command',
+    h.node.create_subscription(BackscatterCommand, 'backscatter/command',
                                lambda m: commands.append(cv.command_from_msg(m)), stream_qos())
     h.now_s = START_S + 0.5
     h.settle()
@@ -105,7 +106,7 @@ def test_controller_rejects_bad_poses_and_keeps_backscattering_on_good_ones(harn
 
     def good(t):
         pose_pub.publish(pose_msg((0.0, 0.0, 10.0), t))
-        rate_pub.publish(cv.float_msg(100.0))
+        rate_pub.publish(cv.stamped_msg(100.0, t))
     h.run_until(START_S + 1.0, before_step=good)
     assert ctrl.pose_fresh and commands[-1].mode == cv.Mode.BACKSCATTER
     for msg, fragment in bad_poses(h.now_s) + [
@@ -193,7 +194,7 @@ def test_channel_keeps_last_good_position_on_bad_poses_and_commands(harness):
     h = harness
     chan = h.add(ChannelSim, parameter_overrides=overrides(rate_hz=50.0))
     pose_pub = h.node.create_publisher(PoseStamped, 'pose', sensor_qos())
-    cmd_pub = h.node.create_publisher(Float64MultiArray, 'backscatter/command', stream_qos())
+    cmd_pub = h.node.create_publisher(BackscatterCommand, 'backscatter/command', stream_qos())
     h.settle()
     h.run_until(h.now_s + 0.3, before_step=lambda t: pose_pub.publish(
         pose_msg((5.0, 5.0, 10.0), t)))
@@ -205,9 +206,8 @@ def test_channel_keeps_last_good_position_on_bad_poses_and_commands(harness):
                           (pose_msg((1.0, 1.0, 10.0), now - 1.0), 'out of order')]:
         send_and_wait(h, pose_pub, msg, lambda: chan.pose_rejections, chan.pose_rejections)
         assert fragment in chan.last_pose_rejection
-    bad_cmd = Float64MultiArray(data=[5.0, 0.3, 0.0])
-    cmd_pub.publish(bad_cmd)
-    cmd_pub.publish(Float64MultiArray(data=[1.0, math.nan]))
+    cmd_pub.publish(BackscatterCommand(mode=5, eta=0.3, slot=0))
+    cmd_pub.publish(BackscatterCommand(mode=1, eta=math.nan, slot=0))
     h.run_until(h.now_s + 0.3)
     assert chan.last_sample.harvested_power_w == pytest.approx(harvest, rel=1e-12)
     assert chan.last_sample.rate_bps == 0.0  # still harvest mode

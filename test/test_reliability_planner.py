@@ -17,8 +17,9 @@ from process_harness import NodeProcess, Probe
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from uavbc_interfaces.msg import Float64Stamped
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
@@ -75,7 +76,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
         assert probe.spin_until(lambda: plans and schedules, 60.0), planner.log()
         first = schedules[-1][1]
         pose_pub = probe.node.create_publisher(PoseStamped, 'pose', sensor_qos())
-        energy_pub = probe.node.create_publisher(Float64, 'energy_j', stream_qos())
+        energy_pub = probe.node.create_publisher(Float64Stamped, 'energy_j', stream_qos())
         plan_pub = probe.node.create_publisher(cv.Path, 'plan', latched_qos())
         sched_pub = probe.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
         probe.spin_until(lambda: pose_pub.get_subscription_count() > 0
@@ -88,8 +89,8 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
                                       ((1.0, 1.0, 10.0), now - 60.0, 'map'),
                                       ((1.0, 1.0, 10.0), now + 60.0, 'map')]:
                 pose_pub.publish(cv.pose_to_msg(xyz, stamp, frame_id=frame))
-            energy_pub.publish(cv.float_msg(math.nan))
-            energy_pub.publish(cv.float_msg(-1.0))
+            energy_pub.publish(cv.stamped_msg(math.nan, now))
+            energy_pub.publish(cv.stamped_msg(-1.0, now))
         # the planner's own plan/schedule writers stay; a malformed second writer is ignored
         empty = cv.Path()
         empty.header.frame_id = 'map'

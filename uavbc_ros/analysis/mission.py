@@ -170,7 +170,7 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
         spec = MISSION_TOPIC_SPECS.get(rel or '')
         if spec is None:
             continue
-        if tinfo.msgtype != spec.msgtype:
+        if tinfo.msgtype not in spec.msgtypes:
             raise BagError('bag {}: topic {} has type {}, the mission contract says {}'.format(
                 bag, topic, tinfo.msgtype, spec.msgtype))
         wanted[topic] = spec.name
@@ -214,6 +214,9 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
         poses.append((t_s, _time_s(msg.header.stamp), p.x, p.y, p.z))
     elif rel in series:
         series[rel].append((t_s, float(msg.data)))
+    elif rel == 'backscatter/command' and hasattr(msg, 'mode'):
+        # uavbc_interfaces/BackscatterCommand: the ROS time it holds from is its stamp
+        commands.append((_time_s(msg.header.stamp), float(msg.mode), float(msg.eta)))
     elif rel == 'backscatter/command':
         values = np.asarray(msg.data, dtype=float)
         if values.size != 3:

@@ -41,6 +41,13 @@ class TopicSpec:
     name: str
     msgtype: str
     qos_class: str
+    #: types the topic had before (older bags), still read by report and replay
+    legacy_msgtypes: tuple[str, ...] = ()
+
+    @property
+    def msgtypes(self) -> tuple[str, ...]:
+        """Return every accepted type: the contract's first, then the legacy ones."""
+        return (self.msgtype,) + self.legacy_msgtypes
 
     @property
     def qos(self) -> QosSpec:
@@ -48,17 +55,21 @@ class TopicSpec:
         return QOS_CLASSES[self.qos_class]
 
 
+#: The stamped scalar of the telemetry topics, and their layout before it (older bags).
+STAMPED = 'uavbc_interfaces/msg/Float64Stamped'
+FLOAT64 = 'std_msgs/msg/Float64'
 #: Every topic a mission records, in the order of the contract.
 MISSION_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec('plan', 'nav_msgs/msg/Path', 'latched'),
     TopicSpec('schedule', 'std_msgs/msg/Float64MultiArray', 'latched'),
     TopicSpec('pose', 'geometry_msgs/msg/PoseStamped', 'sensor'),
-    TopicSpec('harvested_power_w', 'std_msgs/msg/Float64', 'reliable'),
-    TopicSpec('rate_bps', 'std_msgs/msg/Float64', 'reliable'),
-    TopicSpec('uplink_rate_bps', 'std_msgs/msg/Float64', 'reliable'),
-    TopicSpec('energy_j', 'std_msgs/msg/Float64', 'reliable'),
-    TopicSpec('delivered_bits', 'std_msgs/msg/Float64', 'reliable'),
-    TopicSpec('backscatter/command', 'std_msgs/msg/Float64MultiArray', 'reliable'),
+    TopicSpec('harvested_power_w', STAMPED, 'reliable', (FLOAT64,)),
+    TopicSpec('rate_bps', STAMPED, 'reliable', (FLOAT64,)),
+    TopicSpec('uplink_rate_bps', STAMPED, 'reliable', (FLOAT64,)),
+    TopicSpec('energy_j', STAMPED, 'reliable', (FLOAT64,)),
+    TopicSpec('delivered_bits', STAMPED, 'reliable', (FLOAT64,)),
+    TopicSpec('backscatter/command', 'uavbc_interfaces/msg/BackscatterCommand', 'reliable',
+              ('std_msgs/msg/Float64MultiArray',)),
     TopicSpec('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable'),
 )
 

@@ -10,10 +10,13 @@ ROS time and messages.
 
 Subscribes: ``plan`` (nav_msgs/Path) and ``schedule`` (std_msgs/Float64MultiArray), both
 reliable transient_local; ``pose`` (geometry_msgs/PoseStamped, QoS ``pose_qos``);
-``harvested_power_w`` and ``rate_bps`` (std_msgs/Float64, from ``channel_sim`` or a real
-front end).  Publishes at ``rate_hz`` on ROS time (``use_sim_time`` honoured):
-``backscatter/command`` ([mode, eta, slot]), ``energy_j``, ``delivered_bits`` (cumulative
-integral of ``rate_bps`` over the backscatter time), and ``diagnostics`` every
+``harvested_power_w`` and ``rate_bps`` (uavbc_interfaces/Float64Stamped, from
+``channel_sim`` or a real front end; each sample is integrated over the time it refers to,
+its stamp, and is fresh for ``channel_timeout_s``).  Publishes at ``rate_hz`` on ROS time
+(``use_sim_time`` honoured; in lockstep once per ``/clock`` step): ``backscatter/command``
+(uavbc_interfaces/BackscatterCommand, stamped with the time it holds from),
+``energy_j``, ``delivered_bits`` (Float64Stamped; cumulative integral of ``rate_bps`` over
+the backscatter time covered by fresh samples), and ``diagnostics`` every
 ``diagnostics_period_s``.
 
 Safety: the node starts in harvest-only mode and stays there until a valid schedule
@@ -40,7 +43,8 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from . import conversions as cv
 from .lockstep import LOCKSTEP_FIELD, LockstepStepper
@@ -126,10 +130,10 @@ class BackscatterController(PoseRejections, Node):
         self._command = self._slots.command_at(0.0)
         self._last_report = None
 
-        self._pub_command = self.create_publisher(Float64MultiArray, 'backscatter/command',
+        self._pub_command = self.create_publisher(BackscatterCommand, 'backscatter/command',
                                                   stream_qos())
-        self._pub_energy = self.create_publisher(Float64, 'energy_j', stream_qos())
-        self._pub_bits = self.create_publisher(Float64, 'delivered_bits', stream_qos())
+        self._pub_energy = self.create_publisher(Float64Stamped, 'energy_j', stream_qos())
+        self._pub_bits = self.create_publisher(Float64Stamped, 'delivered_bits', stream_qos())
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
         # The pair being executed, re-offered latched so that a planner restarted after a
         # crash (whose own latched samples died with it) can resume the mission.
@@ -143,8 +147,9 @@ class BackscatterController(PoseRejections, Node):
                                  latched_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
-        self.create_subscription(Float64, 'harvested_power_w', self._on_harvest, stream_qos())
-        self.create_subscription(Float64, 'rate_bps', self._on_rate, stream_qos())
+        self.create_subscription(Float64Stamped, 'harvested_power_w', self._on_harvest,
+                                 stream_qos())
+        self.create_subscription(Float64Stamped, 'rate_bps', self._on_rate, stream_qos())
         self.lockstep: LockstepStepper | None = None
         if self._p['lockstep']:
             self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
@@ -255,20 +260,9 @@ class BackscatterController(PoseRejections, Node):
             self._pose_xy = accepted[1][:2].copy()
             self._pose_rx_s = now
 
-    def _sample_stamp_s(self) -> float:
-        """Stamp of a std_msgs/Float64 channel sample, which carries none.
-
-        In lockstep the channel publishes one sample per step, after the controller's step
-        and before the next one: it refers to the last processed step.  Otherwise the
-        reception time.
-        """
-        if self.lockstep is not None and self.lockstep.processed_s is not None:
-            return self.lockstep.processed_s
-        return now_s(self)
-
     def _on_sample(self, hold: SampleHold, msg, name: str) -> None:
         try:
-            sample = cv.sample_from_msg(msg, name, low=0.0, stamp_s=self._sample_stamp_s())
+            sample = cv.sample_from_msg(msg, name, low=0.0)
         except ValueError as err:
             self._sample_rejections += 1
             self.get_logger().warning('ignored {} sample: {}'.format(name, err),
@@ -278,10 +272,10 @@ class BackscatterController(PoseRejections, Node):
         if self.lockstep is not None:
             self.lockstep.poll()
 
-    def _on_harvest(self, msg: Float64) -> None:
+    def _on_harvest(self, msg: Float64Stamped) -> None:
         self._on_sample(self._harvest, msg, 'harvested_power_w')
 
-    def _on_rate(self, msg: Float64) -> None:
+    def _on_rate(self, msg: Float64Stamped) -> None:
         self._on_sample(self._rate, msg, 'rate_bps')
 
     # --- execution --------------------------------------------------------------------
@@ -341,10 +335,14 @@ class BackscatterController(PoseRejections, Node):
         self._harvest.prune(now)
         self._rate.prune(now)
         cmd = self._command
+        schedule = self._slots.schedule
+        # every value refers to this tick: the command holds from now, the energy and the
+        # bit count are those integrated up to now
         self._pub_command.publish(cv.command_to_msg(cv.Command(
-            mode=cv.Mode(int(cmd.mode)), eta=cmd.eta, slot_index=max(0, cmd.slot))))
-        self._pub_energy.publish(cv.float_msg(self._slots.buffer.energy_j))
-        self._pub_bits.publish(cv.float_msg(self._slots.bits.bits))
+            mode=cv.Mode(int(cmd.mode)), eta=cmd.eta, slot_index=max(0, cmd.slot)),
+            stamp_s=now, plan_id=schedule.plan_id if schedule is not None else 0))
+        self._pub_energy.publish(cv.stamped_msg(self._slots.buffer.energy_j, now))
+        self._pub_bits.publish(cv.stamped_msg(self._slots.bits.bits, now))
         self._published += 1
 
     def _warn_stale(self, report, now: float) -> None:

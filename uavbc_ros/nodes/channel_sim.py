@@ -1,8 +1,10 @@
 """``channel_sim`` node: a SIMULATED radio channel for the UB (no real radio involved).
 
 From ``pose`` (geometry_msgs/PoseStamped, QoS ``pose_qos``) and ``backscatter/command``
-([mode, eta, slot]) it publishes, at ``rate_hz`` on ROS time and at once when the command
-changes (std_msgs/Float64, reliable volatile depth 10):
+(uavbc_interfaces/BackscatterCommand) it publishes, at ``rate_hz`` on ROS time and at once
+when the command changes (in lockstep: once per ``/clock`` step, when the pose and the
+command of that step are in), uavbc_interfaces/Float64Stamped stamped with the ROS time
+they refer to, reliable volatile depth 10:
 
 * ``harvested_power_w``: DC power the UB harvests while in harvest mode at its position
   (LEH eq. 7a or sigmoid NLEH eq. 7b per ``harvest.model``).  It is published in both
@@ -29,7 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64, Float64MultiArray
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from . import conversions as cv
 from .lockstep import LOCKSTEP_FIELD, LockstepStepper
@@ -75,16 +77,16 @@ class ChannelSim(PoseRejections, Node):
         self._last: ChannelSample | None = None
         self._updates = 0
         self._pose_stamp_s: float | None = None
-        # lockstep: a command has arrived since the last step (the controller sends exactly
-        # one per step, before the channel's step can run)
-        self._command_new = False
-        self._pub_harvest = self.create_publisher(Float64, 'harvested_power_w', stream_qos())
-        self._pub_rate = self.create_publisher(Float64, 'rate_bps', stream_qos())
-        self._pub_uplink = self.create_publisher(Float64, 'uplink_rate_bps', stream_qos())
+        self._command_stamp_s: float | None = None
+        self._pub_harvest = self.create_publisher(Float64Stamped, 'harvested_power_w',
+                                                  stream_qos())
+        self._pub_rate = self.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
+        self._pub_uplink = self.create_publisher(Float64Stamped, 'uplink_rate_bps',
+                                                 stream_qos())
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
-        self.create_subscription(Float64MultiArray, 'backscatter/command', self._on_command,
+        self.create_subscription(BackscatterCommand, 'backscatter/command', self._on_command,
                                  stream_qos())
         self.lockstep: LockstepStepper | None = None
         if self._p['lockstep']:
@@ -117,27 +119,32 @@ class ChannelSim(PoseRejections, Node):
             if self.lockstep is not None:
                 self.lockstep.poll()
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, msg: BackscatterCommand) -> None:
         try:
             command = cv.command_from_msg(msg)
         except ValueError as err:
             self.get_logger().warning('ignored command: {}'.format(err),
                                       throttle_duration_sec=5.0)
             return
+        if self._command_stamp_s is not None and command.stamp_s < self._command_stamp_s:
+            self.get_logger().warning('ignored command stamped {:.3f} s, before the last one '
+                                      '({:.3f} s)'.format(command.stamp_s,
+                                                          self._command_stamp_s),
+                                      throttle_duration_sec=5.0)
+            return
         changed = command.mode != self._mode or command.eta != self._eta
         self._mode, self._eta = command.mode, command.eta
+        self._command_stamp_s = command.stamp_s
         if self.lockstep is not None:
-            self._command_new = True
             self.lockstep.poll()
         elif changed:
             self._update()
 
     def _lockstep_step(self, t_s: float) -> bool:
-        """One lockstep tick at t_s: needs the pose of t_s and the controller's command."""
-        if self._pose_stamp_s is None or self._pose_stamp_s < t_s - 1e-9 or \
-                not self._command_new:
-            return False
-        self._command_new = False
+        """One lockstep tick at t_s: needs the pose and the controller's command of t_s."""
+        for stamp in (self._pose_stamp_s, self._command_stamp_s):
+            if stamp is None or stamp < t_s - 1e-9:
+                return False
         self._update(t_s)
         return True
 
@@ -156,9 +163,11 @@ class ChannelSim(PoseRejections, Node):
                                 cfg.channel.fading, cfg.channel.rician_k_db, self._rng)
         self._last = sample
         self._updates += 1
-        self._pub_harvest.publish(cv.float_msg(sample.harvested_power_w))
-        self._pub_rate.publish(cv.float_msg(sample.rate_bps))
-        self._pub_uplink.publish(cv.float_msg(sample.uplink_rate_bps))
+        # the values at the pose and command of this instant
+        stamp = now_s(self) if stamp_s is None else stamp_s
+        self._pub_harvest.publish(cv.stamped_msg(sample.harvested_power_w, stamp))
+        self._pub_rate.publish(cv.stamped_msg(sample.rate_bps, stamp))
+        self._pub_uplink.publish(cv.stamped_msg(sample.uplink_rate_bps, stamp))
 
     def _publish_diagnostics(self) -> None:
         cfg, last = self._cfg, self._last

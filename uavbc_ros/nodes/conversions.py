@@ -25,6 +25,7 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
 from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from ..core.stamped import StampedSample
 
@@ -243,21 +244,57 @@ def schedule_from_msg(msg: Float64MultiArray, eta_max: float | None = None,
 # --- backscatter/command ----------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class Command:
-    """Current command of the backscatter front end: mode, eta and slot index."""
+    """Current command of the backscatter front end: mode, eta and slot index.
+
+    ``stamp_s`` is the ROS time from which it holds and ``plan_id`` the plan it executes
+    (None / 0 when read from the legacy Float64MultiArray layout, which has neither).
+    """
 
     mode: Mode
     eta: float
     slot_index: int
+    stamp_s: float | None = None
+    plan_id: int = 0
 
 
-def command_to_msg(command: Command) -> Float64MultiArray:
-    """:class:`Command` -> Float64MultiArray, dim 'mode_eta_slot' size 3, [mode, eta, n]."""
+def _check_command(mode_value: float, eta: float, slot: float) -> None:
+    if mode_value not in (0.0, 1.0):
+        raise ValueError('command mode must be 0 (harvest) or 1 (backscatter), got {!r}'.format(
+            mode_value))
+    if not (math.isfinite(eta) and 0.0 <= eta < 1.0):
+        raise ValueError('command eta must be in [0, 1), got {!r}'.format(eta))
+    if not math.isfinite(slot) or slot < 0 or not float(slot).is_integer():
+        raise ValueError('command slot_index must be a whole number >= 0, got {!r}'.format(
+            slot))
+
+
+def command_to_msg(command: Command, stamp_s: float | None = None,
+                   plan_id: int | None = None) -> BackscatterCommand:
+    """:class:`Command` -> uavbc_interfaces/BackscatterCommand stamped ``stamp_s``.
+
+    ``stamp_s`` / ``plan_id`` default to the command's own (0 s / 0 when unset).
+    """
     eta = float(command.eta)
     if not (0.0 <= eta < 1.0):
         raise ValueError('command eta must be in [0, 1), got {!r}'.format(command.eta))
     if int(command.slot_index) < 0:
         raise ValueError('command slot_index must be >= 0, got {!r}'.format(
             command.slot_index))
+    stamp = command.stamp_s if stamp_s is None else stamp_s
+    msg = BackscatterCommand()
+    msg.header.stamp = time_to_msg(0.0 if stamp is None else max(0.0, float(stamp)))
+    msg.mode = int(Mode(command.mode))
+    msg.eta = eta
+    msg.slot = int(command.slot_index)
+    msg.plan_id = int(command.plan_id if plan_id is None else plan_id) & 0xFFFFFFFF
+    return msg
+
+
+def command_to_array_msg(command: Command) -> Float64MultiArray:
+    """:class:`Command` -> the legacy Float64MultiArray layout [mode, eta, n] (old bags)."""
+    eta = float(command.eta)
+    if not (0.0 <= eta < 1.0):
+        raise ValueError('command eta must be in [0, 1), got {!r}'.format(command.eta))
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=COMMAND_DIM_LABEL, size=3, stride=3)]
     msg.layout.data_offset = 0
@@ -265,8 +302,17 @@ def command_to_msg(command: Command) -> Float64MultiArray:
     return msg
 
 
-def command_from_msg(msg: Float64MultiArray) -> Command:
-    """Float64MultiArray of ``backscatter/command`` -> :class:`Command`, validated."""
+def command_from_msg(msg) -> Command:
+    """``backscatter/command`` -> :class:`Command`, validated.
+
+    Accepts uavbc_interfaces/BackscatterCommand (with stamp and plan_id) and the legacy
+    std_msgs/Float64MultiArray layout (dim 'mode_eta_slot' of size 3, [mode, eta, n]).
+    """
+    if hasattr(msg, 'mode'):
+        mode_value, eta, slot = float(msg.mode), float(msg.eta), float(msg.slot)
+        _check_command(mode_value, eta, slot)
+        return Command(mode=Mode(int(mode_value)), eta=eta, slot_index=int(slot),
+                       stamp_s=time_from_msg(msg.header.stamp), plan_id=int(msg.plan_id))
     dims = list(msg.layout.dim)
     if len(dims) != 1 or dims[0].label != COMMAND_DIM_LABEL or dims[0].size != 3:
         raise ValueError('command layout must be one dim {!r} of size 3'.format(
@@ -274,16 +320,9 @@ def command_from_msg(msg: Float64MultiArray) -> Command:
     data = np.asarray(msg.data, dtype=float)
     if data.size != 3 or not np.all(np.isfinite(data)):
         raise ValueError('command data must be 3 finite values, got {}'.format(
-            list(msg.data)))
-    mode_value, eta, slot = data
-    if mode_value not in (0.0, 1.0):
-        raise ValueError('command mode must be 0 (harvest) or 1 (backscatter), got {!r}'.format(
-            mode_value))
-    if not (0.0 <= eta < 1.0):
-        raise ValueError('command eta must be in [0, 1), got {!r}'.format(eta))
-    if slot < 0 or not float(slot).is_integer():
-        raise ValueError('command slot_index must be a whole number >= 0, got {!r}'.format(
-            slot))
+            list(msg.data)[:8]))
+    mode_value, eta, slot = (float(v) for v in data)
+    _check_command(mode_value, eta, slot)
     return Command(mode=Mode(int(mode_value)), eta=float(eta), slot_index=int(slot))
 
 
@@ -313,12 +352,19 @@ def pose_from_msg(msg: PoseStamped, expected_frame: str | None = DEFAULT_FRAME_I
 
 
 def float_msg(value: float) -> Float64:
-    """std_msgs/Float64 carrying ``value``."""
+    """std_msgs/Float64 carrying ``value`` (the legacy layout of the telemetry topics)."""
     return Float64(data=float(value))
 
 
-def float_from_msg(msg: Float64, name: str = 'value', low: float | None = None) -> float:
-    """std_msgs/Float64 -> float, rejecting NaN/inf and values below ``low``."""
+def stamped_msg(value: float, stamp_s: float) -> Float64Stamped:
+    """uavbc_interfaces/Float64Stamped carrying ``value``, valid at ROS time ``stamp_s``."""
+    msg = Float64Stamped(data=float(value))
+    msg.header.stamp = time_to_msg(max(0.0, float(stamp_s)))
+    return msg
+
+
+def float_from_msg(msg, name: str = 'value', low: float | None = None) -> float:
+    """Float64Stamped (or std_msgs/Float64) -> float, rejecting NaN/inf and values < ``low``."""
     value = float(msg.data)
     if not math.isfinite(value):
         raise ValueError('{} must be finite, got {!r}'.format(name, value))

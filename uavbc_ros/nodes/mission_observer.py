@@ -31,7 +31,8 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64, Float64MultiArray, Header
+from std_msgs.msg import Float64MultiArray, Header
+from uavbc_interfaces.msg import Float64Stamped
 
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
@@ -92,8 +93,9 @@ class MissionObserver(Node):
                                  LOCKSTEP_POSE_QOS if lockstep else POSE_QOS['sensor_data'])
         if lockstep:
             self.create_subscription(Header, ACK_TOPIC, self._on_ack, ack_qos())
-        self.create_subscription(Float64, 'energy_j', self._on_energy, SCALAR_QOS)
-        self.create_subscription(Float64, 'delivered_bits', self._on_delivered, SCALAR_QOS)
+        self.create_subscription(Float64Stamped, 'energy_j', self._on_energy, SCALAR_QOS)
+        self.create_subscription(Float64Stamped, 'delivered_bits', self._on_delivered,
+                                 SCALAR_QOS)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, DIAG_QOS)
 
     # --- clock and graph (called from the runner's threads) ---------------------------
@@ -229,7 +231,7 @@ class MissionObserver(Node):
                 self._dev_sum += dev
                 self._dev_n += 1
 
-    def _on_energy(self, msg: Float64) -> None:
+    def _on_energy(self, msg: Float64Stamped) -> None:
         value = float(msg.data)
         with self._lock:
             if self._frozen:
@@ -242,7 +244,7 @@ class MissionObserver(Node):
             if value < 0.0:
                 self._energy_negative += 1
 
-    def _on_delivered(self, msg: Float64) -> None:
+    def _on_delivered(self, msg: Float64Stamped) -> None:
         value = float(msg.data)
         with self._lock:
             if not self._frozen and math.isfinite(value):

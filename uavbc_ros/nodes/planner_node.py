@@ -52,8 +52,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from uavbc_interfaces.msg import Float64Stamped
 
 from . import conversions as cv
 from .log_throttle import KeyedThrottle
@@ -234,7 +235,7 @@ class PlannerNode(Node):
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  POSE_QOS[self.get_parameter('pose_qos').value])
-        self.create_subscription(Float64, 'energy_j', self._on_energy, SCALAR_QOS)
+        self.create_subscription(Float64Stamped, 'energy_j', self._on_energy, SCALAR_QOS)
         # resume: a mission already under way is offered on `schedule` / `plan` (another
         # planner, a standby) or re-offered by the controller on `schedule/active` /
         # `plan/active` (after this planner crashed, its own latched samples are gone)
@@ -610,7 +611,7 @@ class PlannerNode(Node):
         if self._log_throttle.allow(topic):   # one period per topic, not per call site
             self.get_logger().warning('rejected {} message: {}'.format(topic, reason))
 
-    def _on_energy(self, msg: Float64) -> None:
+    def _on_energy(self, msg: Float64Stamped) -> None:
         try:
             self._energy_j = cv.float_from_msg(msg, 'energy_j', low=0.0)
         except ValueError as err:

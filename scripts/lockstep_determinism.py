@@ -1,0 +1,147 @@
+#!/usr/bin/env python3
+"""Measure how repeatable ``uavbc mission`` is: delivered bits across reruns, speeds and load.
+
+Runs the default mission (``channel.fading=none``; ``--duration`` overrides
+``scenario.duration_s``, default the config's 100 s = 200 slots) several times with
+``uavbc mission --summary-json`` and prints, per case, the delivered bits, their spread
+(max - min, relative to the mean), delivered - as_flown and the wall time.  Cases:
+
+* ``reruns``: ``--runs`` missions at the first of ``--speeds`` (lockstep);
+* ``speeds``: one lockstep mission per entry of ``--speeds`` (``max`` allowed);
+* ``busy``: ``--runs`` lockstep missions with ``--busy`` busy-loop processes running;
+* ``free``: with ``--free``, ``--runs`` missions with ``--no-lockstep`` at ``--free-speed``,
+  the free-running clock, for the before/after comparison.
+
+Each case runs in the order given by ``--cases``.  ``--json FILE`` writes every summary.
+Missions are run one at a time on the domain of ``--domain-id`` (default $ROS_DOMAIN_ID).
+
+    python scripts/lockstep_determinism.py --cases reruns speeds busy free --runs 5
+    (then --speeds max 4 20 1 for the speed case, --json FILE to keep the summaries)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+BIN = Path(sys.executable).parent
+BUSY_LOOP = 'while True:\n    pass\n'
+
+
+def mission(args, extra: list[str]) -> dict:
+    """Run one mission; return its summary (with the exit status and the case options)."""
+    with tempfile.TemporaryDirectory(prefix='uavbc_determinism_') as tmp:
+        out = Path(tmp) / 'summary.json'
+        cmd = [str(BIN / 'uavbc'), 'mission', '--set', 'channel.fading=none', '--quiet',
+               '--summary-json', str(out)]
+        if args.duration is not None:
+            cmd += ['--set', 'scenario.duration_s={:g}'.format(args.duration)]
+        if args.domain_id is not None:
+            cmd += ['--domain-id', str(args.domain_id)]
+        cmd += extra
+        wall0 = time.monotonic()
+        done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
+        data = json.loads(out.read_text()) if out.exists() else {}
+        data['exit_code'] = done.returncode
+        data['runner_wall_s'] = time.monotonic() - wall0
+        data['options'] = extra
+        if done.returncode != 0:
+            text = done.stderr.strip()[-300:]
+            print('  mission {} failed ({}): {}'.format(' '.join(extra), done.returncode, text),
+                  file=sys.stderr)
+        return data
+
+
+def describe(name: str, runs: list[dict]) -> dict:
+    """Spread of the delivered bits of ``runs`` and their timings."""
+    ok = [r for r in runs if r.get('exit_code') == 0 and r.get('delivered_bits') is not None]
+    bits = [r['delivered_bits'] for r in ok]
+    out = {'case': name, 'runs': len(runs), 'ok': len(ok)}
+    if bits:
+        mean = sum(bits) / len(bits)
+        planned = ok[0]['planned_bits']
+        out.update({
+            'delivered_min_bits': min(bits), 'delivered_max_bits': max(bits),
+            'spread_rel': (max(bits) - min(bits)) / mean,
+            'gap_to_planned_percent': [100.0 * (b - planned) / planned for b in bits],
+            'delivered_minus_as_flown_percent': [r.get('as_flown_gap_percent') for r in ok],
+            'wall_s': [round(r['wall_time_s'], 2) for r in ok],
+            'step_wall_ms': [r.get('lockstep_step_wall_ms') for r in ok],
+            'options': [' '.join(r['options']) for r in ok],
+        })
+    return out
+
+
+def print_case(result: dict) -> None:
+    """One block of text per case."""
+    print('{case}: {ok}/{runs} missions'.format(**result))
+    if 'spread_rel' not in result:
+        return
+    print('  delivered bits   min {:.9g}  max {:.9g}  spread {:.3g} (relative)'.format(
+        result['delivered_min_bits'], result['delivered_max_bits'], result['spread_rel']))
+    print('  gap to planned   ' + ', '.join('{:+.3f} %'.format(g)
+                                            for g in result['gap_to_planned_percent']))
+    print('  delivered - as flown  ' + ', '.join(
+        'n/a' if g is None else '{:+.2g} %'.format(g)
+        for g in result['delivered_minus_as_flown_percent']))
+    print('  wall             ' + ', '.join('{:.1f} s'.format(w) for w in result['wall_s']))
+    steps = [s for s in result['step_wall_ms'] if s is not None]
+    if steps:
+        print('  step wall time   ' + ', '.join('{:.2f} ms'.format(s) for s in steps))
+    print('  options          ' + ' | '.join(result['options']), flush=True)
+
+
+def main(argv=None) -> int:
+    """Run the cases; exit 0 when every mission completed."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--cases', nargs='+', default=['reruns', 'speeds', 'busy'],
+                        choices=['reruns', 'speeds', 'busy', 'free'])
+    parser.add_argument('--runs', type=int, default=5)
+    parser.add_argument('--speeds', nargs='+', default=['max', '4', '20'])
+    parser.add_argument('--busy', type=int, default=2, help='busy-loop processes (busy case)')
+    parser.add_argument('--free', action='store_true', help='also run the free case')
+    parser.add_argument('--free-speed', default='10')
+    parser.add_argument('--duration', type=float, default=None,
+                        help='scenario.duration_s (default: the configuration, 100 s)')
+    parser.add_argument('--domain-id', type=int, default=None)
+    parser.add_argument('--json', type=Path, default=None)
+    args = parser.parse_args(argv)
+    cases = list(args.cases) + (['free'] if args.free and 'free' not in args.cases else [])
+    results, summaries = [], {}
+    for case in cases:
+        runs: list[dict] = []
+        busy: list[subprocess.Popen] = []
+        try:
+            if case == 'reruns':
+                runs = [mission(args, ['--speed', args.speeds[0]]) for _ in range(args.runs)]
+            elif case == 'speeds':
+                runs = [mission(args, ['--speed', s]) for s in args.speeds]
+            elif case == 'busy':
+                busy = [subprocess.Popen([sys.executable, '-c', BUSY_LOOP])
+                        for _ in range(args.busy)]
+                runs = [mission(args, ['--speed', args.speeds[0]]) for _ in range(args.runs)]
+            elif case == 'free':
+                runs = [mission(args, ['--no-lockstep', '--speed', args.free_speed])
+                        for _ in range(args.runs)]
+        finally:
+            for proc in busy:
+                proc.kill()
+                proc.wait()
+        result = describe(case, runs)
+        print_case(result)
+        results.append(result)
+        summaries[case] = runs
+    if args.json is not None:
+        args.json.write_text(json.dumps({'results': results, 'summaries': summaries},
+                                        indent=2, sort_keys=True) + '\n')
+    return 0 if all(r['ok'] == r['runs'] for r in results) else 1
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
