@@ -8,7 +8,8 @@ Runs the default mission (``channel.fading=none``; ``--duration`` overrides
 
 * ``reruns``: ``--runs`` missions at the first of ``--speeds`` (lockstep);
 * ``speeds``: one lockstep mission per entry of ``--speeds`` (``max`` allowed);
-* ``busy``: ``--runs`` lockstep missions with ``--busy`` busy-loop processes running;
+* ``busy``: ``--busy-runs`` (default ``--runs``) lockstep missions with ``--busy``
+  busy-loop processes running;
 * ``free``: with ``--free``, ``--runs`` missions with ``--no-lockstep`` at ``--free-speed``,
   the free-running clock, for the before/after comparison.
 
@@ -105,6 +106,8 @@ def main(argv=None) -> int:
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--speeds', nargs='+', default=['max', '4', '20'])
     parser.add_argument('--busy', type=int, default=2, help='busy-loop processes (busy case)')
+    parser.add_argument('--busy-runs', type=int, default=None,
+                        help='missions of the busy case (default --runs)')
     parser.add_argument('--free', action='store_true', help='also run the free case')
     parser.add_argument('--free-speed', default='10')
     parser.add_argument('--duration', type=float, default=None,
@@ -125,7 +128,8 @@ def main(argv=None) -> int:
             elif case == 'busy':
                 busy = [subprocess.Popen([sys.executable, '-c', BUSY_LOOP])
                         for _ in range(args.busy)]
-                runs = [mission(args, ['--speed', args.speeds[0]]) for _ in range(args.runs)]
+                runs = [mission(args, ['--speed', args.speeds[0]])
+                        for _ in range(args.busy_runs or args.runs)]
             elif case == 'free':
                 runs = [mission(args, ['--no-lockstep', '--speed', args.free_speed])
                         for _ in range(args.runs)]

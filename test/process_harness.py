@@ -4,7 +4,9 @@
 ROS arguments and the test's environment (ROS_DOMAIN_ID, localhost discovery), logs to a
 file, and can be killed with any signal and restarted.  :class:`Probe` is the test's own
 rclpy node in a private context: it records topics with their reception time, publishes
-inputs, may publish ``/clock``, and spins until a condition holds.
+inputs, may publish ``/clock``, and spins until a condition holds.  :class:`LockstepClock`
+drives ``/clock`` in lockstep from the probe, as ``uavbc mission`` does: a step is
+published only when every lockstep node has reported the previous one.
 """
 
 from __future__ import annotations
@@ -20,8 +22,11 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
 
+from uavbc_ros.core.stamped import lockstep_next_s
 from uavbc_ros.nodes import conversions as cv
+from uavbc_ros.nodes.lockstep import ack_qos, ACK_TOPIC, clock_qos
 
 BIN = Path(sys.executable).parent
 
@@ -188,3 +193,64 @@ class Probe:
         self.node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+
+
+class LockstepClock:
+    """``/clock`` from the probe in lockstep with the nodes in ``names`` (started lockstep:=true).
+
+    :meth:`start` waits until the nodes' ``/clock`` subscriptions and ack publishers are
+    matched, publishes the first time and waits for its reports; :meth:`run_until` steps
+    (``step_s``, cut at the boundaries ``boundaries()`` returns) until ``t_end``.
+    """
+
+    def __init__(self, probe: Probe, names, t0_s: float = 1.0):
+        """Create the publisher and the ack subscription; time starts at ``t0_s``."""
+        self.probe = probe
+        self.names = set(names)
+        self.now_s = t0_s
+        self.acks: dict[str, float] = {}
+        self._pub = probe.node.create_publisher(Clock, '/clock', clock_qos())
+        probe.node.create_subscription(Header, ACK_TOPIC, self._on_ack, ack_qos())
+
+    def _on_ack(self, msg):
+        name, t_s = cv.lockstep_ack_from_msg(msg)
+        self.acks[name] = max(t_s, self.acks.get(name, 0.0))
+
+    def keep_alive(self) -> None:
+        """Re-send the current time (late joiners such as the planner need one)."""
+        self._pub.publish(Clock(clock=cv.time_to_msg(self.now_s)))
+
+    def _reported(self, t_s: float) -> bool:
+        return all(self.acks.get(n, -1.0) >= t_s - 1e-9 for n in self.names)
+
+    def step(self, t_s: float, timeout_s: float = 60.0, every=None) -> None:
+        """Publish ``t_s`` (re-sent every 50 ms) until every node reported it."""
+        self.now_s = t_s
+        msg = Clock(clock=cv.time_to_msg(t_s))
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            self._pub.publish(msg)
+            if self.probe.spin_until(lambda: self._reported(t_s), 0.05, every=every):
+                return
+        raise AssertionError('lockstep: {} did not report t = {} within {} s (acks {})'.format(
+            sorted(n for n in self.names if self.acks.get(n, -1.0) < t_s - 1e-9), t_s,
+            timeout_s, self.acks))
+
+    def start(self, timeout_s: float = 60.0) -> None:
+        """Wait for the lockstep topics to be matched, then publish the first step."""
+        node = self.probe.node
+
+        def matched():
+            clock_subs = {i.node_name for i in node.get_subscriptions_info_by_topic('/clock')}
+            return self.names <= clock_subs and node.count_publishers(
+                node.resolve_topic_name(ACK_TOPIC)) >= len(self.names)
+        assert self.probe.spin_until(matched, timeout_s), 'lockstep nodes not discovered'
+        self.probe.spin_for(0.5)   # both ends of every match
+        self.step(self.now_s, timeout_s)
+
+    def run_until(self, t_end_s: float, step_s: float = 0.05, boundaries=None,
+                  every=None) -> None:
+        """Step up to ``t_end_s``; ``boundaries()`` -> array of times every step must hit."""
+        while self.now_s < t_end_s - 1e-9:
+            cuts = boundaries() if boundaries is not None else None
+            self.step(min(lockstep_next_s(self.now_s, step_s, cuts), t_end_s), every=every)

@@ -223,6 +223,56 @@ def test_controller_credits_no_bits_while_the_channel_is_stale(harness):
     assert min(m.data for m in rec.msgs['energy_j']) >= 0.0
 
 
+def test_controller_rejects_non_finite_and_absurd_samples(harness):
+    # issue 20 D6 / D13: a rate of 1.7e308 made delivered_bits inf; NaN or negative power
+    # was dropped silently.  Every bad sample is counted and nothing published is inf.
+    h = harness
+    ctrl = _controller(h)
+    rec, pose_pub, harvest_pub, rate_pub = _controller_io(h)
+    n = 6
+    _latched_inputs(h, np.zeros((n, 2)), np.ones(n), np.full(n, 0.2))
+    h.now_s = START_S
+    h.settle()
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None)
+    bad = [(rate_pub, 1.7e308), (rate_pub, math.inf), (harvest_pub, math.nan),
+           (harvest_pub, -1e-3)]
+
+    def inputs(t):
+        pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), t))
+        if bad:
+            pub, value = bad.pop()
+            pub.publish(cv.stamped_msg(value, t))
+        else:
+            harvest_pub.publish(cv.stamped_msg(1e-5, t))
+            rate_pub.publish(cv.stamped_msg(100.0, t))
+    h.run_until(START_S + 1.0, before_step=inputs)
+    assert h.wait_for(lambda: rec.last('diagnostics') is not None and int(_diag_values(
+        rec.last('diagnostics'))['rejected_samples']) >= 4)
+    assert 'must be' in _diag_values(rec.last('diagnostics'))['last_sample_rejection']
+    for name in ('energy_j', 'delivered_bits'):
+        assert all(math.isfinite(m.data) for m in rec.msgs[name]), name
+    assert 0.0 < ctrl.slot_executor.bits.bits < 100.0
+
+
+def test_channel_never_publishes_non_finite_values(harness):
+    # issue 20 D14: a pose at z = 1e-160 made channel_sim publish inf harvest and rates
+    h = harness
+    chan = _channel(h)
+    rec, pose_pub, cmd_pub = _channel_io(h)
+    h.settle()
+    command = cv.Command(cv.Mode.BACKSCATTER, 0.3, 0)
+
+    def inputs(t):
+        pose_pub.publish(cv.pose_to_msg((5.0, 0.0, 1e-160), t))   # on the source
+        cmd_pub.publish(cv.command_to_msg(command, stamp_s=t))
+    h.run_until(h.now_s + 1.5, before_step=inputs)   # past one diagnostics period
+    assert h.wait_for(lambda: chan._non_finite > 0)
+    for name in ('harvested_power_w', 'rate_bps', 'uplink_rate_bps'):
+        assert all(math.isfinite(m.data) for m in rec.msgs[name]), name
+    assert h.wait_for(lambda: rec.last('diagnostics') is not None and int(_diag_values(
+        rec.last('diagnostics')).get('non_finite_samples', 0)) > 0)
+
+
 def test_controller_lockstep_waits_for_the_channel_and_reports(harness):
     h = harness
     ctrl = _controller(h, lockstep=True)

@@ -12,8 +12,9 @@ the system from a probe node: the vehicle (poses at the planned position) and th
   plan/active) resumes the mission: same start time and slot count, next plan_id, adopted;
 * the controller is SIGKILLed and restarted: it starts harvest-only and rejoins the
   latched schedule at the current slot;
-* 20 % of the best-effort poses are dropped (seeded relay, controller remapped to it): the
-  mission completes, energy never negative, delivered bits near the plan;
+* 20 % of the best-effort poses are dropped (seeded relay, controller remapped to it), in
+  lockstep (the probe drives /clock, process_harness.LockstepClock): the mission completes,
+  energy never negative, delivered bits near the plan;
 * ``/clock`` jumps back 30 s: no node crashes; the controller does not integrate the jump,
   keeps its buffer and bit count, accepts poses of the new time line and follows the
   schedule by the new mission time.
@@ -26,7 +27,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-from process_harness import NodeProcess, Probe
+from process_harness import LockstepClock, NodeProcess, Probe
 import pytest
 from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
@@ -34,6 +35,7 @@ from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario
+from uavbc_ros.core.stamped import phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 
@@ -275,16 +277,22 @@ def test_controller_restart_starts_safe_and_rejoins(tmp_path, procs, probe):
 
 
 def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
+    # In lockstep (the probe drives /clock), so the delivered bits do not depend on load:
+    # only the dropped poses may change what the controller does.
     cfg_sets = {'scenario.duration_s': 8.0, 'cache.demand_bits': 1e5}
     cfg = load_config(overrides=cfg_sets)
-    start = probe.now_s() + 10.0
+    t0 = 1.0
+    start = t0 + 2.0
+    lockstep = {'use_sim_time': True, 'lockstep': True, 'pose_qos': 'reliable'}
     planner = NodeProcess('planner', tmp_path, {**cfg_sets, 'mission.start_time_s': start,
-                                                'replan.deviation_m': 50.0})
-    ctrl = NodeProcess('backscatter_controller', tmp_path, {'rate_hz': 50.0},
+                                                'replan.deviation_m': 50.0,
+                                                'use_sim_time': True})
+    ctrl = NodeProcess('backscatter_controller', tmp_path,
+                       {'rate_hz': 50.0, 'use_sim_time': True, 'lockstep': True},
                        remaps={'pose': 'pose_lossy'})
     procs += [planner.start(), ctrl.start(),
-              NodeProcess('vehicle_sim', tmp_path, cfg_sets).start(),
-              NodeProcess('channel_sim', tmp_path, cfg_sets).start()]
+              NodeProcess('vehicle_sim', tmp_path, {**cfg_sets, **lockstep}).start(),
+              NodeProcess('channel_sim', tmp_path, {**cfg_sets, **lockstep}).start()]
     rng = np.random.default_rng(20)
     lossy = probe.node.create_publisher(PoseStamped, 'pose_lossy', sensor_qos())
     counts = {'in': 0, 'out': 0}
@@ -296,14 +304,24 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
             lossy.publish(msg)
     probe.node.create_subscription(PoseStamped, 'pose', relay, sensor_qos())
     energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
-    bits = probe.record('delivered_bits', Float64Stamped, stream_qos(), convert=lambda m: m.data)
+    bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
+                        convert=lambda m: (cv.time_from_msg(m.header.stamp), m.data))
     plans = probe.record('plan', cv.Path, latched_qos())
     schedules = probe.record('schedule', Float64MultiArray, latched_qos())
     diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
-    assert probe.spin_until(lambda: schedules and energy, 60.0), planner.log()
-    assert probe.now_s() < start - 0.5, 'nodes started too slowly for the pinned start'
+    adopted = probe.record('schedule/active', Float64MultiArray, latched_qos())
+    clock = LockstepClock(probe, ('vehicle_sim', 'channel_sim', 'backscatter_controller'), t0)
+    clock.start()
+    # time stands still until the plan is there and the controller executes it (it
+    # re-offers the pair it adopted on schedule/active)
+    assert probe.spin_until(lambda: schedules and plans and adopted, 120.0,
+                            every=clock.keep_alive), planner.log() + ctrl.log()
+    sched = cv.schedule_from_msg(schedules[-1][1])
+    cuts = phase_boundaries_s(sched.start_time_s, sched.slot_s, sched.tau)
     end = start + (cfg.num_slots + 1) * cfg.scenario.slot_s
-    probe.spin_until(lambda: probe.now_s() > end + 0.5, 40.0)
+    clock.run_until(end + 0.5, boundaries=lambda: cuts)
+    # the count of the last step (stamped with it) may still be on its way to the probe
+    assert probe.spin_until(lambda: bits and bits[-1][1][0] >= clock.now_s - 1e-6, 30.0)
     assert all(p.alive() for p in procs), [p.log() for p in procs if not p.alive()]
     assert counts['in'] > 100
     assert 0.15 < 1.0 - counts['out'] / counts['in'] < 0.25
@@ -313,8 +331,8 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
                             sched.eta).objective_bits
     assert sched.start_time_s == pytest.approx(start)
     assert min(e for _, e in energy) >= 0.0
-    delivered = bits[-1][1]
-    assert 0.85 * planned < delivered < 1.05 * planned, (delivered, planned)
+    delivered = bits[-1][1][1]
+    assert 0.95 * planned < delivered < 1.01 * planned, (delivered, planned)
     # a harvest-only fallback during a long drop streak is allowed (that is what the pose
     # timeout is for); the controller must come back from it and finish the mission
     fallbacks = [t for t, d in diags if d is not None and 'fallback' in d['_message']]

@@ -60,6 +60,9 @@ from ..core.executor_schedule import (Mode, Schedule, ScheduleError, SlotExecuto
 from ..core.stamped import SampleHold
 
 NODE_NAME = 'backscatter_controller'
+#: Largest accepted harvested_power_w (W) or rate_bps (bit/s) sample: far above any physical
+#: value, low enough that no product with a time can overflow (issue 20 D6).
+SAMPLE_LIMIT = 1e30
 #: Configuration keys this node reads (declared read-only).
 CONFIG_KEYS = ('buffer.capacity_j', 'buffer.initial_energy_j', 'backscatter.circuit_power_w',
                'backscatter.eta_max')
@@ -126,6 +129,7 @@ class BackscatterController(PoseRejections, Node):
         self._harvest = SampleHold(timeout_s)
         self._rate = SampleHold(timeout_s)
         self._sample_rejections = 0
+        self._last_sample_rejection = ''
         self._stale_warned = False
         self._command = self._slots.command_at(0.0)
         self._last_report = None
@@ -263,8 +267,12 @@ class BackscatterController(PoseRejections, Node):
     def _on_sample(self, hold: SampleHold, msg, name: str) -> None:
         try:
             sample = cv.sample_from_msg(msg, name, low=0.0)
+            if sample.value > SAMPLE_LIMIT:
+                raise ValueError('{} must be <= {:g}, got {!r}'.format(
+                    name, SAMPLE_LIMIT, sample.value))
         except ValueError as err:
             self._sample_rejections += 1
+            self._last_sample_rejection = str(err)[:200]
             self.get_logger().warning('ignored {} sample: {}'.format(name, err),
                                       throttle_duration_sec=5.0)
             return
@@ -408,6 +416,7 @@ class BackscatterController(PoseRejections, Node):
             'harvest_age_s': self.channel_age_s(self._harvest, now),
             'rejected_samples': self._sample_rejections + self._harvest.refused
             + self._rate.refused,
+            'last_sample_rejection': self._last_sample_rejection,
             'pose_age_s': self.pose_age_s(now),
             'pose_fresh': self._pose_fresh,
             'plan_deviation_m': self.plan_deviation_m(now),

@@ -26,6 +26,7 @@ nothing); a new ``channel.seed`` restarts the generator.
 
 from __future__ import annotations
 
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
@@ -76,6 +77,7 @@ class ChannelSim(PoseRejections, Node):
         self._eta = 0.0
         self._last: ChannelSample | None = None
         self._updates = 0
+        self._non_finite = 0
         self._pose_stamp_s: float | None = None
         self._command_stamp_s: float | None = None
         self._pub_harvest = self.create_publisher(Float64Stamped, 'harvested_power_w',
@@ -161,6 +163,16 @@ class ChannelSim(PoseRejections, Node):
         sample = sample_channel(self._scenario_at_pose(), self._xyz[:2],
                                 self._mode == cv.Mode.BACKSCATTER, self._eta,
                                 cfg.channel.fading, cfg.channel.rician_k_db, self._rng)
+        values = (sample.harvested_power_w, sample.rate_bps, sample.uplink_rate_bps)
+        if not all(math.isfinite(v) for v in values):
+            # a degenerate pose (e.g. an altitude of 1e-160 m): nothing non-finite goes out
+            # (issue 20 D14); the consumers' samples go stale instead
+            self._non_finite += 1
+            self.get_logger().warning(
+                'channel at pose {} is not finite ({}): not published'.format(
+                    [float(v) for v in self._xyz], [float(v) for v in values]),
+                throttle_duration_sec=5.0)
+            return
         self._last = sample
         self._updates += 1
         # the values at the pose and command of this instant
@@ -180,6 +192,7 @@ class ChannelSim(PoseRejections, Node):
             'mode': 'backscatter' if self._mode == cv.Mode.BACKSCATTER else 'harvest',
             'eta': self._eta,
             'updates': self._updates,
+            'non_finite_samples': self._non_finite,
             'rejected_poses': self.pose_rejections,
             'last_pose_rejection': self.last_pose_rejection,
         }
