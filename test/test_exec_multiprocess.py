@@ -4,7 +4,8 @@ The three console scripts run as separate processes (ROS time = wall time); the 
 a short mission with the real planner, publishes plan and schedule latched, and checks the
 executed mission: energy never negative, delivered bits grow while backscattering and end
 near the planned objective, the vehicle keeps the speed limit, and all nodes exit cleanly
-on SIGINT.
+on SIGINT.  The same three processes then run in lockstep (the test drives /clock), where
+the delivered bits equal the model's bits on the flown poses.
 """
 
 import os
@@ -17,14 +18,18 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
+from process_harness import LockstepClock, NodeProcess, Probe
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile
 from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.core.config import load_config
+from uavbc_ros.core.model import downlink_rate_bps, Scenario
 from uavbc_ros.core.planner import plan_mission
+from uavbc_ros.core.stamped import as_flown_bits, phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 
@@ -160,3 +165,54 @@ def test_vehicle_channel_controller_execute_plan(processes):
         proc.send_signal(signal.SIGINT)
     codes = [proc.wait(timeout=10) for proc, _ in started]
     assert codes == [0, 0, 0], codes
+
+
+def test_lockstep_execution_delivers_the_as_flown_bits(tmp_path):
+    # The same three processes in lockstep, /clock driven by the test: the delivered bits are
+    # the model's bits on the poses flown (as_flown_bits) up to rounding, and two runs of the
+    # controller's inputs give the same count whatever the machine load.
+    cfg = load_config(overrides=CONFIG)
+    result = plan_mission(cfg)
+    assert result.feasible, result.message
+    params = {'scenario.duration_s': CONFIG['scenario.duration_s'], 'use_sim_time': True,
+              'lockstep': True, 'pose_qos': 'reliable'}
+    nodes = [NodeProcess(name, tmp_path, params).start()
+             for name in ('vehicle_sim', 'channel_sim', 'backscatter_controller')]
+    probe = Probe('mp_lockstep')
+    try:
+        bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
+                            convert=lambda m: (cv.time_from_msg(m.header.stamp), m.data))
+        energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
+        poses = probe.record('pose', PoseStamped, QoSProfile(depth=1000),
+                             convert=cv.pose_from_msg)
+        adopted = probe.record('schedule/active', Float64MultiArray, latched_qos())
+        clock = LockstepClock(probe, ('vehicle_sim', 'channel_sim', 'backscatter_controller'))
+        clock.start()
+        start = clock.now_s + 0.5
+        slot_s = cfg.scenario.slot_s
+        plan_pub = probe.node.create_publisher(cv.Path, 'plan', latched_qos())
+        sched_pub = probe.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+        plan_pub.publish(cv.plan_to_path(result.q_xy_m, cfg.scenario.altitude_m, start, slot_s))
+        sched_pub.publish(cv.schedule_to_msg(cv.Schedule(start, slot_s, 0, result.tau,
+                                                         result.eta)))
+        assert probe.spin_until(lambda: adopted, 30.0, every=clock.keep_alive), \
+            nodes[2].log()
+        cuts = phase_boundaries_s(start, slot_s, result.tau)
+        end = start + (cfg.num_slots + 1) * slot_s
+        clock.run_until(end + 0.2, boundaries=lambda: cuts)
+        assert probe.spin_until(lambda: bits and bits[-1][1][0] >= clock.now_s - 1e-6, 30.0)
+        assert all(n.alive() for n in nodes), [n.log() for n in nodes if not n.alive()]
+    finally:
+        codes = [n.stop() for n in nodes]
+        probe.close()
+    assert codes == [0, 0, 0], codes
+    assert min(e for _, e in energy) >= 0.0
+    stamps = np.array([s for _, (s, _xyz) in poses])
+    xy = np.array([xyz[:2] for _, (_s, xyz) in poses])
+    order = np.argsort(stamps)
+    sc = Scenario.from_config(cfg)
+    flown = as_flown_bits(lambda q, e: downlink_rate_bps(sc, q, e), start, slot_s, result.tau,
+                          result.eta, stamps[order], xy[order])
+    delivered = bits[-1][1][1]
+    assert delivered == pytest.approx(flown, rel=1e-9)
+    assert delivered == pytest.approx(result.objective_bits, rel=0.03)

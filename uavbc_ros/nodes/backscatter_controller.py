@@ -346,11 +346,16 @@ class BackscatterController(PoseRejections, Node):
         schedule = self._slots.schedule
         # every value refers to this tick: the command holds from now, the energy and the
         # bit count are those integrated up to now
-        self._pub_command.publish(cv.command_to_msg(cv.Command(
+        command = cv.command_to_msg(cv.Command(
             mode=cv.Mode(int(cmd.mode)), eta=cmd.eta, slot_index=max(0, cmd.slot)),
-            stamp_s=now, plan_id=schedule.plan_id if schedule is not None else 0))
-        self._pub_energy.publish(cv.stamped_msg(self._slots.buffer.energy_j, now))
-        self._pub_bits.publish(cv.stamped_msg(self._slots.bits.bits, now))
+            stamp_s=now, plan_id=schedule.plan_id if schedule is not None else 0)
+        for pub, msg in ((self._pub_command, command),
+                         (self._pub_energy, cv.stamped_msg(self._slots.buffer.energy_j, now)),
+                         (self._pub_bits, cv.stamped_msg(self._slots.bits.bits, now))):
+            if self.lockstep is not None:
+                self.lockstep.publish(pub, msg)
+            else:
+                pub.publish(msg)
         self._published += 1
 
     def _warn_stale(self, report, now: float) -> None:

@@ -177,9 +177,13 @@ class ChannelSim(PoseRejections, Node):
         self._updates += 1
         # the values at the pose and command of this instant
         stamp = now_s(self) if stamp_s is None else stamp_s
-        self._pub_harvest.publish(cv.stamped_msg(sample.harvested_power_w, stamp))
-        self._pub_rate.publish(cv.stamped_msg(sample.rate_bps, stamp))
-        self._pub_uplink.publish(cv.stamped_msg(sample.uplink_rate_bps, stamp))
+        for pub, value in ((self._pub_harvest, sample.harvested_power_w),
+                           (self._pub_rate, sample.rate_bps),
+                           (self._pub_uplink, sample.uplink_rate_bps)):
+            if self.lockstep is not None and stamp_s is not None:
+                self.lockstep.publish(pub, cv.stamped_msg(value, stamp))
+            else:
+                pub.publish(cv.stamped_msg(value, stamp))
 
     def _publish_diagnostics(self) -> None:
         cfg, last = self._cfg, self._last

@@ -57,6 +57,7 @@ class LockstepStepper:
         """Subscribe to ``/clock`` and create the ack publisher on ``node``."""
         self._name = name
         self._step = step
+        self._sent: list[tuple] = []   # (publisher, message) of the last processed step
         self.target_s: float | None = None
         self.processed_s: float | None = None
         self.steps = 0
@@ -66,6 +67,8 @@ class LockstepStepper:
     def _on_clock(self, msg: Clock) -> None:
         t_s = cv.time_from_msg(msg.clock)
         if self.processed_s is not None and t_s <= self.processed_s + STAMP_EPS_S:
+            for publisher, message in self._sent:
+                publisher.publish(message)
             self._pub.publish(cv.lockstep_ack(self._name, self.processed_s))
             return
         if self.target_s is None or t_s > self.target_s:
@@ -80,10 +83,19 @@ class LockstepStepper:
             return None
         return self.target_s
 
+    def publish(self, publisher, message) -> None:
+        """Publish ``message`` for the step being processed (re-sent with a repeated step)."""
+        self._sent.append((publisher, message))
+        publisher.publish(message)
+
     def poll(self) -> None:
         """Run the pending tick if its inputs are there, then report it."""
         t_s = self.waiting_for_s()
-        if t_s is None or not self._step(t_s):
+        if t_s is None:
+            return
+        sent, self._sent = self._sent, []
+        if not self._step(t_s):
+            self._sent = sent
             return
         self.processed_s = t_s
         self.steps += 1

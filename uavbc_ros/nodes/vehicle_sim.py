@@ -146,8 +146,14 @@ class VehicleSim(Node):
         if self._last_t is None or now != self._last_t:
             self._last_t = now
             x, y = self.vehicle.position_xy_m
-            self._pub_pose.publish(cv.pose_to_msg((x, y, self._altitude_m), now,
-                                                  self._p['frame_id']))
+            self._publish(self._pub_pose, cv.pose_to_msg((x, y, self._altitude_m), now,
+                                                         self._p['frame_id']))
+
+    def _publish(self, publisher, msg) -> None:
+        if self.lockstep is not None:
+            self.lockstep.publish(publisher, msg)
+        else:
+            publisher.publish(msg)
 
     def tracking_error_m(self) -> float:
         """Distance from the plan's reference position now (NaN before the first tick)."""
