@@ -18,8 +18,9 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from uavbc_interfaces.msg import Float64Stamped
 
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.evaluate import evaluate_plan
@@ -110,12 +111,12 @@ def test_start_plans_from_the_held_vehicle_and_meets_every_true_constraint(ros):
     assert not response.success and 'no pose' in response.message, response.message
 
     pose_pub = ros.probe.create_publisher(PoseStamped, 'pose', POSE_QOS['sensor_data'])
-    energy_pub = ros.probe.create_publisher(Float64, 'energy_j', SCALAR_QOS)
+    energy_pub = ros.probe.create_publisher(Float64Stamped, 'energy_j', SCALAR_QOS)
     stored_j = 2.0e-4
 
     def hold():
         pose_pub.publish(cv.pose_to_msg([HELD_XY_M[0], HELD_XY_M[1], ALTITUDE_M], time.time()))
-        energy_pub.publish(Float64(data=stored_j))
+        energy_pub.publish(cv.stamped_msg(stored_j, time.time()))
     assert wait_for(lambda: planner._pose is not None and planner._energy_j is not None,
                     20.0, every=hold)
 

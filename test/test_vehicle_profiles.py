@@ -25,7 +25,8 @@ import numpy as np
 from process_harness import Probe
 import pytest
 from rclpy.qos import qos_profile_sensor_data
-from std_msgs.msg import Float64, Float64MultiArray
+from std_msgs.msg import Float64MultiArray
+from uavbc_interfaces.msg import Float64Stamped
 
 from uavbc_ros.core.frames import SetpointYaw, YAW_MODES
 from uavbc_ros.core.vehicle_profiles import get_profile, PROFILES, VEHICLES
@@ -182,7 +183,7 @@ def test_profile_flies_the_plan_and_backscatters(tmp_path, probe, name):
                                                 np.array([m.pose.position.x,
                                                           m.pose.position.y,
                                                           m.pose.position.z])))
-        delivered = probe.record('delivered_bits', Float64, stream_qos(),
+        delivered = probe.record('delivered_bits', Float64Stamped, stream_qos(),
                                  convert=lambda m: m.data)
         diags = probe.record('diagnostics', DiagnosticArray, latched_qos())
 

@@ -205,7 +205,7 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
         spec = MISSION_TOPIC_SPECS.get(rel or '')
         if spec is None:
             continue
-        if tinfo.msgtype != spec.msgtype:
+        if tinfo.msgtype not in spec.msgtypes:
             raise BagError('bag {}: topic {} has type {}, the mission contract says {}'.format(
                 bag, topic, tinfo.msgtype, spec.msgtype))
         wanted[topic] = spec.name
@@ -270,6 +270,9 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
         if not math.isfinite(value):
             raise ValueError('{} must be finite, got {!r}'.format(rel, value))
         series[rel].append((t_s, value))
+    elif rel == 'backscatter/command' and hasattr(msg, 'mode'):
+        # uavbc_interfaces/BackscatterCommand: the ROS time it holds from is its stamp
+        commands.append((_time_s(msg.header.stamp), float(msg.mode), float(msg.eta)))
     elif rel == 'backscatter/command':
         values = np.asarray(msg.data, dtype=float)
         if values.size != 3:

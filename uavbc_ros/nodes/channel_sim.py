@@ -1,8 +1,10 @@
 """``channel_sim`` node: a SIMULATED radio channel for the UB (no real radio involved).
 
 From ``pose`` (geometry_msgs/PoseStamped, QoS ``pose_qos``) and ``backscatter/command``
-([mode, eta, slot]) it publishes, at ``rate_hz`` on ROS time and at once when the command
-changes (std_msgs/Float64, reliable volatile depth 10):
+(uavbc_interfaces/BackscatterCommand) it publishes, at ``rate_hz`` on ROS time and at once
+when the command changes (in lockstep: once per ``/clock`` step, when the pose and the
+command of that step are in), uavbc_interfaces/Float64Stamped stamped with the ROS time
+they refer to, reliable volatile depth 10:
 
 * ``harvested_power_w``: DC power the UB harvests while in harvest mode at its position
   (LEH eq. 7a or sigmoid NLEH eq. 7b per ``harvest.model``).  It is published in both
@@ -24,14 +26,16 @@ nothing); a new ``channel.seed`` restarts the generator.
 
 from __future__ import annotations
 
+import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64, Float64MultiArray
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from . import conversions as cv
+from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
@@ -53,6 +57,7 @@ NODE_PARAMETERS = {
     'frame_id': Field('str', cv.DEFAULT_FRAME_ID, 'expected frame of the pose', ''),
     'diagnostics_period_s': Field('float', 1.0, 'period of the diagnostics message', 's',
                                   low=0.0, low_open=True, high=3600.0),
+    'lockstep': LOCKSTEP_FIELD,
 }
 
 
@@ -74,15 +79,24 @@ class ChannelSim(PoseRejections, Node):
         self._eta = 0.0
         self._last: ChannelSample | None = None
         self._updates = 0
-        self._pub_harvest = self.create_publisher(Float64, 'harvested_power_w', stream_qos())
-        self._pub_rate = self.create_publisher(Float64, 'rate_bps', stream_qos())
-        self._pub_uplink = self.create_publisher(Float64, 'uplink_rate_bps', stream_qos())
+        self._non_finite = 0
+        self._pose_stamp_s: float | None = None
+        self._command_stamp_s: float | None = None
+        self._pub_harvest = self.create_publisher(Float64Stamped, 'harvested_power_w',
+                                                  stream_qos())
+        self._pub_rate = self.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
+        self._pub_uplink = self.create_publisher(Float64Stamped, 'uplink_rate_bps',
+                                                 stream_qos())
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
-        self.create_subscription(Float64MultiArray, 'backscatter/command', self._on_command,
+        self.create_subscription(BackscatterCommand, 'backscatter/command', self._on_command,
                                  stream_qos())
-        self.create_timer(1.0 / self._p['rate_hz'], self._update)
+        self.lockstep: LockstepStepper | None = None
+        if self._p['lockstep']:
+            self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
+        else:
+            self.create_timer(1.0 / self._p['rate_hz'], self._update)
         self.create_timer(self._p['diagnostics_period_s'], self._publish_diagnostics)
         self.get_logger().info('SIMULATED channel: fading {}, harvest model {}, {:g} Hz'.format(
             self._cfg.channel.fading, self._cfg.harvest.model, self._p['rate_hz']))
@@ -105,19 +119,38 @@ class ChannelSim(PoseRejections, Node):
     def _on_pose(self, msg: PoseStamped) -> None:
         accepted = self._pose_input.accept(msg, now_s(self))
         if accepted is not None:
-            self._xyz = accepted[1]
+            self._pose_stamp_s, self._xyz = accepted
+            if self.lockstep is not None:
+                self.lockstep.poll()
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
+    def _on_command(self, msg: BackscatterCommand) -> None:
         try:
             command = cv.command_from_msg(msg)
         except ValueError as err:
             self.get_logger().warning('ignored command: {}'.format(bounded(err)),
                                       throttle_duration_sec=5.0)
             return
+        if self._command_stamp_s is not None and command.stamp_s < self._command_stamp_s:
+            self.get_logger().warning('ignored command stamped {:.3f} s, before the last one '
+                                      '({:.3f} s)'.format(command.stamp_s,
+                                                          self._command_stamp_s),
+                                      throttle_duration_sec=5.0)
+            return
         changed = command.mode != self._mode or command.eta != self._eta
         self._mode, self._eta = command.mode, command.eta
-        if changed:
+        self._command_stamp_s = command.stamp_s
+        if self.lockstep is not None:
+            self.lockstep.poll()
+        elif changed:
             self._update()
+
+    def _lockstep_step(self, t_s: float) -> bool:
+        """One lockstep tick at t_s: needs the pose and the controller's command of t_s."""
+        for stamp in (self._pose_stamp_s, self._command_stamp_s):
+            if stamp is None or stamp < t_s - 1e-9:
+                return False
+        self._update(t_s)
+        return True
 
     def _scenario_at_pose(self) -> Scenario:
         z = float(self._xyz[2])
@@ -125,18 +158,34 @@ class ChannelSim(PoseRejections, Node):
             return self._sc.replace(altitude_m=z)
         return self._sc
 
-    def _update(self) -> None:
+    def _update(self, stamp_s: float | None = None) -> None:
         if self._xyz is None:
             return
         cfg = self._cfg
         sample = sample_channel(self._scenario_at_pose(), self._xyz[:2],
                                 self._mode == cv.Mode.BACKSCATTER, self._eta,
                                 cfg.channel.fading, cfg.channel.rician_k_db, self._rng)
+        values = (sample.harvested_power_w, sample.rate_bps, sample.uplink_rate_bps)
+        if not all(math.isfinite(v) for v in values):
+            # a degenerate pose (e.g. an altitude of 1e-160 m): nothing non-finite goes out
+            # (issue 20 D14); the consumers' samples go stale instead
+            self._non_finite += 1
+            self.get_logger().warning(
+                'channel at pose {} is not finite ({}): not published'.format(
+                    [float(v) for v in self._xyz], [float(v) for v in values]),
+                throttle_duration_sec=5.0)
+            return
         self._last = sample
         self._updates += 1
-        self._pub_harvest.publish(cv.float_msg(sample.harvested_power_w))
-        self._pub_rate.publish(cv.float_msg(sample.rate_bps))
-        self._pub_uplink.publish(cv.float_msg(sample.uplink_rate_bps))
+        # the values at the pose and command of this instant
+        stamp = now_s(self) if stamp_s is None else stamp_s
+        for pub, value in ((self._pub_harvest, sample.harvested_power_w),
+                           (self._pub_rate, sample.rate_bps),
+                           (self._pub_uplink, sample.uplink_rate_bps)):
+            if self.lockstep is not None and stamp_s is not None:
+                self.lockstep.publish(pub, cv.stamped_msg(value, stamp))
+            else:
+                pub.publish(cv.stamped_msg(value, stamp))
 
     def _publish_diagnostics(self) -> None:
         cfg, last = self._cfg, self._last
@@ -149,6 +198,7 @@ class ChannelSim(PoseRejections, Node):
             'mode': 'backscatter' if self._mode == cv.Mode.BACKSCATTER else 'harvest',
             'eta': self._eta,
             'updates': self._updates,
+            'non_finite_samples': self._non_finite,
             'rejected_poses': self.pose_rejections,
             'last_pose_rejection': self.last_pose_rejection,
         }
