@@ -412,7 +412,7 @@ def _committed_energy(bag, scratch):
     try:
         shutil.copytree(bag, scratch)
         repair_bag(scratch)
-        return [deserialize_message(raw, Float64).data for _t, _m, _s, raw
+        return [deserialize_message(raw, Float64Stamped).data for _t, _m, _s, raw
                 in iter_raw(scratch, ['/ub7/energy_j'])]
     except Exception:   # noqa: BLE001 - not written yet (empty file, no channel)
         return []
@@ -428,23 +428,23 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('killed_publishers', namespace='/ub7', context=context)
-    energy = node.create_publisher(Float64, 'energy_j', stream_qos())
+    energy = node.create_publisher(Float64Stamped, 'energy_j', stream_qos())
     try:
         _wait_for(lambda: energy.get_subscription_count() > 0, 40.0, 'the recorder to match')
         # the first sample acknowledged before the rest: until the recorder's reader has
         # matched too, newer samples could push unacknowledged ones out of the depth-10
         # writer history
-        energy.publish(cv.float_msg(0.0))
+        energy.publish(cv.stamped_msg(0.0, 0.0))
         assert energy.wait_for_all_acked(Duration(seconds=10.0))
         for k in range(1, 200):
-            energy.publish(cv.float_msg(float(k)))
+            energy.publish(cv.stamped_msg(float(k), 0.0))
             time.sleep(0.005)
         assert energy.wait_for_all_acked(Duration(seconds=10.0))
         scratch = tmp_path / 'scratch'
         _wait_for(lambda: len(_committed_energy(bag, scratch)) >= 200, 30.0,
                   'the recorder to commit 200 messages while recording')
         for k in range(200, 250):
-            energy.publish(cv.float_msg(float(k)))
+            energy.publish(cv.stamped_msg(float(k), 0.0))
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
@@ -457,7 +457,7 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
     repair = subprocess.run([str(BIN / 'uavbc'), 'bag', 'repair', str(bag)],
                             capture_output=True, text=True, timeout=120, env=dict(os.environ))
     assert repair.returncode == 0, repair.stderr
-    values = [deserialize_message(raw, Float64).data
+    values = [deserialize_message(raw, Float64Stamped).data
               for _t, _m, _s, raw in iter_raw(bag, ['/ub7/energy_j'])]
     assert len(values) >= 200
     assert values == [float(k) for k in range(len(values))]
@@ -465,7 +465,7 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
     with (bag / 'killed_bag.mcap').open('rb') as stream:
         reader = make_reader(stream)
         assert reader.get_summary().statistics.message_count == len(values)
-        mcap_values = [deserialize_message(m.data, Float64).data
+        mcap_values = [deserialize_message(m.data, Float64Stamped).data
                        for _s, _c, m in reader.iter_messages()]
     assert mcap_values == values
     out = tmp_path / 'report'

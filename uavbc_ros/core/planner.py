@@ -35,7 +35,7 @@ from .config import Config, ConfigError
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import (downlink_snr, downlink_snr_at, fixed_trajectory, harvest_power_at,
+from .model import (downlink_snr, downlink_snr_at, harvest_power_at,
                     midpoint, Scenario, squared_distances, straight_line, uplink_rate_at,
                     uplink_rate_bps, via_point)
 from .result import PlanResult, PlanStatus

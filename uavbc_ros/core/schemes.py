@@ -105,7 +105,8 @@ for _scheme in (
         Scheme('fixed-tau', 'tau_n = 0.5, trajectory and eta optimised (LFTau / NLFTau)',
                fixed_tau=True, label='fixed tau'),
         Scheme('fixed-trajectory', 'start -> source-destination midpoint -> end '
-               '(benchmark.fixed_path), tau and eta optimised (LFTra / NLFTra)', trajectory=_midpoint_path,
+               '(benchmark.fixed_path), tau and eta optimised (LFTra / NLFTra)',
+               trajectory=_midpoint_path,
                label='fixed trajectory')):
     register_scheme(_scheme)
 #: The built-in schemes (Table II of the paper).
