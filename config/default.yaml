@@ -18,7 +18,7 @@ radio:  # radio link (eqs. 4-6, 14-18, Lemma 1)
   noise_power_dbw: -90.0  # noise power sigma_d^2 at the destination (and at the UB when uplink_noise_normalised) [dBW]
   bandwidth_hz: 1000000.0  # system bandwidth B [Hz]
   path_loss_exponent: 2.0  # path-loss exponent alpha (eq. 5; not given in the paper)
-  uplink_noise_normalised: true  # divide the uplink SNR by the noise power (MODEL_NOTES 3.1); false takes gamma_u = P_s |h_su|^2 literally
+  uplink_noise_normalised: true  # divide the uplink SNR by the noise power (docs/model.md D1); false takes gamma_u = P_s |h_su|^2 literally
 
 backscatter:  # backscatter circuit
   eta_max: 0.5  # maximum reflection coefficient eta_max (P1:h)

@@ -21,7 +21,7 @@
     radio.noise_power_dbw: -90.0  # noise power sigma_d^2 at the destination (and at the UB when uplink_noise_normalised) [dBW]
     radio.bandwidth_hz: 1000000.0  # system bandwidth B [Hz]
     radio.path_loss_exponent: 2.0  # path-loss exponent alpha (eq. 5; not given in the paper)
-    radio.uplink_noise_normalised: true  # divide the uplink SNR by the noise power (MODEL_NOTES 3.1); false takes gamma_u = P_s |h_su|^2 literally
+    radio.uplink_noise_normalised: true  # divide the uplink SNR by the noise power (docs/model.md D1); false takes gamma_u = P_s |h_su|^2 literally
     # --- backscatter ---
     backscatter.eta_max: 0.5  # maximum reflection coefficient eta_max (P1:h)
     backscatter.circuit_power_w: 1.0e-06  # backscatter circuit power P_c [W]

@@ -58,7 +58,7 @@ NAMED = {
                                            'scenario.destination_xy_m': [-10.0, 5.0],
                                            'scenario.start_xy_m': [0.0, 0.0],
                                            'scenario.end_xy_m': [40.0, 0.0]}),
-    # literal uplink SNR (MODEL_NOTES 3.1): R_u ~ 70 bit/s, so (P1:b) binds; S = 10 kbit
+    # literal uplink SNR (docs/model.md D1): R_u ~ 70 bit/s, so (P1:b) binds; S = 10 kbit
     'literal-uplink-leh': _merge(SHORT, {'radio.uplink_noise_normalised': False,
                                          'cache.demand_bits': 1.0e4}),
 }

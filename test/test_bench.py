@@ -38,11 +38,12 @@ def test_bench_quick_writes_json_and_plot(tmp_path):
     assert report['bcd_nleh']['harvest_model'] == 'nonlinear'
     assert leh['feasible'] and leh['status'] == 'optimal'
     assert len(leh['solve_times_s']) == report['repeats']
-    # the default scenario's golden value (MODEL_NOTES 4: 12.100 Mbit) within 0.1%
+    # the default scenario's golden value (docs/model.md, reference measurements:
+    # 12.100 Mbit) within 0.1%
     assert abs(leh['objective_bits'] - 12.100e6) < 0.001 * 12.1e6
     ipopt = [r for r in report['ipopt'] if r['harvest_model'] == 'linear']
     assert ipopt and ipopt[0]['energy_form'] == 'state' and ipopt[0]['feasible']
-    # IPOPT's local optimum at N = 200 (MODEL_NOTES 4: 12.1037 Mbit)
+    # IPOPT's local optimum at N = 200 (docs/model.md, reference measurements: 12.1037 Mbit)
     assert abs(ipopt[0]['objective_bits'] - 12.1037e6) < 0.0005 * 12.1e6
     # the BCD from IPOPT's own start (the default plan is the multi-start portfolio)
     same = report['bcd_leh_same_start']

@@ -1,4 +1,4 @@
-"""The numerical core (``uavbc_ros.core``) imports without rclpy (STYLE.md rule 1).
+"""The numerical core (``uavbc_ros.core``) imports without rclpy.
 
 A fresh interpreter gets an import hook that refuses every ``rclpy`` module (and the ROS
 message packages, whose Python code imports rclpy's type support), then imports every

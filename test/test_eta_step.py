@@ -38,7 +38,7 @@ def test_exact_eta_matches_convex_solver(seed):
 
 
 def test_slack_caching_gives_eta_max():
-    """MODEL_NOTES 3.5: when (P1:b) is slack the answer is eta_max everywhere."""
+    """docs/model.md D5: when (P1:b) is slack the answer is eta_max everywhere."""
     weights = np.full(5, 1e5)
     phi1 = np.linspace(0.05, 0.2, 5)
     for method in ('exact', 'closed'):

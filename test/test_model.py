@@ -31,7 +31,7 @@ def test_lemma1_rates_by_hand_at_midpoint():
 
 
 def test_literal_uplink_is_tiny():
-    """MODEL_NOTES 3.1: without the noise the uplink rate is ~tens of bit/s."""
+    """docs/model.md D1: without the noise the uplink rate is ~tens of bit/s."""
     sc = scenario(**{'radio.uplink_noise_normalised': False})
     ru = uplink_rate_bps(sc, np.array([[5.0, 0.0]]))[0]
     assert 10.0 < ru < 1000.0
@@ -58,7 +58,7 @@ def test_sigmoid_harvest_limits():
 
 
 def test_energy_margin_is_prefix_sum_with_harvest_first():
-    """Eq. (8) per slot (MODEL_NOTES 3.3): slot n may spend what it harvests itself."""
+    """Eq. (8) per slot (docs/model.md D3): slot n may spend what it harvests itself."""
     sc = scenario(**{'scenario.duration_s': 2.0})
     q = straight_line(sc)
     ph = harvest_power_w(sc, q)

@@ -31,7 +31,7 @@ def assert_true_constraints(result):
 
 
 def test_default_scenario_golden_number():
-    """MODEL_NOTES sec. 4: LEH, alpha=2, sigma=0.5, S=2 Mbit, T=100 s -> about 12.10 Mbit.
+    """docs/model.md, reference measurements: LEH, alpha=2, sigma=0.5, S=2 Mbit -> 12.10 Mbit.
 
     Reference values measured independently on this machine kind: BCD prototype 12.100,
     IPOPT on the full P1 12.1037 Mbit.  The UB flies to (10, 0) and hovers.
@@ -66,7 +66,7 @@ def test_proposed_beats_every_benchmark(model):
     for s, r in results.items():
         assert_true_constraints(r)
         assert r.served_bits <= results['proposed'].served_bits * (1 + 1e-9), s
-    # no cache: the same delivered bits, minus sigma S served (MODEL_NOTES 3.2, Fig. 4)
+    # no cache: the same delivered bits, minus sigma S served (docs/model.md D2, Fig. 4)
     gap = results['proposed'].served_bits - results['no-cache'].served_bits
     assert gap == pytest.approx(0.5 * 2e6, rel=1e-3)
     assert np.allclose(results['fixed-tau'].tau, 0.5)
@@ -138,7 +138,7 @@ def test_unreachable_end_point_is_infeasible():
 
 
 def test_literal_uplink_caching_binds_and_is_respected():
-    """MODEL_NOTES 3.1: literal gamma_u caps delivery at about sigma S; plan stays within."""
+    """docs/model.md D1: literal gamma_u caps delivery at about sigma S; plan stays within."""
     cfg = cfg_with(**{'radio.uplink_noise_normalised': False, 'cache.demand_bits': 1e6,
                       'cache.sigma': 1.0, **SHORT})
     assert not caching_implied(Scenario.from_config(cfg))

@@ -80,7 +80,7 @@ def test_theorem_1_candidate_23b_balances_every_slot():
 
 
 def test_reference_measurement_straight_line():
-    """MODEL_NOTES 3.4: default scenario, straight line, alpha = 2, eta = eta_max.
+    """docs/model.md D4: default scenario, straight line, alpha = 2, eta = eta_max.
 
     Closed form 3.069 Mbit, exact LP 3.137 Mbit (measured with an independent prototype).
     """

@@ -9,7 +9,7 @@ and the backscatter rate R_d of Lemma 1 (with its factor e^{-E} in Theta).
 received power P_r = P_s psi_su |h~_su|^2, harvested power f_EH(P_r) (LEH or sigmoid NLEH),
 uplink rate B log2(1 + P_r / sigma_u^2) and backscatter rate at the destination
 B log2(1 + eta P_r psi_ud |h~_ud|^2 / sigma_d^2), psi = omega_0 d^-alpha (eq. 5).  Their
-average differs from Lemma 1 (MODEL_NOTES 3.9), which is what a Rician mission measures.
+average differs from Lemma 1 (docs/model.md D9), which is what a Rician mission measures.
 No rclpy here.
 """
 

@@ -6,7 +6,7 @@ names are used by the YAML files (``config/default.yaml``), by ``uavbc ... --set
 and by the ROS parameters of the nodes, so a user learns one vocabulary.
 
 The defaults are the values of Sec. V of the paper (Tran et al., arXiv 2011.07955) plus the
-decisions of ``MODEL_NOTES.md`` for what the paper leaves open (path-loss exponent 2,
+modelling decisions of docs/model.md for what the paper leaves open (path-loss exponent 2,
 caching coefficient 0.5, demand 2 Mbit, T = 100 s).
 
 Validation never raises anything but :class:`ConfigError`, whose message names the key and
@@ -116,7 +116,7 @@ SCHEMA: dict[str, Field] = {
     'radio.path_loss_exponent': F('float', 2.0, 'path-loss exponent alpha (eq. 5; not '
                                   'given in the paper)', '', low=1.0, high=6.0),
     'radio.uplink_noise_normalised': F('bool', True, 'divide the uplink SNR by the noise '
-                                       'power (MODEL_NOTES 3.1); false takes gamma_u = '
+                                       'power (docs/model.md D1); false takes gamma_u = '
                                        'P_s |h_su|^2 literally', ''),
     # --- backscatter (eqs. 11-14) ---
     'backscatter.eta_max': F('float', 0.5, 'maximum reflection coefficient eta_max (P1:h)',

@@ -10,7 +10,7 @@ demand, is again a feasibility question left to the planner.
 
 * :func:`eta_exact`: F is increasing in every eta_n, so the optimum value of P1^eta is
   min(F(eta_max), U + sigma S).  When (P1e:b) is slack the answer is eta_max everywhere
-  (MODEL_NOTES 3.5); otherwise a common scale s eta_max with F = U + sigma S is found by
+  (docs/model.md D5); otherwise a common scale s eta_max with F = U + sigma S is found by
   bisection (any point on that level set is optimal; this one keeps the slots' ratios).
 * :func:`eta_closed_form`: eq. (45) as written, with phi_3, phi_4, phi_5 the sums of
   eqs. (40)-(41), clipped to [0, eta_max]; if the result breaks (P1e:b) it is scaled back
@@ -59,7 +59,7 @@ def eta_closed_form(weights_bits: np.ndarray, phi1: np.ndarray, uplink_bits: flo
     """Theorem 2, eq. (45): eta_n = [(phi_3 - phi_4 + phi_5 eta_n^j) / phi_5]_0^eta_max.
 
     phi_3 = U + sigma S, phi_4 = F(eta^j), phi_5 = sum_n w_n phi_1^n / (ln 2 (1 + phi_1^n
-    eta_n^j)) as printed after eq. (41) (a sum over all slots, MODEL_NOTES 3.5).
+    eta_n^j)) as printed after eq. (41) (a sum over all slots, docs/model.md D5).
     """
     eta_prev = np.asarray(eta_prev, dtype=float)
     phi3 = uplink_bits + cached_bits

@@ -1,6 +1,6 @@
 """Evaluate any plan (q, tau, eta) against the TRUE constraints of P1 / P2.
 
-Every plan the planner returns is re-checked here in SI units (MODEL_NOTES 3.6 and 3.8):
+Every plan the planner returns is re-checked here in SI units (docs/model.md D6 and 3.8):
 the convex subproblems are approximations, so only this check decides whether a plan may
 be flown.
 """
@@ -57,7 +57,7 @@ class PlanEvaluation:
 
     ``objective_bits`` is (P1:a): B sum_n tau_n delta_t log2(1 + ...), the bits delivered
     over the backscatter link.  ``served_bits`` adds the cached sigma S bits (the metric the
-    paper plots, MODEL_NOTES 3.2).
+    paper plots, docs/model.md D2).
     """
 
     objective_bits: float

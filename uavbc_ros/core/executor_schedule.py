@@ -4,7 +4,7 @@ Time convention (``docs/model.md``): slot n of a schedule with mission start t_0
 length delta_t spans [t_0 + n delta_t, t_0 + (n + 1) delta_t), n = 0..N.  Inside slot n the
 UB first harvests for (1 - tau_n) delta_t, then backscatters with reflection coefficient
 eta_n for tau_n delta_t (harvest first, so the plan's per-slot energy causality, eq. 8 as
-read in MODEL_NOTES 3.3, can be met in real time).  Before t_0 and after the last slot the
+read in docs/model.md D3, can be met in real time).  Before t_0 and after the last slot the
 UB only harvests (the safe mode); those phases report slot -1 and slot N + 1.
 
 :class:`SlotExecutor` combines the schedule with the :class:`~.energy_buffer.EnergyBuffer`

@@ -29,7 +29,7 @@ class Scenario:
 
     Attributes carry SI units in their names.  ``theta`` is Theta = e^{-E} omega_0^2 /
     sigma_d^2 of Lemma 1.  ``uplink_noise_w`` is the noise the uplink SNR is divided by
-    (sigma_d^2, or 1 when the paper is taken literally, MODEL_NOTES 3.1).
+    (sigma_d^2, or 1 when the paper is taken literally, docs/model.md D1).
     ``cache_credit_bits`` replaces sigma S in (P1:b) when replanning mid-mission (None: use
     sigma S).
     """
@@ -234,7 +234,7 @@ def uplink_snr(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
     """SNR of the source-UB link inside R_u of Lemma 1 (eq. Lemma1_1).
 
     omega_0 P_s / d_su^alpha, divided by sigma_d^2 when ``radio.uplink_noise_normalised``
-    (MODEL_NOTES 3.1) and taken literally otherwise.
+    (docs/model.md D1) and taken literally otherwise.
     """
     return received_power_w(sc, q_xy_m, d2s) / sc.uplink_noise_w
 
@@ -311,7 +311,7 @@ def consumed_energy_j(sc: Scenario, tau: np.ndarray) -> np.ndarray:
 def energy_margin_j(sc: Scenario, q_xy_m: np.ndarray, tau: np.ndarray,
                     d2s: np.ndarray | None = None, power_w: np.ndarray | None = None
                     ) -> np.ndarray:
-    """Per-slot energy-causality margin of eq. (8) / (P1:d), as decided in MODEL_NOTES 3.3.
+    """Per-slot energy-causality margin of eq. (8) / (P1:d), as decided in docs/model.md D3.
 
     margin_n = E_0 + sum_{i<=n} E_h^i - sum_{i<=n} tau_i delta_t P_c >= 0 for every n.
     Within a slot the UB harvests first and backscatters second, so the constraint for slot n

@@ -189,7 +189,7 @@ class Planner:
         """Run the tau and eta steps at a fixed trajectory.
 
         Two alternations; one suffices when (P1:b) is implied, since eta = eta_max then
-        whatever tau is (MODEL_NOTES 3.5) and the tau step already used it.  ``d2``:
+        whatever tau is (docs/model.md D5) and the tau step already used it.  ``d2``:
         ``squared_distances(sc, q)`` when the caller has them (same result).
         """
         rounds = 1 if caching_implied(sc) and opts.eta_method == 'exact' \

@@ -14,7 +14,7 @@ symbolically (shapes: q (N + 1, 2), tau and eta (N + 1,)):
 * caching (P1:b): delivered <= B sum_n tau_n delta_t log2(1 + omega_0 P_s / d_su^alpha
   [/ sigma_d^2]) + sigma S (or the remaining cache credit of a replan, ``cache_budget_bits``);
 * demand (P1:c, optional): delivered >= S;
-* energy causality (P1:d / P2:c, eq. 8 per slot as in MODEL_NOTES 3.3): with the stored
+* energy causality (P1:d / P2:c, eq. 8 per slot as in docs/model.md D3): with the stored
   energy e_n = E_0 + sum_{i<=n} ((1 - tau_i) delta_t P_h(q_i) - tau_i delta_t P_c), e_n >= 0
   for every n; P_h is the linear model (eq. 7a) for P1 and the sigmoid (eq. 7b) for P2.
   By default the cumulative sums are carried by the auxiliary state e (one equality per
@@ -24,7 +24,7 @@ symbolically (shapes: q (N + 1, 2), tau and eta (N + 1,)):
 * end points (P1:f) q_0 = q_I, q_N = q_F (fixed by bounds);
 * 0 <= tau_n <= 1 (P1:g), 0 <= eta_n <= eta_max (P1:h).
 
-Scaling (MODEL_NOTES 3.8): bits in megabits, energies in microjoules, squared steps
+Scaling (docs/model.md D8): bits in megabits, energies in microjoules, squared steps
 divided by (V_max delta_t)^2.  The answer is always re-checked in SI units by
 :func:`uavbc_ros.core.evaluate.evaluate_plan`, whose verdict is the ``feasible`` flag.
 IPOPT meets the (scaled) equality constraints only to its tolerance, so the energy state
@@ -47,7 +47,7 @@ from .evaluate import evaluate_plan, PlanEvaluation
 from .model import (energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line,
                     via_point)
 
-#: Scale factors of the NLP (MODEL_NOTES 3.8).
+#: Scale factors of the NLP (docs/model.md D8).
 BITS_PER_MBIT = 1.0e6
 UJ_PER_J = 1.0e6
 
@@ -91,7 +91,7 @@ class ReferenceResult:
 
     @property
     def served_bits(self) -> float:
-        """Objective plus sigma S (MODEL_NOTES 3.2)."""
+        """Objective plus sigma S (docs/model.md D2)."""
         return self.evaluation.served_bits
 
     def summary(self) -> dict[str, Any]:

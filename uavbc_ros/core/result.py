@@ -80,7 +80,7 @@ class PlanResult:
 
     @property
     def served_bits(self) -> float:
-        """Objective plus sigma S: the paper's plotted 'total throughput' (MODEL_NOTES 3.2)."""
+        """Objective plus sigma S: the paper's plotted 'total throughput' (docs/model.md D2)."""
         return self.evaluation.served_bits
 
     def _planned(self) -> tuple['Scenario', np.ndarray, np.ndarray, np.ndarray]:

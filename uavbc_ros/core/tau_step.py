@@ -15,10 +15,10 @@ the same quantity, so it only decides feasibility, which the planner checks on t
   energy constraints into capacities on the nested prefix sets {0..n} plus box bounds: a
   laminar family, whose feasible set is a polymatroid, so the greedy order by
   r_n / (e_n + c) is optimal (Edmonds).  When the greedy plan violates (P1t:b) (possible only
-  when R_d can exceed R_u, i.e. the literal uplink SNR of MODEL_NOTES 3.1), the LP is solved
+  when R_d can exceed R_u, i.e. the literal uplink SNR of docs/model.md D1), the LP is solved
   by HiGHS instead.
 * :func:`tau_closed_form` implements eq. (23) / eq. (56) as written: candidates (23a) and
-  (23b), keeping the best one that meets the true constraints (MODEL_NOTES 3.4).
+  (23b), keeping the best one that meets the true constraints (docs/model.md D4).
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
 
     Variables [tau (N+1), s (N+1)] with energy states s_n = s_{n-1} + e_n - (e_n + c) tau_n,
     s_{-1} = E_0, s >= 0 (sparse, two nonzeros per row).  Scaled to microjoules and megabits
-    (MODEL_NOTES 3.8).
+    (docs/model.md D8).
     """
     r = np.asarray(prob.bits_per_tau, dtype=float)
     n1 = r.size

@@ -16,7 +16,7 @@ the same first-order bounds are taken in u (docs/model.md, "trajectory step"):
 * (P1q2:c), the caching constraint, is implied for every trajectory when the uplink SNR is
   noise-normalised (R_u^n > R_d^n pointwise, see :func:`caching_implied`) and is then
   omitted; otherwise the planner re-imposes it exactly in the tau/eta steps and accepts a
-  trajectory step only if the re-optimised plan is feasible and no worse (MODEL_NOTES 3.6).
+  trajectory step only if the re-optimised plan is feasible and no worse (docs/model.md D6).
 
 For alpha = 2 the slacks coincide with the paper's z and the subproblem is exactly
 P1.2^q / P2.2^q without (P1q2:c).  The problem is a second-order cone program,

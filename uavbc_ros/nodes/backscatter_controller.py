@@ -1,7 +1,7 @@
 """``backscatter_controller`` node: executes the (tau, eta) schedule slot by slot.
 
 In slot n the UB harvests for (1 - tau_n) delta_t, then backscatters with reflection
-coefficient eta_n for tau_n delta_t (Sec. II-B; MODEL_NOTES 3.3).  An energy buffer
+coefficient eta_n for tau_n delta_t (Sec. II-B; docs/model.md D3).  An energy buffer
 (``buffer.capacity_j``, ``buffer.initial_energy_j``, ``backscatter.circuit_power_w``)
 integrates harvested power minus the circuit consumption and never goes below 0 J: a
 backscatter phase it cannot pay for is shortened and the shortened time is reported.  The

@@ -86,7 +86,7 @@ def _hashable(value: Any) -> Any:
 
 
 def served_bits(cfg: Config, scheme: str, delivered_bits: float) -> float:
-    """Return the paper's plotted 'total throughput' (MODEL_NOTES 3.2): delivered + cached.
+    """Return the paper's plotted 'total throughput' (docs/model.md D2): delivered + cached.
 
     The no-caching benchmarks (LNC/NLNC) have sigma = 0, so nothing is added for them.
     """
