@@ -17,7 +17,13 @@ from package_info import PACKAGE_NAME, REPO_ROOT
 import pytest
 
 #: import name -> distribution name, where they differ.
-DISTRIBUTION = {'yaml': 'pyyaml'}
+DISTRIBUTION = {'yaml': 'pyyaml',
+                # backports.zstd: rosbags' own dependency for zstd-compressed bags (< 3.14)
+                'backports': 'rosbags'}
+#: Standard-library modules of newer Pythons, imported with a fallback (zstd in 3.14).
+NEWER_STDLIB = {'compression'}
+#: The project's own message packages (interfaces/), built by scripts/build_interfaces.py.
+OWN_ROS_PACKAGES = {'uavbc_interfaces', 'px4_msgs'}
 #: package.xml key of each runtime distribution.
 ROSDEP_KEY = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'pyyaml': 'python3-yaml',
               'matplotlib': 'python3-matplotlib', 'cvxpy': 'python3-cvxpy-pip',
@@ -79,6 +85,11 @@ def test_runtime_imports_are_install_requires_or_extras(setup_kwargs):
     extras = {k: {_name(r) for r in v} for k, v in setup_kwargs['extras_require'].items()}
     problems = []
     for module, users in sorted(_third_party_imports().items()):
+        if module in NEWER_STDLIB:
+            continue
+        if module in OWN_ROS_PACKAGES:
+            assert (REPO_ROOT / 'interfaces' / module / 'package.xml').is_file(), module
+            continue
         dist = DISTRIBUTION.get(module, module).replace('_', '-')
         if ROS_MODULE.match(module):
             ok = 'ros-jazzy-' + dist in extras['ros']

@@ -147,9 +147,11 @@ def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
             [(r - prob.uplink_bits_per_tau) / b_scale, np.zeros(n1)])[None, :])
         b_ub = np.array([prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1
-    import scipy.optimize  # here: the import takes 0.3 s and most plans never get here
-    res = scipy.optimize.linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
-                                 bounds=bounds, method='highs')
+    # imported here: the import takes 0.3 s and most plans never get here (a plain
+    # `import scipy.optimize` would make `scipy` a local name of the whole function)
+    from scipy.optimize import linprog
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
+                  bounds=bounds, method='highs')
     if res.status != 0:
         raise SubproblemError('tau LP (HiGHS) failed: ' + str(res.message))
     return np.clip(res.x[:n1], 0.0, 1.0)
@@ -188,9 +190,9 @@ def tau_lp_capped(prob: TauProblem) -> np.ndarray:
         np.concatenate([-u / b_scale, np.zeros(n1), [1.0]])]))
     b_ub = np.array([0.0, prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1 + [(None, None)]
-    import scipy.optimize  # (see tau_lp)
-    res = scipy.optimize.linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
-                                 bounds=bounds, method='highs')
+    from scipy.optimize import linprog  # here, as in tau_lp
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
+                  bounds=bounds, method='highs')
     if res.status != 0:
         raise SubproblemError('capped tau LP (HiGHS) failed: ' + str(res.message))
     return _repair_energy(prob, np.clip(res.x[:n1], 0.0, 1.0))

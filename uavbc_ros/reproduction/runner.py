@@ -18,7 +18,6 @@ import multiprocessing
 import os
 from pathlib import Path
 import signal
-import sys
 import time
 from typing import Any, Callable, Iterable
 
@@ -32,16 +31,16 @@ PR_SET_PDEATHSIG = 1
 
 
 def code_version() -> str:
-    """Hash of the planner's source: every :mod:`uavbc_ros.core` module it loads, and this one.
+    """Hash of the planner's source: every file of :mod:`uavbc_ros.core`, and this module.
 
-    Editing any of them invalidates the cached points; unrelated modules do not.
+    Editing any of them invalidates the cached points; the commands, nodes and analysis code
+    do not.  The set of files is fixed (not the modules a process happens to have imported),
+    so every process, a test run or a dask worker, computes the same key.
     """
-    from ..core import planner  # noqa: F401  (loads the modules the plans depend on)
-
+    core = Path(__file__).resolve().parents[1] / 'core'
     paths = {Path(__file__).resolve()}
-    for name, module in list(sys.modules.items()):
-        if name.startswith('uavbc_ros.core') and getattr(module, '__file__', None):
-            paths.add(Path(module.__file__).resolve())
+    paths.update(p.resolve() for p in core.iterdir()
+                 if p.is_file() and p.suffix in ('.py', '.c', '.h'))
     digest = hashlib.sha256(str(SUMMARY_VERSION).encode())
     for path in sorted(paths):
         digest.update(path.name.encode())
