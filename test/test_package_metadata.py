@@ -106,7 +106,11 @@ def _imported_top_level_modules(*folders: str) -> dict:
 
 
 def test_every_imported_ros_package_is_declared_and_installable():
-    """Each ROS package the code imports is in package.xml and in requirements.txt."""
+    """Each ROS package the code imports is in package.xml and in requirements.txt.
+
+    The project's own message packages (``interfaces/``) are built from source by
+    ``scripts/build_interfaces.py`` instead of coming from a wheel.
+    """
     declared = _depends('depend', 'exec_depend', 'build_depend')
     requirements = {re.split(r'[\[=<> ]', line.strip())[0].lower()
                     for line in (REPO_ROOT / 'requirements.txt').read_text().splitlines()
@@ -118,6 +122,8 @@ def test_every_imported_ros_package_is_declared_and_installable():
         if module not in declared:
             problems.append('{} (imported by {}) is not a package.xml dependency'.format(
                 module, sorted(users)))
+        if (REPO_ROOT / 'interfaces' / module / 'package.xml').is_file():
+            continue    # the project's own message package, built by make venv
         wheel = 'ros-jazzy-' + module.replace('_', '-')
         if wheel not in requirements:
             problems.append('{} (imported by {}) needs {} in requirements.txt'.format(
