@@ -131,7 +131,9 @@ def test_requirement_files_match_setup_and_are_pinned(setup_kwargs):
     declared = {_name(r) for r in setup_kwargs['install_requires']} | \
         {_name(r) for r in setup_kwargs['extras_require']['ros']}
     assert declared <= set(runtime)
-    extra = set(runtime) - declared - {'setuptools', 'wheel'}
+    # build tools of the environment: the editable install, and catkin_pkg, which
+    # ament_cmake runs to read package.xml when make venv builds interfaces/
+    extra = set(runtime) - declared - {'setuptools', 'wheel', 'catkin-pkg'}
     assert not [n for n in extra if not n.startswith('ros-jazzy-')], extra
     assert set(tests) == {_name(r) for r in setup_kwargs['extras_require']['test']} - declared
     assert not set(runtime) & set(tests)
