@@ -153,8 +153,8 @@ def run(args) -> dict:
     def on_plan(msg):
         state['plans'] += 1
         state['plan_msg'] = msg
-    node.create_subscription(Float64Stamped, 'energy_j', on_energy, stream_qos())
-    node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, stream_qos())
+    counted = [node.create_subscription(Float64Stamped, 'energy_j', on_energy, stream_qos()),
+               node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, stream_qos())]
     node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, stream_qos())
     node.create_subscription(Float64MultiArray, 'schedule', on_schedule, latched_qos())
     node.create_subscription(cv.Path, 'plan', on_plan, latched_qos())
@@ -192,9 +192,12 @@ def run(args) -> dict:
     try:
         # /clock is held at SIM_START_S (ROS timers do not fire) until the plan is latched
         # and every node's output is matched; then the nodes get SETTLE_S to settle
+        # Both counted topics: energy_j alone was checked, and a CI run then lost the first
+        # delivered_bits sample (400 of 401) while energy_j had all 401.
         ready = spin_wall(args.startup_timeout, lambda: (
             'schedule' in state and all(node.count_publishers(t) >= 1 for t in (
-                'energy_j', 'pose', 'harvested_power_w'))))
+                'energy_j', 'delivered_bits', 'pose', 'harvested_power_w'))
+            and all(sub.get_publisher_count() >= 1 for sub in counted)))
         # The probe seeing the controller's writer does not mean that writer has matched
         # the probe's reader yet (discovery is per side; a dropped announcement is repaired
         # after about 3 s): samples sent before that are not delivered (volatile) and would
