@@ -9,6 +9,11 @@ separate processes (``use_sim_time``, localhost DDS, the caller's ``ROS_DOMAIN_I
   received equals the controller's own count of published ticks (diagnostics value
   ``published_samples``, read after the clock was frozen; the one tick that may run in the
   same clock step after the diagnostics is allowed);
+* the clock is back-pressured: it advances only while the newest sample received on both
+  counted topics is at most ``--max-lag-ticks`` controller periods old, so a probe that is
+  descheduled on a loaded machine never lets the controller's keep-last writer (depth 10)
+  overwrite samples the probe has not taken yet.  ``--speed`` is therefore an upper bound;
+  the summary reports the speed reached (``achieved_speed``);
 * no ``plan``/``schedule`` lost: the plan_ids received are contiguous;
 * resident memory (psutil RSS) of every node grows less than ``--max-growth`` between 25 %
   and 100 % of the mission;
@@ -52,6 +57,9 @@ def parse_args(argv):
     parser.add_argument('--clock-hz', type=float, default=200.0, help='/clock rate (wall)')
     parser.add_argument('--controller-hz', type=float, default=50.0,
                         help='controller rate_hz (ROS time)')
+    parser.add_argument('--max-lag-ticks', type=float, default=3.0,
+                        help='hold the clock while the newest counted sample is older than '
+                             'this many controller periods (back-pressure; 1 < value < 10)')
     parser.add_argument('--max-growth', type=float, default=0.10,
                         help='largest allowed RSS growth from 25 %% to 100 %% of the mission')
     parser.add_argument('--startup-timeout', type=float, default=180.0, help='[s] wall')
@@ -61,6 +69,9 @@ def parse_args(argv):
     args = parser.parse_args(argv)
     if args.slots < 4 or args.slot_s <= 0.0 or args.speed <= 0.0 or args.clock_hz <= 0.0:
         parser.error('--slots >= 4, --slot-s, --speed and --clock-hz > 0 are required')
+    if not 1.0 < args.max_lag_ticks < 10.0:
+        parser.error('--max-lag-ticks must be in (1, 10) (the writer keeps 10 samples), '
+                     'got {:g}'.format(args.max_lag_ticks))
     return args
 
 
@@ -99,6 +110,7 @@ def run(args) -> dict:
     import psutil
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import HistoryPolicy
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64MultiArray
     from uavbc_interfaces.msg import Float64Stamped
@@ -130,16 +142,27 @@ def run(args) -> dict:
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     counts = {'energy_j': 0, 'delivered_bits': 0}
+    #: stamps [s] received per counted topic, to name a lost tick when one is missing
+    stamps = {'energy_j': [], 'delivered_bits': []}
     state = {'energy_min': float('inf'), 'bits': 0.0, 'diag': None, 'plan_ids': [],
-             'plans': 0}
+             'plans': 0, 'held_wall_s': 0.0}
 
     def on_energy(msg):
         counts['energy_j'] += 1
+        stamps['energy_j'].append(cv.time_from_msg(msg.header.stamp))
         state['energy_min'] = min(state['energy_min'], msg.data)
 
     def on_bits(msg):
         counts['delivered_bits'] += 1
+        stamps['delivered_bits'].append(cv.time_from_msg(msg.header.stamp))
         state['bits'] = msg.data
+
+    max_lag_s = args.max_lag_ticks / args.controller_hz
+
+    def behind() -> bool:
+        # the probe lags: the newest sample of some counted topic is too old to advance
+        newest = min((v[-1] if v else SIM_START_S) for v in stamps.values())
+        return sim['t'] - newest > max_lag_s
 
     def on_diag(msg):
         for status in msg.status:
@@ -153,8 +176,11 @@ def run(args) -> dict:
     def on_plan(msg):
         state['plans'] += 1
         state['plan_msg'] = msg
-    counted = [node.create_subscription(Float64Stamped, 'energy_j', on_energy, stream_qos()),
-               node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, stream_qos())]
+    # keep-all readers: the probe's own queue never drops what the writer delivered
+    probe_qos = stream_qos()
+    probe_qos.history = HistoryPolicy.KEEP_ALL
+    counted = [node.create_subscription(Float64Stamped, 'energy_j', on_energy, probe_qos),
+               node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, probe_qos)]
     node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, stream_qos())
     node.create_subscription(Float64MultiArray, 'schedule', on_schedule, latched_qos())
     node.create_subscription(cv.Path, 'plan', on_plan, latched_qos())
@@ -174,8 +200,10 @@ def run(args) -> dict:
                 return True
             now = time.monotonic()
             if now >= next_clock:
-                if advance:
+                if advance and not behind():
                     sim['t'] += args.speed * (now - last)
+                elif advance:
+                    state['held_wall_s'] += now - last
                 last = now
                 publish_clock()
                 next_clock = now + period
@@ -224,6 +252,9 @@ def run(args) -> dict:
         rss['100%'] = {n: p.memory_info().rss for n, p in ps.items()}
         summary['run_wall_s'] = round(time.monotonic() - t_run, 2)
         summary['sim_s'] = round(end_s - sched.start_time_s, 3)
+        summary['achieved_speed'] = round(summary['sim_s'] / max(summary['run_wall_s'], 1e-9),
+                                          2)
+        summary['clock_held_wall_s'] = round(state['held_wall_s'], 3)
         # frozen clock: no ROS timer fires; everything published is delivered by now
         spin_wall(2.0)
         before = dict(counts)
@@ -253,8 +284,14 @@ def run(args) -> dict:
         })
         for topic in counts:
             if not 0 <= counts[topic] - published <= 1:
-                summary['failed'].append('{}: received {} of {} published'.format(
-                    topic, counts[topic], published))
+                got = stamps[topic]
+                gaps = sorted(zip((b - a for a, b in zip(got, got[1:])), got), reverse=True)
+                summary['failed'].append(
+                    '{}: received {} of {} published (first stamp {}, widest gaps {})'.format(
+                        topic, counts[topic], published,
+                        '{:.3f} s'.format(got[0]) if got else 'none',
+                        ', '.join('{:.3f} s after {:.3f} s'.format(g, t)
+                                  for g, t in gaps[:2])))
         ids = summary['plan_ids']
         if ids != list(range(ids[0], ids[-1] + 1)):
             summary['failed'].append('schedule plan_ids not contiguous: {}'.format(ids))
