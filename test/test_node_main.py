@@ -73,7 +73,7 @@ def test_node_exits_0_on_sigterm(tmp_path, exe):
 def test_planner_interrupted_while_planning_exits_at_once_and_quietly(tmp_path):
     """SIGINT during a long initial plan (N = 8000, seconds): the solve is cancelled.
 
-    The planner exits before the plan is finished (Planner.cancel stops the BCD at its next
+    The planner exits before the plan is finished (Planner.shutdown stops the BCD at its next
     iteration) and leaves no rclpy task error in the log (the pool is drained before the
     executor's guard condition is destroyed).  N = 8000 takes seconds with the compiled step
     solver, so the plan is still being solved when the signal comes.  The start line names

@@ -1,15 +1,15 @@
 """BCD planner (Algorithms 1 and 2): true constraints, monotone history, golden numbers."""
 
 import threading
-import time
 
 import numpy as np
 import pytest
 
+from uavbc_ros.core.cancel import CancelToken
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.cvxpy_steps import JointStep, TrajectoryStep
 from uavbc_ros.core.model import energy_margin_j, Scenario
-from uavbc_ros.core.planner import plan_mission, Planner, replan, SCHEMES
+from uavbc_ros.core.planner import plan_mission, Planner, replan, SCHEMES, SolverOptions
 from uavbc_ros.core.result import PlanStatus
 from uavbc_ros.core.trajectory_step import caching_implied
 
@@ -305,26 +305,77 @@ def test_repeated_initial_paths_are_run_once():
     assert len(again) == 2 and np.array_equal(again[1], paths[0] + 1e-3)
 
 
-def test_cancel_stops_a_long_plan_at_its_next_iteration():
-    """Planner.cancel (node shutdown) ends a running N = 8000 plan within a second.
+class _RunningToken(CancelToken):
+    """A token that tells when its plan first checks it (a BCD iteration has begun)."""
 
-    N = 8000 plans in about 2 s with the compiled step solver (N = 2000 in 0.9 s, too close
-    to the 0.3 s this test waits).
+    def __init__(self):
+        super().__init__()
+        self.checked = threading.Event()
+
+    @property
+    def cancelled(self) -> bool:
+        self.checked.set()
+        return super().cancelled
+
+
+class _CancelAfter(CancelToken):
+    """A token that reads as cancelled from its k-th check on (deterministic cancel)."""
+
+    def __init__(self, k):
+        super().__init__()
+        self.checks, self.k = 0, k
+
+    @property
+    def cancelled(self) -> bool:
+        self.checks += 1
+        return self.checks >= self.k
+
+
+def test_cancel_stops_a_running_plan_and_not_later_ones():
+    """Planner.cancel ends a running N = 8000 plan (status cancelled); the next plan runs.
+
+    No wall-time bound: the plan is known to be running (its token was checked) when it is
+    cancelled, and it must return with ``cancelled``, not finish its iterations.
     """
     planner = Planner()
     cfg = cfg_with(**{'scenario.duration_s': 4000.0})          # N = 8000, seconds to plan
+    sc, opts = Scenario.from_config(cfg), SolverOptions.from_config(cfg)
+    token = _RunningToken()
     out = {}
     worker = threading.Thread(
-        target=lambda: out.setdefault('r', plan_mission(cfg, planner=planner)))
+        target=lambda: out.setdefault('r', planner.plan(sc, options=opts, cancel=token)))
     worker.start()
-    time.sleep(0.3)
-    t0 = time.monotonic()
+    assert token.checked.wait(timeout=120.0)
     planner.cancel()
-    worker.join(timeout=5.0)
+    worker.join(timeout=120.0)
     assert not worker.is_alive()
-    assert time.monotonic() - t0 < 1.0
     result = out['r']
-    assert result.status == PlanStatus.TIME_LIMIT and result.message == 'cancelled'
+    assert result.status == PlanStatus.CANCELLED and result.message == 'cancelled'
     assert result.q_xy_m.shape == (8001, 2)
     assert result.evaluation.constraints['speed'].holds
     assert result.evaluation.constraints['energy_causality'].holds
+    # cancel() is not permanent: the same planner plans the next call to the end
+    again = planner.plan(Scenario.from_config(cfg_with()), options=SolverOptions.from_config(
+        cfg_with()))
+    assert again.status == PlanStatus.OPTIMAL
+
+
+def test_cancel_token_stops_only_its_own_call_and_shutdown_stops_all():
+    cfg = cfg_with()
+    sc, opts = Scenario.from_config(cfg), SolverOptions.from_config(cfg)
+    planner = Planner()
+    full = planner.plan(sc, options=opts)
+    early = planner.plan(sc, options=opts, cancel=_CancelAfter(3))
+    assert full.status == PlanStatus.OPTIMAL
+    assert early.status == PlanStatus.CANCELLED
+    assert early.iterations < full.iterations
+    # the best plan so far: every true constraint of the start still holds, objective kept
+    assert early.evaluation.constraints['speed'].holds
+    assert early.objective_bits <= full.objective_bits * (1 + 1e-12)
+    assert early.history_bits == sorted(early.history_bits)
+    before = CancelToken()
+    before.cancel()
+    at_once = planner.plan(sc, options=opts, cancel=before)
+    assert at_once.status == PlanStatus.CANCELLED and at_once.iterations == 0
+    planner.shutdown()
+    assert planner.plan(sc, options=opts).status == PlanStatus.CANCELLED

@@ -23,6 +23,7 @@ _API = {
     'ConfigError': 'uavbc_ros.core.config',
     'plan_mission': 'uavbc_ros.core.planner',
     'Planner': 'uavbc_ros.core.planner',
+    'CancelToken': 'uavbc_ros.core.cancel',
     'PlanResult': 'uavbc_ros.core.result',
     'PlanStatus': 'uavbc_ros.core.result',
     'Scenario': 'uavbc_ros.core.model',

@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 from . import slot_ipm
+from .cancel import CancelToken
 from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config, ConfigError
 from .eta_step import eta_closed_form, eta_exact
@@ -128,16 +129,30 @@ class Planner:
     def __init__(self, clock=time.perf_counter):
         """Planner whose ``solver.time_limit_s`` is measured by ``clock()`` [s]."""
         self._cache = _StepCache()
-        self._cancel = threading.Event()
+        self._shutdown = threading.Event()
+        self._active: set[CancelToken] = set()
+        self._active_lock = threading.Lock()
         self._clock = clock
 
     def cancel(self) -> None:
-        """Stop every running and later :meth:`plan` at its next BCD iteration (shutdown).
+        """Cancel every :meth:`plan` running now; later calls run normally.
 
-        The plans then return with status ``time_limit`` and the message ``cancelled``; each
-        still meets every true constraint it met when it stopped.
+        Each running plan returns at its next BCD iteration with status ``cancelled`` and
+        the best plan found so far, which still meets every true constraint it met when it
+        stopped.  To cancel one call only, pass it a :class:`.cancel.CancelToken`.
         """
-        self._cancel.set()
+        with self._active_lock:
+            for token in self._active:
+                token.cancel()
+
+    def shutdown(self) -> None:
+        """Cancel every running plan and every later one (process shutdown)."""
+        self._shutdown.set()
+        self.cancel()
+
+    def stopping(self, token: CancelToken) -> bool:
+        """Tell whether a plan holding ``token`` must stop (cancelled or shut down)."""
+        return token.cancelled or self._shutdown.is_set()
 
     # --- the three blocks ---------------------------------------------------------------
     @staticmethod
@@ -203,25 +218,38 @@ class Planner:
     # --- Algorithm 1 / 2 ----------------------------------------------------------------
     def plan(self, sc: Scenario, scheme: str = 'proposed',
              options: SolverOptions | None = None,
-             initial_q: np.ndarray | None = None) -> PlanResult:
+             initial_q: np.ndarray | None = None,
+             cancel: CancelToken | None = None) -> PlanResult:
         """Run the BCD for ``scheme`` on scenario ``sc``; never raises on infeasibility.
 
         ``initial_q`` (shape (N + 1, 2)) warm-starts the trajectory, e.g. the remaining part
         of the previous plan when replanning; otherwise ``solver.initial_trajectory`` decides.
         With ``multi_start`` the BCD runs from every candidate start of
         :func:`initial_paths`, with the joint trajectory block and with the paper's, and the
-        best plan is kept.
+        best plan is kept.  ``cancel`` stops this call at its next BCD iteration (status
+        ``cancelled``), from any thread.
         """
         spec = get_scheme(scheme)
         opts = options or SolverOptions()
         check_time_limit(sc.num_slots, opts.time_limit_s)
+        token = cancel if cancel is not None else CancelToken()
+        with self._active_lock:
+            self._active.add(token)
+        try:
+            return self._plan(sc, scheme, spec, opts, initial_q, token)
+        finally:
+            with self._active_lock:
+                self._active.discard(token)
+
+    def _plan(self, sc: Scenario, scheme: str, spec, opts: SolverOptions,
+              initial_q: np.ndarray | None, token: CancelToken) -> PlanResult:
         t0 = self._clock()
         if spec.scenario is not None:
             sc = spec.scenario(sc)
         reach = float(np.linalg.norm(sc.end_xy_m - sc.start_xy_m))
         if reach > sc.num_slots * sc.step_m * (1.0 + 1e-12):
             return self._unreachable(sc, scheme, reach, self._clock() - t0)
-        best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0)
+        best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0, token)
         timings = {'tau_eta_s': sum(r.tau_eta_s for r in all_runs),
                    'trajectory_s': sum(r.trajectory_s for r in all_runs)}
         final = evaluate_plan(sc, best.q, best.tau, best.eta, check_demand=True)
@@ -233,7 +261,7 @@ class Planner:
                           message=message, timings_s=timings, scenario=sc)
 
     def _portfolio(self, sc: Scenario, scheme: str, opts: SolverOptions,
-                   initial_q: np.ndarray | None, t0: float
+                   initial_q: np.ndarray | None, t0: float, token: CancelToken
                    ) -> tuple['_BcdRun', list['_BcdRun']]:
         """Run the BCD from every start of :meth:`plan`; the best run and all of them."""
         spec = get_scheme(scheme)
@@ -248,16 +276,16 @@ class Planner:
             starts = [q]
         elif (opts.initial_trajectory == 'multi_start'
               and sc.num_slots > MULTI_START_MAX_SLOTS):
-            starts = self._coarse_starts(sc, scheme, opts, t0)
+            starts = self._coarse_starts(sc, scheme, opts, t0, token)
         else:
             starts = distinct_paths(initial_paths(sc, opts.initial_trajectory))
-        runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0) for q in starts]
+        runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0, token) for q in starts]
         if opts.initial_trajectory == 'multi_start' and initial_q is None \
                 and opts.method == 'joint' and not fixed_path \
                 and sc.num_slots <= MULTI_START_MAX_SLOTS:
             # the paper's BCD from the same starts reaches other local optima: keep both
             bcd = dataclasses.replace(opts, method='bcd')
-            runs += [_BcdRun(self, sc, q, bcd, fixed_tau, t0) for q in starts]
+            runs += [_BcdRun(self, sc, q, bcd, fixed_tau, t0, token) for q in starts]
         all_runs = list(runs)
         if fixed_path:
             best = runs[0]
@@ -273,7 +301,8 @@ class Planner:
             snapping = ranked[:SNAP_RUNS if sc.num_slots <= MULTI_START_MAX_SLOTS else 0]
             for _ in range(SNAP_PASSES):
                 snapping = [run for run in snapping
-                            if not run.out_of_time() and run.snap_transit_slots()]
+                            if not run.out_of_time() and not self.stopping(token)
+                            and run.snap_transit_slots()]
                 for run in snapping:
                     run.done = False
                 self._iterate_all(snapping, opts,
@@ -330,8 +359,8 @@ class Planner:
             for future in [pool.submit(worker) for _ in range(threads)]:
                 future.result()
 
-    def _coarse_starts(self, sc: Scenario, scheme: str, opts: SolverOptions, t0: float
-                       ) -> list[np.ndarray]:
+    def _coarse_starts(self, sc: Scenario, scheme: str, opts: SolverOptions, t0: float,
+                       token: CancelToken) -> list[np.ndarray]:
         """Multi-start on a coarser slot grid, interpolated to the full one (long missions).
 
         The same mission with MULTI_START_MAX_SLOTS slots of T / N_c each is planned with the
@@ -347,7 +376,7 @@ class Planner:
         """
         n_c = MULTI_START_MAX_SLOTS
         coarse = sc.replace(num_slots=n_c, slot_s=sc.duration_s / n_c)
-        best, runs = self._portfolio(coarse, scheme, opts, None, t0)
+        best, runs = self._portfolio(coarse, scheme, opts, None, t0, token)
         line = straight_line(coarse)
         key = (lambda r: (r.ev.feasible, r.ev.objective_bits))
         from_line = [r for r in runs if np.array_equal(r.start, line)]
@@ -418,9 +447,9 @@ class _BcdRun:
     """State of one BCD run (Algorithm 1 / 2) that can be advanced a few iterations."""
 
     def __init__(self, planner: Planner, sc: Scenario, q: np.ndarray, opts: SolverOptions,
-                 fixed_tau: bool, t0: float):
+                 fixed_tau: bool, t0: float, token: CancelToken):
         self.planner, self.sc, self.opts = planner, sc, opts
-        self.fixed_tau, self.t0 = fixed_tau, t0
+        self.fixed_tau, self.t0, self.token = fixed_tau, t0, token
         self.q = self.start = q
         self.tau_eta_s = self.trajectory_s = 0.0
         self.tau = self.eta = self.ev = None
@@ -489,8 +518,8 @@ class _BcdRun:
         self.begin()
         if self.done:
             return False
-        if self.planner._cancel.is_set():
-            self.status = PlanStatus.TIME_LIMIT
+        if self.planner.stopping(self.token):
+            self.status = PlanStatus.CANCELLED
             self.message = 'cancelled'
             self.done = True
             return False

@@ -26,8 +26,9 @@ class PlanStatus(str, enum.Enum):
 
     * ``optimal``: BCD converged (relative change below ``solver.tolerance``) and every true
       constraint holds.
-    * ``max_iterations`` / ``time_limit``: stopped early; the plan returned still meets every
-      true constraint.
+    * ``max_iterations`` / ``time_limit`` / ``cancelled``: stopped early (iteration budget,
+      ``solver.time_limit_s``, or a :class:`.cancel.CancelToken`); the plan returned still
+      meets every true constraint.
     * ``infeasible``: no plan meeting every true constraint was found (usually the demand S
       cannot be met, or the end point cannot be reached in time); ``best_objective_bits`` is
       the best value achieved while relaxing the violated constraints.
@@ -37,6 +38,7 @@ class PlanStatus(str, enum.Enum):
     OPTIMAL = 'optimal'
     MAX_ITERATIONS = 'max_iterations'
     TIME_LIMIT = 'time_limit'
+    CANCELLED = 'cancelled'
     INFEASIBLE = 'infeasible'
     SOLVER_ERROR = 'solver_error'
 

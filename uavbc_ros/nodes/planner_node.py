@@ -406,7 +406,7 @@ class PlannerNode(Node):
         with self._lock:
             self._closed = True
             worker = self._worker
-        self._planner.cancel()        # a running solve stops at its next BCD iteration
+        self._planner.shutdown()      # a running solve stops at its next BCD iteration
         if worker is not None and worker is not threading.current_thread():
             worker.join(timeout=WORKER_JOIN_S)
         super().destroy_node()

@@ -26,7 +26,7 @@ from ..core.model import harvest_power_from_input_w, Scenario
 #: line style per scheme suffix (same style in the linear and the non-linear panel).
 STYLES = {'EH': ('tab:red', 'o', '-'), 'NC': ('tab:blue', 's', '--'),
           'FTau': ('tab:green', '^', '-.'), 'FTra': ('tab:purple', 'D', ':')}
-FEASIBLE_STATUSES = ('optimal', 'max_iterations', 'time_limit')
+FEASIBLE_STATUSES = ('optimal', 'max_iterations', 'time_limit', 'cancelled')
 #: unit suffix of the scheme columns of figN.csv and figN_delivered.csv.
 MBIT_SUFFIX = '_Mbit'
 
