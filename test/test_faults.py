@@ -138,8 +138,10 @@ def test_pose_stream_stops_controller_falls_back_and_resumes(tmp_path, procs, pr
     io.poses_on = False
     stopped = time.monotonic()
     assert io.until(lambda: io.commands[-1][1].mode == cv.Mode.HARVEST, 10.0)
-    fallback_after_s = io.commands[-1][0] - stopped
-    assert 0.3 < fallback_after_s < 3.0, fallback_after_s
+    fell_back = io.commands[-1][0]
+    # not before pose_timeout_s (0.5 s); how much later depends on machine load, so the
+    # upper bound is only the wait above
+    assert fell_back - stopped > 0.3, fell_back - stopped
     assert io.until(lambda: any('fallback' in d['_message']
                                 for d in io.controller(stopped + 0.6)), 5.0)
     warn = [d for d in io.controller(stopped + 0.6) if 'fallback' in d['_message']][-1]
@@ -147,7 +149,7 @@ def test_pose_stream_stops_controller_falls_back_and_resumes(tmp_path, procs, pr
     io.run(0.3)   # bits sent before the fallback (another topic than the diagnostics)
     bits_held = io.bits[-1][1]
     io.run(1.0)
-    assert all(c.mode == cv.Mode.HARVEST for t, c in io.commands if t > stopped + 1.5)
+    assert all(c.mode == cv.Mode.HARVEST for t, c in io.commands if t >= fell_back)
     assert io.bits[-1][1] == pytest.approx(bits_held)
     assert 'harvest-only fallback' in ctrl.log()
     io.poses_on = True

@@ -11,6 +11,7 @@ the report's numbers, and a replay received by a subscriber in another process.
 import json
 import os
 from pathlib import Path
+import re
 import shutil
 import signal
 import subprocess
@@ -321,13 +322,22 @@ def test_replay_over_dds_to_another_process(recording, tmp_path):
     assert [r[2] for r in energy] == ENERGY  # all, in order
     plans = [r for r in received if r[0] == '/ub1/plan']
     assert [r[2] for r in plans] == [5, 5]
-    # Timing: the wall time between the first and the last energy message is the bag-time
-    # span divided by the rate (loose bounds: shared 2-core machine).
+    # Timing, judged where it does not depend on machine load: the player's own pass span is
+    # the bag span over the rate, plus at most the lateness it reports (a player that
+    # ignored --rate would be a whole span off with no lateness).  On the receiving side
+    # only the lower bound holds under load: nothing arrives before it was sent.
+    every_ns = [s for t, _m, s, _r in iter_raw(bag, ['/ub1/energy_j', '/ub1/plan',
+                                                     '/ub1/pose'])]
+    pass_s = (max(every_ns) - read_info(bag).start_ns) * 1e-9 / rate   # due of the last
+    done = re.search(r'last pass ([0-9.]+) s, at most ([0-9.]+) s behind', replay.stderr)
+    assert done, replay.stderr
+    span_s, late_s = float(done.group(1)), float(done.group(2))
+    assert pass_s > 0.5
+    assert pass_s - 1e-3 <= span_s <= pass_s + late_s + 1e-3
     bag_ns = [s for t, _m, s, _r in iter_raw(bag, ['/ub1/energy_j'])]
     expected_s = (bag_ns[-1] - bag_ns[0]) * 1e-9 / rate
     wall_s = energy[-1][1] - energy[0][1]
-    assert expected_s > 0.5
-    assert 0.6 * expected_s - 0.1 <= wall_s <= 1.5 * expected_s + 0.3
+    assert 0.6 * expected_s - 0.1 <= wall_s
     # /clock carries the bag time (the simulated clock of the recording), never backwards.
     clock = [r[2] for r in received if r[0] == '/clock']
     info = read_info(bag)

@@ -137,6 +137,11 @@ class _Player:
         self.info = info
         self.topics = topics
         self.published = 0
+        #: largest delay [s, wall] of a publish after its due time, over every pass: how
+        #: far the player fell behind the bag's timing (e.g. on a loaded machine)
+        self.max_late_s = 0.0
+        #: wall time [s] from the first to the last publish of the last pass
+        self.pass_span_s = 0.0
         self.pubs = {}
         for topic in topics:
             tinfo = info.topics[topic]
@@ -233,6 +238,9 @@ class _Player:
             self.wait_until(due, wall0, bag0)
             self.publish_clock(stamp_ns)
             self.pubs[topic].publish(raw)
+            sent = time.monotonic()
+            self.max_late_s = max(self.max_late_s, sent - due)
+            self.pass_span_s = sent - wall0
             self.published += 1
             self.progress(stamp_ns, bag0)
         self.progress(self.info.end_ns - 1, bag0, end=True)
@@ -316,8 +324,9 @@ def _checked_replay(args: argparse.Namespace) -> int:
                 break
         # Let reliable subscribers fetch the last samples before the publishers go away.
         time.sleep(0.5)
-        print('replay: done, {} messages published'.format(player.published),
-              file=sys.stderr)
+        print('replay: done, {} messages published; last pass {:.3f} s, at most {:.3f} s '
+              'behind the bag timing'.format(player.published, player.pass_span_s,
+                                             player.max_late_s), file=sys.stderr)
     except KeyboardInterrupt:
         print('replay: stopped, {} messages published'.format(
             player.published if player is not None else 0), file=sys.stderr)
