@@ -124,7 +124,7 @@ def test_straight_line_short_of_demand_but_better_path_feasible():
     cfg = cfg_with(**{'cache.demand_bits': 6e6, 'scenario.duration_s': 60.0})
     straight = plan_mission(cfg, 'fixed-trajectory', planner=PLANNER)
     sc = Scenario.from_config(cfg)
-    start = PLANNER.plan(sc, options=None, initial_q=None)
+    start = PLANNER.plan(sc, options=SolverOptions(initial_trajectory='straight'))
     assert start.history_bits[0] < 6e6   # the straight-line start does not meet S
     assert start.feasible and start.objective_bits >= 6e6
     assert straight.objective_bits >= 6e6 or not straight.feasible
@@ -379,3 +379,13 @@ def test_cancel_token_stops_only_its_own_call_and_shutdown_stops_all():
     assert at_once.status == PlanStatus.CANCELLED and at_once.iterations == 0
     planner.shutdown()
     assert planner.plan(sc, options=opts).status == PlanStatus.CANCELLED
+
+
+def test_solver_options_defaults_are_the_schema_defaults():
+    """One set of defaults: SolverOptions() is what `uavbc plan` uses on the defaults."""
+    assert SolverOptions() == SolverOptions.from_config(load_config())
+    cfg = load_config(overrides={'solver.initial_trajectory': 'straight',
+                                 'solver.patience': 7, 'benchmark.fixed_path': 'evenly_spaced'})
+    opts = SolverOptions.from_config(cfg)
+    assert (opts.initial_trajectory, opts.patience, opts.fixed_path) == (
+        'straight', 7, 'evenly_spaced')

@@ -32,7 +32,7 @@ import numpy as np
 from . import slot_ipm
 from .cancel import CancelToken
 from .candidate import evaluate_candidate, scenario_parameters
-from .config import Config, ConfigError
+from .config import Config, ConfigError, SCHEMA
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
@@ -51,37 +51,39 @@ DIRECT_BACKENDS = ('slot_ipm', 'clarabel')
 FIXED_TAU = 0.5
 
 
+def _from_schema(key: str):
+    """Dataclass field whose default is the schema default of configuration key ``key``."""
+    return dataclasses.field(default=SCHEMA[key].default, metadata={'key': key})
+
+
 @dataclasses.dataclass(frozen=True)
 class SolverOptions:
-    """Options of the BCD (the ``solver.*`` config keys)."""
+    """Options of the BCD: the ``solver.*`` configuration keys (and ``benchmark.fixed_path``).
 
-    tolerance: float = 1e-4
-    max_iterations: int = 50
-    tau_method: str = 'exact'
-    eta_method: str = 'exact'
-    initial_trajectory: str = 'straight'
-    method: str = 'bcd'
-    backend: str = 'slot_ipm'
-    trust_region_m: float = 0.0
-    time_limit_s: float = 60.0
-    patience: int = 1
-    converged_tolerance: float = 0.0
-    threads: int = 1
-    warm_start: bool = False
-    fixed_path: str = 'vmax_hover'
+    Each field's default *is* the schema default of its key (:data:`.config.SCHEMA`), so
+    ``Planner().plan(sc)`` runs the same algorithm as ``uavbc plan`` on the default
+    configuration; there is no second set of defaults.
+    """
+
+    tolerance: float = _from_schema('solver.tolerance')
+    max_iterations: int = _from_schema('solver.max_iterations')
+    tau_method: str = _from_schema('solver.tau_method')
+    eta_method: str = _from_schema('solver.eta_method')
+    initial_trajectory: str = _from_schema('solver.initial_trajectory')
+    method: str = _from_schema('solver.method')
+    backend: str = _from_schema('solver.backend')
+    trust_region_m: float = _from_schema('solver.trust_region_m')
+    time_limit_s: float = _from_schema('solver.time_limit_s')
+    patience: int = _from_schema('solver.patience')
+    converged_tolerance: float = _from_schema('solver.converged_tolerance')
+    threads: int = _from_schema('solver.threads')
+    warm_start: bool = _from_schema('solver.warm_start')
+    fixed_path: str = _from_schema('benchmark.fixed_path')
 
     @classmethod
     def from_config(cls, cfg: Config) -> 'SolverOptions':
-        """Options from ``cfg.solver``."""
-        s = cfg.solver
-        return cls(tolerance=s.tolerance, max_iterations=s.max_iterations,
-                   tau_method=s.tau_method, eta_method=s.eta_method,
-                   initial_trajectory=s.initial_trajectory,
-                   method=s.method, backend=s.backend,
-                   trust_region_m=s.trust_region_m, time_limit_s=s.time_limit_s,
-                   patience=s.patience, converged_tolerance=s.converged_tolerance,
-                   threads=s.threads, warm_start=s.warm_start,
-                   fixed_path=cfg.benchmark.fixed_path)
+        """Options from the keys of ``cfg`` named in each field's metadata."""
+        return cls(**{f.name: cfg.get(f.metadata['key']) for f in dataclasses.fields(cls)})
 
 
 class _StepCache:
