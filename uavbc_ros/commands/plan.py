@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     """Plan, print the summary, write JSON; return the exit status."""
     from uavbc_ros.core.planner import plan_mission
     from uavbc_ros.core.result import PlanStatus
-    from uavbc_ros.core.tau_step import SubproblemError
+    from uavbc_ros.core.errors import SubproblemError
 
     try:
         cfg = config_from_args(args)

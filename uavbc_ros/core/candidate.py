@@ -24,6 +24,7 @@ import warnings
 import numpy as np
 
 from . import slot_ipm
+from .errors import CandidateKernelError  # noqa: F401  (defined there, re-exported)
 from .evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
 from .model import Scenario
 from .trajectory_step import caching_implied
@@ -33,10 +34,6 @@ from .trajectory_step import caching_implied
 KERNEL_HARVEST_MODELS = {'linear': 0.0, 'nonlinear': 1.0}
 #: Return codes of plan_candidate (plan_candidate.h).
 _OK, _DECLINED, _NO_MEMORY, _BAD_PARAMETERS = 0, 1, 2, 3
-
-
-class CandidateKernelError(RuntimeError):
-    """The compiled kernel and this module disagree (parameters or model codes)."""
 
 
 def _parameter_values(sc: Scenario) -> dict[str, float]:

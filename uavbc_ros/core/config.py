@@ -26,6 +26,8 @@ from typing import Any, Mapping
 
 import yaml
 
+from .errors import ConfigError  # noqa: F401  (defined there, re-exported)
+
 #: Largest configuration file read [bytes].  The pure-Python YAML parser needs about 0.5 s
 #: for 64 KiB; config/default.yaml, every key with its comment, is about 5 KB.
 MAX_CONFIG_BYTES = 64 * 1024
@@ -35,10 +37,6 @@ MAX_CONFIG_BYTES = 64 * 1024
 MAX_YAML_VALUES = 10000
 #: Horizontal positions (``xy`` keys) must lie within +-this [m].
 XY_LIMIT_M = 1.0e6
-
-
-class ConfigError(ValueError):
-    """A configuration value, file or key is invalid; the message says which and why."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -25,8 +25,8 @@ import clarabel
 import numpy as np
 import scipy.sparse
 
+from .errors import SubproblemError
 from .model import Scenario
-from .tau_step import SubproblemError
 
 
 class ConeProgram:

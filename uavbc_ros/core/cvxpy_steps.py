@@ -15,7 +15,7 @@ import numpy as np
 
 from .joint_step import joint_data
 from .model import Scenario
-from .tau_step import SubproblemError
+from .errors import SubproblemError
 from .trajectory_step import enforce_speed, trajectory_data
 
 SOLVERS = {'cvxpy_clarabel': cp.CLARABEL, 'cvxpy_ecos': cp.ECOS}

@@ -21,11 +21,8 @@ import math
 import numpy as np
 
 from .energy_buffer import BufferParams, DeliveredBits, EnergyBuffer
+from .errors import ScheduleError  # noqa: F401  (defined there, re-exported)
 from .stamped import ConstantHold
-
-
-class ScheduleError(ValueError):
-    """A schedule is malformed; the message says why."""
 
 
 class Mode(enum.IntEnum):

@@ -33,6 +33,7 @@ from . import slot_ipm
 from .cancel import CancelToken
 from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config, ConfigError, SCHEMA
+from .errors import SubproblemError
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
@@ -41,8 +42,7 @@ from .model import (downlink_snr, downlink_snr_at, harvest_power_at,
                     uplink_rate_bps, via_point)
 from .result import PlanResult, PlanStatus
 from .schemes import get_scheme, SCHEMES  # noqa: F401  (SCHEMES: the registry, re-exported)
-from .tau_step import (SubproblemError, tau_closed_form, tau_exact, tau_lp_capped,
-                       TauProblem)
+from .tau_step import tau_closed_form, tau_exact, tau_lp_capped, TauProblem
 from .trajectory_step import caching_implied, DirectTrajectoryStep, enforce_speed
 
 #: Backends that assemble the steps directly (thread-safe, GIL released while solving):

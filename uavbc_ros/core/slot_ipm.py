@@ -37,6 +37,8 @@ import threading
 
 import numpy as np
 
+from .errors import SlotSolveError  # noqa: F401  (defined there, re-exported)
+
 #: Iteration limit and tolerances (on the scaled programs of the step builders).
 MAX_ITERATIONS = 80
 TOL_FEAS = 1e-8
@@ -265,10 +267,6 @@ class WarmStart:
     def __init__(self):
         self.lam: np.ndarray | None = None
         self.solves = self.warm = self.retried = 0
-
-
-class SlotSolveError(RuntimeError):
-    """The structured solver did not reach its tolerances (status in the message)."""
 
 
 @dataclasses.dataclass

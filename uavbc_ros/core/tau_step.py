@@ -29,10 +29,7 @@ import numpy as np
 import scipy.sparse
 
 from . import slot_ipm
-
-
-class SubproblemError(RuntimeError):
-    """A subproblem solver failed (status in the message)."""
+from .errors import SubproblemError
 
 
 @dataclasses.dataclass(frozen=True)
