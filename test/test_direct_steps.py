@@ -1,7 +1,9 @@
 """Directly assembled Clarabel programs agree with the readable cvxpy formulations."""
 
+import clarabel
 import numpy as np
 import pytest
+import scipy.sparse
 
 from uavbc_ros.core import conic
 from uavbc_ros.core.config import Config
@@ -116,12 +118,12 @@ def test_failed_fast_attempt_is_solved_again_with_the_defaults(monkeypatch):
     q, tau, eta = start_plan(sc)
     q_ref, tau_ref = DirectJointStep(sc.num_slots).solve(sc, q, tau, eta)
     attempts = []
-    real = conic.clarabel.DefaultSolver
+    real = clarabel.DefaultSolver
 
     def counting(*args):
         attempts.append(args[-1].max_iter)
         return real(*args)
-    monkeypatch.setattr(conic.clarabel, 'DefaultSolver', counting)
+    monkeypatch.setattr(clarabel, 'DefaultSolver', counting)
     monkeypatch.setattr(conic, 'FAST_SETTINGS', {'max_iter': 1})
     q_new, tau_new = DirectJointStep(sc.num_slots).solve(sc, q, tau, eta)
     assert attempts[0] == 1 and len(attempts) == 2
@@ -143,14 +145,14 @@ def test_reused_solver_gives_the_answer_of_a_fresh_one():
     conic.SOLVER_POOL.clear()
     q_fresh, tau_fresh = step.solve(sc, q_other, tau_other, eta)
     made = []
-    real = conic.clarabel.DefaultSolver
+    real = clarabel.DefaultSolver
     conic.SOLVER_POOL.clear()
     step.solve(sc, q, tau, eta)                            # leaves its solver in the pool
-    conic.clarabel.DefaultSolver = lambda *args: made.append(1) or real(*args)
+    clarabel.DefaultSolver = lambda *args: made.append(1) or real(*args)
     try:
         q_reused, tau_reused = step.solve(sc, q_other, tau_other, eta)
     finally:
-        conic.clarabel.DefaultSolver = real
+        clarabel.DefaultSolver = real
     assert not made                                        # the pooled solver was used
     np.testing.assert_array_equal(q_reused, q_fresh)
     np.testing.assert_array_equal(tau_reused, tau_fresh)
@@ -159,13 +161,13 @@ def test_reused_solver_gives_the_answer_of_a_fresh_one():
 def test_solver_pool_never_hands_one_solver_to_two_users():
     """A solver is out of the pool while it is used; other patterns get no solver."""
     pool = conic._SolverPool(size=2)
-    a = conic.scipy.sparse.csc_matrix(np.eye(3))
-    p = conic.scipy.sparse.csc_matrix((3, 3))
+    a = scipy.sparse.csc_matrix(np.eye(3))
+    p = scipy.sparse.csc_matrix((3, 3))
     pattern = pool.pattern(p, a)
     pool.give('k', 'solver-1', pattern)
     assert pool.take('k', p, a) == ('solver-1', pattern)
     assert pool.take('k', p, a) is None                    # taken: not handed out twice
-    other = conic.scipy.sparse.csc_matrix(np.ones((3, 3)))
+    other = scipy.sparse.csc_matrix(np.ones((3, 3)))
     pool.give('k', 'solver-1', pattern)
     assert pool.take('k', p, other) is None                # another sparsity pattern
     assert pool.take('j', p, a) is None                    # another layout or settings

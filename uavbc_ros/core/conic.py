@@ -21,9 +21,7 @@ import collections
 import functools
 import threading
 
-import clarabel
 import numpy as np
-import scipy.sparse
 
 from .model import Scenario
 from .tau_step import SubproblemError
@@ -57,6 +55,8 @@ class ConeProgram:
         answer not be ``Solved`` / ``AlmostSolved``, the program is solved again by a fresh
         solver with Clarabel's defaults.
         """
+        import scipy.sparse             # here: a plan that needs no cone program loads no scipy
+
         rows, cols, vals, rhs, layout = [], [], [], [], []
         offset = 0
         for kind in ('zero', 'nonneg', 'soc'):
@@ -101,6 +101,8 @@ FAST_SETTINGS = {'iterative_refinement_enable': False, 'equilibrate_enable': Fal
 
 def _new_solver(p_upper, c, a, b, cones, values: dict):
     """Build a Clarabel solver with the settings ``values`` (quiet)."""
+    import clarabel                     # here, as scipy.sparse in ConeProgram.solve
+
     s = clarabel.DefaultSettings()
     s.verbose = False
     for key, value in values.items():
@@ -175,6 +177,8 @@ SOLVER_POOL = _SolverPool(POOL_SIZE)
 @functools.lru_cache(maxsize=64)
 def _cones(layout: tuple[tuple[str, int, int], ...]) -> list:
     """Clarabel cone list of a block layout ((kind, rows, soc_dim), ...), built once."""
+    import clarabel
+
     cones = []
     for kind, m, dim in layout:
         if kind == 'zero':

@@ -28,7 +28,6 @@ import dataclasses
 import math
 
 import numpy as np
-import scipy.sparse
 
 from . import slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
@@ -163,6 +162,7 @@ class DirectJointStep:
                  np.concatenate([-np.ones(n1), np.ones(n1)]),
                  np.concatenate([np.zeros(n1), np.ones(n1)]))
         # objective: min -lin.x + 1/4 |M x + sq_c|^2 = 1/2 x' (M'M / 2) x + (M' sq_c / 2 - lin).x
+        import scipy.sparse     # here: the compiled solver needs no scipy
         m_mat = scipy.sparse.csr_matrix(
             (np.concatenate([d.sq_a, d.sq_us, d.sq_ud]),
              (np.concatenate([ix, ix, ix]), np.concatenate([tau + ix, us + ix, ud + ix]))),

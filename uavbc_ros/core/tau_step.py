@@ -26,7 +26,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import scipy.sparse
 
 from . import slot_ipm
 
@@ -128,6 +127,8 @@ def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
     s_{-1} = E_0, s >= 0 (sparse, two nonzeros per row).  Scaled to microjoules and megabits
     (docs/model.md D8).
     """
+    from scipy import sparse    # here: most plans never solve an LP, and scipy is slow to load
+
     r = np.asarray(prob.bits_per_tau, dtype=float)
     n1 = r.size
     e_scale = max(float(np.max(prob.harvest_j + prob.circuit_j)), 1e-30)
@@ -136,20 +137,18 @@ def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
     w = (prob.harvest_j + prob.circuit_j) / e_scale
     cost = np.concatenate([-r / b_scale, np.zeros(n1)])
     # s_n - s_{n-1} + w_n tau_n = e_n   (s_{-1} = E_0)
-    eye = scipy.sparse.identity(n1, format='csr')
-    shift = scipy.sparse.eye(n1, k=-1, format='csr')
-    a_eq = scipy.sparse.hstack([scipy.sparse.diags(w), eye - shift], format='csr')
+    eye = sparse.identity(n1, format='csr')
+    shift = sparse.eye(n1, k=-1, format='csr')
+    a_eq = sparse.hstack([sparse.diags(w), eye - shift], format='csr')
     b_eq = e.copy()
     b_eq[0] += prob.initial_j / e_scale
     a_ub = b_ub = None
     if include_caching:
-        a_ub = scipy.sparse.csr_matrix(np.concatenate(
+        a_ub = sparse.csr_matrix(np.concatenate(
             [(r - prob.uplink_bits_per_tau) / b_scale, np.zeros(n1)])[None, :])
         b_ub = np.array([prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1
-    # imported here: the import takes 0.3 s and most plans never get here (a plain
-    # `import scipy.optimize` would make `scipy` a local name of the whole function)
-    from scipy.optimize import linprog
+    from scipy.optimize import linprog  # here, as scipy.sparse
     res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
                   bounds=bounds, method='highs')
     if res.status != 0:
@@ -171,6 +170,8 @@ def tau_lp_capped(prob: TauProblem) -> np.ndarray:
     at fixed eta_max and then capping eta would waste the uplink: a lower eta lets more slots
     backscatter within the same cache budget.
     """
+    from scipy import sparse    # here, as in tau_lp
+
     r = np.asarray(prob.bits_per_tau, dtype=float)
     u = np.asarray(prob.uplink_bits_per_tau, dtype=float)
     n1 = r.size
@@ -179,13 +180,13 @@ def tau_lp_capped(prob: TauProblem) -> np.ndarray:
     e = prob.harvest_j / e_scale
     w = (prob.harvest_j + prob.circuit_j) / e_scale
     cost = np.concatenate([np.zeros(2 * n1), [-1.0]])
-    eye = scipy.sparse.identity(n1, format='csr')
-    shift = scipy.sparse.eye(n1, k=-1, format='csr')
-    a_eq = scipy.sparse.hstack([scipy.sparse.diags(w), eye - shift,
-                                scipy.sparse.csr_matrix((n1, 1))], format='csr')
+    eye = sparse.identity(n1, format='csr')
+    shift = sparse.eye(n1, k=-1, format='csr')
+    a_eq = sparse.hstack([sparse.diags(w), eye - shift,
+                          sparse.csr_matrix((n1, 1))], format='csr')
     b_eq = e.copy()
     b_eq[0] += prob.initial_j / e_scale
-    a_ub = scipy.sparse.csr_matrix(np.vstack([
+    a_ub = sparse.csr_matrix(np.vstack([
         np.concatenate([-r / b_scale, np.zeros(n1), [1.0]]),
         np.concatenate([-u / b_scale, np.zeros(n1), [1.0]])]))
     b_ub = np.array([0.0, prob.cached_bits / b_scale])

@@ -30,7 +30,6 @@ import dataclasses
 import math
 
 import numpy as np
-import scipy.sparse
 
 from . import slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
@@ -194,6 +193,7 @@ class DirectTrajectoryStep:
             w_d = sc.destination_xy_m
             c[:n1] = -2.0 * data.c_d * w_d[0]
             c[n1:2 * n1] = -2.0 * data.c_d * w_d[1]
+            import scipy.sparse     # here: the compiled solver needs no scipy
             iq = np.arange(2 * n1)            # every q entry, zero or not: a fixed pattern
             p_mat = scipy.sparse.csc_matrix((np.tile(2.0 * data.c_d, 2), (iq, iq)),
                                             shape=(num, num))
