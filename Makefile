@@ -25,7 +25,7 @@ venv: $(STAMP)
 $(RUNTIME_STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml \
 		package.xml uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c \
 		uavbc_ros/core/slot_ipm.h uavbc_ros/core/plan_candidate.h \
-		scripts/build_interfaces.py $(wildcard interfaces/*/msg/*.msg) \
+		scripts/build_interfaces.py scripts/dedupe_venv.py $(wildcard interfaces/*/msg/*.msg) \
 		$(wildcard interfaces/*/CMakeLists.txt interfaces/*/package.xml)
 	@test -x $(BIN)/python || { \
 	  test -n "$(PYTHON)" || { echo 'make: python3.11 or python3.12 is required' >&2; exit 1; }; \
@@ -33,6 +33,7 @@ $(RUNTIME_STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.
 	$(BIN)/python -m pip install --quiet -c constraints.txt -r requirements.txt
 	$(BIN)/python scripts/build_interfaces.py --prefix $(VENV)
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python scripts/dedupe_venv.py $(VENV)
 	@touch $(RUNTIME_STAMP)
 
 $(STAMP): $(RUNTIME_STAMP) requirements-test.txt

@@ -20,7 +20,10 @@ NODE_ENTRY_POINTS = {
 
 # Runtime dependencies for `pip install .` (requirements.txt installs the same, pinned by
 # constraints.txt).  cvxpy < 1.8 is allowed: on an apt ROS install NumPy is Ubuntu's 1.26.
-INSTALL_REQUIRES = ['numpy', 'scipy', 'cvxpy', 'osqp', 'clarabel>=0.11', 'ecos', 'pyyaml',
+# cvxpy-base is the distribution of the cvxpy module without the solvers that cvxpy adds by
+# default (SCS, HiGHS), which this package never calls; the ones it calls (OSQP, Clarabel,
+# ECOS) are listed here.  An environment should hold one of cvxpy and cvxpy-base, not both.
+INSTALL_REQUIRES = ['numpy', 'scipy', 'cvxpy-base', 'osqp', 'clarabel>=0.11', 'ecos', 'pyyaml',
                     'matplotlib', 'rosbags', 'tqdm']
 # ROS 2 itself is an extra, not a requirement: on an apt ROS install rclpy and the message
 # packages are not pip distributions, and the console scripts colcon generates check

@@ -18,6 +18,8 @@ import pytest
 
 #: import name -> distribution name, where they differ.
 DISTRIBUTION = {'yaml': 'pyyaml',
+                # cvxpy without the default solvers it bundles (SCS, HiGHS)
+                'cvxpy': 'cvxpy-base',
                 # backports.zstd: rosbags' own dependency for zstd-compressed bags (< 3.14)
                 'backports': 'rosbags'}
 #: Standard-library modules of newer Pythons, imported with a fallback (zstd in 3.14).
@@ -26,7 +28,7 @@ NEWER_STDLIB = {'compression'}
 OWN_ROS_PACKAGES = {'uavbc_interfaces', 'px4_msgs'}
 #: package.xml key of each runtime distribution.
 ROSDEP_KEY = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'pyyaml': 'python3-yaml',
-              'matplotlib': 'python3-matplotlib', 'cvxpy': 'python3-cvxpy-pip',
+              'matplotlib': 'python3-matplotlib', 'cvxpy-base': 'python3-cvxpy-pip',
               'osqp': 'python3-osqp-pip', 'clarabel': 'python3-clarabel-pip',
               'ecos': 'python3-ecos-pip', 'rosbags': 'python3-rosbags-pip',
               'tqdm': 'python3-tqdm'}
@@ -100,7 +102,7 @@ def test_runtime_imports_are_install_requires_or_extras(setup_kwargs):
         if not ok:
             problems.append('{} (imported by {})'.format(module, sorted(users)))
     assert not problems, problems
-    assert {'cvxpy', 'osqp'} <= runtime
+    assert {'cvxpy-base', 'osqp'} <= runtime
 
 
 def test_ros_and_tools_are_not_runtime_requirements(setup_kwargs):
