@@ -22,6 +22,8 @@ from uavbc_ros.nodes.qos import latched_qos, sensor_qos
 from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
 
+pytestmark = pytest.mark.ros
+
 HUGE_FRAME = 'f' * 1_000_000
 #: A log line may hold the bounded text plus the node's own words and the logger prefix.
 MAX_LINE_CHARS = MAX_MESSAGE_TEXT_CHARS + 300

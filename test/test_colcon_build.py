@@ -20,6 +20,8 @@ import sys
 from package_info import node_entry_points, PACKAGE_NAME, REPO_ROOT
 import pytest
 
+pytestmark = pytest.mark.ros
+
 VENV_BIN = Path(sys.executable).parent
 # The node set of the topic contract; setup.py may register more.
 REQUIRED_NODES = ('planner', 'backscatter_controller', 'channel_sim', 'vehicle_sim',

@@ -543,6 +543,7 @@ def test_wrong_types_are_one_line(value):
         _assert_one_line_error(err, key + ' must be')
 
 
+@pytest.mark.ros
 def test_ros_param_set_of_a_double_array_is_accepted():
     """``ros2 param set /planner scenario.end_xy_m [20.0,12.0]``: the value rclpy builds.
 

@@ -11,6 +11,8 @@ from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_ros.core.stamped import StampedSample
 from uavbc_ros.nodes import conversions as cv
 
+pytestmark = pytest.mark.ros
+
 
 def _plan(n_slots=4, seed=3):
     rng = np.random.default_rng(seed)

@@ -33,6 +33,8 @@ from uavbc_ros.core.stamped import as_flown_bits, phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 
+pytestmark = pytest.mark.ros
+
 VENV_BIN = Path(sys.executable).parent
 CONFIG = {'scenario.duration_s': 3.0, 'cache.demand_bits': 1.0e5}
 

@@ -30,6 +30,8 @@ from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
 
+pytestmark = pytest.mark.ros
+
 START_S = 100.0
 
 

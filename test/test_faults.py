@@ -39,6 +39,8 @@ from uavbc_ros.core.stamped import phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 
+pytestmark = pytest.mark.ros
+
 CONTROLLER = {'buffer.capacity_j': 1.0, 'buffer.initial_energy_j': 1e-3, 'rate_hz': 50.0,
               'pose_timeout_s': 0.5, 'diagnostics_period_s': 0.1}
 HARVEST_W = 1e-4

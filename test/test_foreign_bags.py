@@ -31,6 +31,8 @@ from std_msgs.msg import Float64, String
 from uavbc_ros.analysis.bag import (check_decodable, INFINITE_TIME, iter_messages, iter_raw,
                                     normalized_qos, open_bag, read_info)
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 TALKER = Path(__file__).resolve().parent / 'fixtures' / 'rosbag2_talker_v4'
 HELLO = ['Hello, world! {}'.format(k) for k in range(10)]

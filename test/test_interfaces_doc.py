@@ -15,6 +15,8 @@ from uavbc_ros.nodes.ros_params import config_from_node
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
 import yaml
 
+pytestmark = pytest.mark.ros
+
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / 'docs' / 'interfaces.md'
 PARAMS = REPO / 'config' / 'uavbc_ros.yaml'

@@ -15,6 +15,7 @@ import sys
 import textwrap
 import xml.etree.ElementTree as ET
 
+import pytest
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
@@ -22,6 +23,8 @@ from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.analysis.bag import jazzy_typestore
 from uavbc_ros.analysis.interface_types import MSG_DEFINITIONS
+
+pytestmark = pytest.mark.ros
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_DIR = REPO_ROOT / 'interfaces' / 'uavbc_interfaces'

@@ -18,6 +18,8 @@ import time
 
 import pytest
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 SHORT = ['--set', 'scenario.duration_s=20', '--speed', 'max', '--quiet']
 NO_FADING = ['--set', 'channel.fading=none']

@@ -13,6 +13,8 @@ import sys
 import pytest
 import yaml
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 
 

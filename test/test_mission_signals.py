@@ -21,6 +21,8 @@ import time
 
 import pytest
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 LONG_MISSION = ['--set', 'scenario.duration_s=200', '--speed', '1', '--quiet']
 #: The line each node logs once it is up (its signal handlers are installed by then).

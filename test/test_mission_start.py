@@ -28,6 +28,8 @@ from uavbc_ros.core.model import Scenario
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS, SCALAR_QOS
 
+pytestmark = pytest.mark.ros
+
 DURATION_S = 60.0
 ALTITUDE_M = 8.0
 Q_I = np.array([0.0, 10.0])      # scenario.start_xy_m default

@@ -17,6 +17,8 @@ from rclpy.executors import MultiThreadedExecutor
 
 from uavbc_ros.nodes.node_main import stop_executor
 
+pytestmark = pytest.mark.ros
+
 
 def test_stop_executor_waits_for_a_running_callback():
     context = rclpy.Context()

@@ -24,6 +24,8 @@ from std_srvs.srv import Trigger
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS
 
+pytestmark = pytest.mark.ros
+
 DURATION_S = 60.0
 SLOT_S = 0.5
 

@@ -27,6 +27,8 @@ from std_msgs.msg import Float64MultiArray
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 DURATION_S = 40.0
 ALTITUDE_M = 9.0

@@ -41,6 +41,8 @@ from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 import yaml
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 HERE = Path(__file__).resolve().parent
 START_S = 1000.0

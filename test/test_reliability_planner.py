@@ -24,6 +24,8 @@ from uavbc_interfaces.msg import Float64Stamped
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
 
+pytestmark = pytest.mark.ros
+
 
 def planner_diag(msg):
     for status in msg.status:

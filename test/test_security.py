@@ -109,6 +109,7 @@ except Exception as err:
 """
 
 
+@pytest.mark.ros
 def test_dds_security_is_unavailable_in_this_fast_dds_build(tmp_path):
     enclave = tmp_path / 'keystore' / 'enclaves' / 'uavbc'
     enclave.mkdir(parents=True)

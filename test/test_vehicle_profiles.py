@@ -33,6 +33,8 @@ from uavbc_ros.core.vehicle_profiles import get_profile, PROFILES, VEHICLES
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, stream_qos
 
+pytestmark = pytest.mark.ros
+
 REPO = Path(__file__).resolve().parents[1]
 STANDIN = REPO / 'test' / 'standin_autopilot.py'
 #: A short mission (N = 40 slots) at multirotor speed, so that it flies in real time.
