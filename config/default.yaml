@@ -44,7 +44,7 @@ solver:  # planner (Algorithms 1 and 2)
   patience: 3  # stop when the relative change stays below tolerance for this many iterations in a row (1 is the paper's rule; SCA can plateau briefly)
   converged_tolerance: 1.0e-06  # a relative change below this stops the BCD at once, whatever solver.patience (the SCA has converged; 0 disables)
   replan_patience: 1  # solver.patience of a warm-started replan (its start is the previous optimum moved to the current state, so the paper's rule, 1, suffices)
-  replan_method: bcd  # trajectory block of a warm-started replan: bcd (the paper's q step, about a third of the joint step's cost; 297 replans of the 33 IPOPT reference scenarios came within 2.5e-6 of joint, docs/performance.md) or joint
+  replan_method: bcd  # trajectory block of a warm-started replan: bcd (the paper's q step, about a third of the joint step's cost and as good from a warm start, CHANGELOG.md performance item 16) or joint
   max_iterations: 50  # BCD iteration limit
   tau_method: exact  # tau step: exact LP optimum of P1^tau/P2^tau, or closed_form (Theorem 1 / Proposition 1, eqs. 23 and 56)
   eta_method: exact  # eta step: exact convex optimum of P1.1^eta, or closed_form (Theorem 2, eq. 45)

@@ -3,8 +3,9 @@
 import json
 import os
 import subprocess
+import sys
 
-from conftest import VENV_BIN
+from conftest import REPO_ROOT, VENV_BIN
 
 import pytest
 
@@ -87,3 +88,20 @@ def test_fit_exponent_recovers_a_power_law(power):
     """The log-log least-squares fit returns the exponent of an exact power law."""
     ns = [50, 100, 400, 2000]
     assert fit_exponent(ns, [3e-4 * n ** power for n in ns]) == pytest.approx(power)
+
+
+def test_performance_doc_tables_are_generated_from_the_bench_json(tmp_path):
+    """docs/performance.md holds exactly the tables of docs/data/bench.json; --check sees drift."""
+    script = REPO_ROOT / 'scripts' / 'gen_perf_doc.py'
+    done = subprocess.run([sys.executable, str(script), '--check'], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    stale = tmp_path / 'performance.md'
+    text = (REPO_ROOT / 'docs' / 'performance.md').read_text()
+    stale.write_text(text.replace('| measurement | measured |', '| measurement | old |', 1))
+    done = subprocess.run([sys.executable, str(script), '--check', '--doc', str(stale)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 1 and 'out of date' in done.stderr
+    done = subprocess.run([sys.executable, str(script), '--doc', str(stale)],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and stale.read_text() == text

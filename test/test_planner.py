@@ -176,9 +176,9 @@ def test_replan_after_deviation_keeps_past_and_meets_constraints():
 def test_replan_method_bcd_matches_the_joint_replan(model):
     """solver.replan_method: the paper's q step (default) replans as well as the joint one.
 
-    Measured on 297 replans of the 33 IPOPT reference scenarios (docs/performance.md): the
-    worst gap was 2.5e-6.  Here both run on the default mission after deviations of 0.5 and
-    5 m at two slots; the bcd replan never builds a joint step (fresh planners).
+    Measured on 297 replans of the 33 IPOPT reference scenarios (CHANGELOG.md, performance
+    item 16): the worst gap was 2.5e-6.  Here both run on the default mission after deviations
+    of 0.5 and 5 m at two slots; the bcd replan never builds a joint step (fresh planners).
     """
     cfg = cfg_with(**{'harvest.model': model})
     first = plan_mission(cfg, planner=PLANNER)

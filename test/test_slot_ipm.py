@@ -366,8 +366,8 @@ def test_a_warm_start_that_fails_is_solved_again_cold(build):
 def test_the_planner_warm_starts_joint_steps_only_when_configured(monkeypatch):
     """solver.warm_start: joint steps after a run's first start warm; off: all cold.
 
-    The paper's q steps always start cold (docs/performance.md, item 29); both settings
-    reach the same plan value.
+    The paper's q steps always start cold (CHANGELOG.md, performance item 29); both
+    settings reach the same plan value.
     """
     from uavbc_ros.core.config import load_config
     from uavbc_ros.core.planner import plan_mission

@@ -72,7 +72,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--out', metavar='FILE', help='write all measurements as JSON')
     parser.add_argument('--plot', metavar='FILE', help='write the time-versus-N plot (PNG)')
     parser.add_argument('--markdown', metavar='FILE',
-                        help='write the tables as Markdown (as pasted in docs/performance.md)')
+                        help='write the tables as Markdown (docs/performance.md: '
+                             'scripts/gen_perf_doc.py renders them from --out)')
     parser.add_argument('--repeats', type=int, default=None,
                         help='timed repeats per measurement (default 15, --quick 1)')
     parser.add_argument('--ipopt-time-cap', type=float, default=None, metavar='SECONDS',

@@ -158,8 +158,8 @@ SCHEMA: dict[str, Field] = {
                                 "the paper's rule, 1, suffices)", '', low=1, high=100),
     'solver.replan_method': F('str', 'bcd', 'trajectory block of a warm-started replan: '
                               "bcd (the paper's q step, about a third of the joint step's "
-                              'cost; 297 replans of the 33 IPOPT reference scenarios came '
-                              'within 2.5e-6 of joint, docs/performance.md) or joint',
+                              'cost and as good from a warm start, CHANGELOG.md performance '
+                              'item 16) or joint',
                               '', choices=('bcd', 'joint')),
     'solver.max_iterations': F('int', 50, 'BCD iteration limit', '', low=1, high=10000),
     'solver.tau_method': F('str', 'exact', 'tau step: exact LP optimum of P1^tau/P2^tau, or '

@@ -47,8 +47,8 @@ class ConeProgram:
         """Assemble and solve; returns x or raises :class:`SubproblemError`.
 
         Clarabel runs first with :data:`FAST_SETTINGS` (no iterative refinement of its KKT
-        solves, no equilibration, no presolve; docs/performance.md items 7 and 13 have the
-        measurements: same iterations, objective to about 1e-7).  That first attempt re-uses a
+        solves, no equilibration, no presolve; the measurements are CHANGELOG.md's performance
+        items 7 and 13: same iterations, objective to about 1e-7).  That first attempt re-uses a
         solver of an earlier program with the same sparsity pattern (:class:`_SolverPool`):
         Clarabel's data update keeps the symbolic factorisation of the KKT system, and
         without equilibration the answer is bit-identical to a fresh solver's.  Should the

@@ -196,8 +196,8 @@ def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndar
     (z_{-1} = 0).  With z_n >= en_rhs_n this holds for some z exactly when the prefix sums
     of DirectJointStep do (take z at its upper bound); it replaces that program's slack
     v >= (...)^2 and the equality z_n = z_{n-1} + ... - v / 4, so a slot has 6 variables and
-    no equality row, and the solver's blocks shrink from 8 to 6 (docs/performance.md, item
-    23).  Unlike the trajectory step (``reach_bound_m2``) no upper bound on u is needed:
+    no equality row, and the solver's blocks shrink from 8 to 6 (CHANGELOG.md, performance
+    item 23).  Unlike the trajectory step (``reach_bound_m2``) no upper bound on u is needed:
     the square term of the objective (coefficients sq_us, sq_ud > 0) keeps the optimal set
     bounded.  The start point is the previous iterate with tight slacks.
     """

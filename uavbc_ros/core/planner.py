@@ -292,7 +292,7 @@ class Planner:
         unit of work left one thread idle for 12 ms of a 96 ms default plan: the runs take 7
         to 13 iterations of different costs).  Measured and not kept: this thread doing all
         the Python work with the compiled solves on solver threads (86 ms against 78 ms
-        round robin; three threads on two cores, docs/performance.md item 24).  Each run
+        round robin; three threads on two cores, CHANGELOG.md performance item 24).  Each run
         goes through the same calls as on one thread, so the result does not depend on the
         threads.
         """
@@ -342,8 +342,8 @@ class Planner:
         coarse plan alone lost 4.5e-5 at N = 240 against the BCD from the straight line,
         test_long_mission_...).  Refining the coarse straight-line run instead of flying the
         straight line again at full resolution takes 5 instead of 8 SCA iterations at
-        N = 2000 (docs/performance.md, item 17).  The coarse portfolio counts against the
-        plan's time limit (``t0``: the plan's start).
+        N = 2000 (CHANGELOG.md, performance item 17).  The coarse portfolio counts against
+        the plan's time limit (``t0``: the plan's start).
         """
         n_c = MULTI_START_MAX_SLOTS
         coarse = sc.replace(num_slots=n_c, slot_s=sc.duration_s / n_c)
@@ -441,7 +441,7 @@ class _BcdRun:
         # the slot solver's multipliers, kept from each joint step for the run's next one
         # (the paper's q step is not warm-started: its optimum is not unique in slots
         # without weight, and from warm starts the BCD runs took up to 2.5x as many
-        # iterations on some of the 33 reference scenarios, docs/performance.md item 29)
+        # iterations on some of the 33 reference scenarios, CHANGELOG.md performance item 29)
         self.warm = ({'joint': slot_ipm.WarmStart(), 'bcd': None}
                      if opts.backend == 'slot_ipm' and opts.warm_start else None)
 
@@ -631,7 +631,7 @@ class _BcdRun:
         extrapolation recovers much of that (every candidate is checked against the true
         constraints, including the speed limit, before it is kept).  Not once the last step
         changed the objective by less than ``tolerance``: the run is then stopping and the
-        longer steps rarely pay (default plan 76 -> 73 ms, docs/performance.md item 25).
+        longer steps rarely pay (CHANGELOG.md, performance item 25).
         Once the time limit has passed, no further candidate is tried (the run stops with
         the best candidate so far, or with its current plan).
         """

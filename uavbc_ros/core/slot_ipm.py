@@ -5,8 +5,8 @@ The trajectory step (P1.2^q / P2.2^q, :mod:`.trajectory_step`) and the joint ste
 couple at most two neighbouring slots (the speed limit, eq. 1, and the energy state of the
 prefix sums, eqs. 52 / 63).  ``_slot_ipm.c`` solves exactly that class by a primal-dual
 interior-point method whose Newton systems are factorised by a block recursion over the
-slots (O(N) per iteration, no general sparse factorisation); docs/performance.md has the
-measurements against Clarabel on the same programs.
+slots (O(N) per iteration, no general sparse factorisation); docs/performance.md compares it
+with Clarabel on the same plans (variant rows ``backend=...``).
 
 The problem handed to :func:`solve` (arrays over slots n = 0..N, k variables per slot)::
 
