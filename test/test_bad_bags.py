@@ -245,6 +245,7 @@ def test_replay_rejects_non_finite_options(option, value, good_bag, capsys):
     assert line.startswith('uavbc replay: ')
 
 
+@pytest.mark.slow
 def test_report_skips_values_out_of_range_with_one_warning_per_topic(tmp_path, capsys):
     """Values out of range are skipped with one warning per topic, the rest is reported.
 
@@ -304,6 +305,7 @@ def test_report_names_missing_mission_topics(tmp_path, capsys):
     assert 'warning: ' + warning in captured.out
 
 
+@pytest.mark.slow
 def test_bad_bag_from_the_shell_has_no_traceback(good_bag, tmp_path):
     bag, _needle = _truncated(good_bag, tmp_path)
     uavbc = str(Path(sys.executable).parent / 'uavbc')

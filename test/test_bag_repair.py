@@ -87,6 +87,7 @@ def _killed_recording(tmp_path, n_messages=120, commit_every=10):
     return bag, commits
 
 
+@pytest.mark.slow
 def test_writer_commits_complete_chunks_that_repair_recovers_at_any_cut(tmp_path):
     bag, commits = _killed_recording(tmp_path)
     mcap = bag / 'killed.mcap'

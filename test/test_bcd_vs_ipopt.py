@@ -18,6 +18,8 @@ from uavbc_ros.core.model import Scenario
 from uavbc_ros.core.planner import plan_mission, Planner
 from uavbc_ros.core.reference_ipopt import best_reference
 
+pytestmark = pytest.mark.slow
+
 RATIO_GOAL = 0.999
 SHORT = {'scenario.duration_s': 15.0}   # N = 30
 NLEH = {'harvest.model': 'nonlinear'}

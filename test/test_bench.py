@@ -18,6 +18,7 @@ def _run(*args, timeout=180):
                           text=True, timeout=timeout, env=dict(os.environ))
 
 
+@pytest.mark.slow
 def test_bench_quick_writes_json_and_plot(tmp_path):
     """`uavbc bench --quick --out --plot --markdown` exits 0 with every report section."""
     out = tmp_path / 'bench.json'

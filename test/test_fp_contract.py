@@ -20,10 +20,10 @@ from uavbc_ros.core import slot_ipm
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.planner import plan_mission, Planner
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     not slot_ipm.available(),
     reason='the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
-           'build_ext --inplace, or pip install -e . with a C compiler)')
+           'build_ext --inplace, or pip install -e . with a C compiler)')]
 
 
 def test_the_contracted_build_has_fused_multiply_adds():

@@ -139,6 +139,7 @@ IMPORT_CHILD = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_unmarked_modules_load_no_ros_when_imported():
     """Test modules without the module-wide ros mark import no ROS, even indirectly."""
     unmarked = [name for name, tree in _test_modules().items() if not _module_marked(tree)]

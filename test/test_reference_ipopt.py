@@ -13,6 +13,8 @@ from uavbc_ros.core.model import energy_margin_j, Scenario, straight_line
 from uavbc_ros.core.reference_ipopt import (best_reference, energy_neutral_tau, repair_energy,
                                             solve_reference, start_plan, symbolic_terms)
 
+pytestmark = pytest.mark.slow
+
 SHORT = {'scenario.duration_s': 10.0, 'cache.demand_bits': 4.0e5}   # N = 20 slots of 0.5 s
 
 CASES = [

@@ -29,6 +29,8 @@ from uavbc_ros.reproduction.progress import progress_bar
 from uavbc_ros.reproduction.runner import compute_point, PointCache, PointTask
 from uavbc_ros.reproduction.sensitivity import point_task
 
+pytestmark = pytest.mark.slow
+
 SWEEP_NAMES = {4: 'T_s', 5: 'S_Mbit', 6: 'P_s_W', 7: 'sigma', 8: 'eta_max'}
 #: relative slack of 'proposed >= benchmark' between two locally optimal plans.
 REL_TOL = 1e-3

@@ -15,6 +15,8 @@ from uavbc_ros.commands.sweep import CSV_COLUMNS, parse_values, SpecError, sweep
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.planner import plan_mission, Planner
 
+pytestmark = pytest.mark.slow
+
 VENV_BIN = Path(sys.executable).parent
 #: A small sweep: two altitudes, two schemes, 40 slots each.
 BASE = ['--set', 'scenario.duration_s=20', '--scheme', 'proposed',

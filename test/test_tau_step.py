@@ -45,6 +45,7 @@ def test_exact_with_binding_caching_matches_lp(seed):
         prob.objective(tau_lp(prob, include_caching=True)), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_greedy_against_brute_force_vertices():
     """On a 4-slot instance, greedy matches the best of a fine grid over tau in [0,1]^4."""
     rng = np.random.default_rng(7)
