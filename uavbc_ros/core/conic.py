@@ -21,9 +21,7 @@ import collections
 import functools
 import threading
 
-import clarabel
 import numpy as np
-import scipy.sparse
 
 from .errors import SubproblemError
 from .model import Scenario
@@ -49,14 +47,16 @@ class ConeProgram:
         """Assemble and solve; returns x or raises :class:`SubproblemError`.
 
         Clarabel runs first with :data:`FAST_SETTINGS` (no iterative refinement of its KKT
-        solves, no equilibration, no presolve; docs/performance.md items 7 and 13 have the
-        measurements: same iterations, objective to about 1e-7).  That first attempt re-uses a
+        solves, no equilibration, no presolve; the measurements are CHANGELOG.md's performance
+        items 7 and 13: same iterations, objective to about 1e-7).  That first attempt re-uses a
         solver of an earlier program with the same sparsity pattern (:class:`_SolverPool`):
         Clarabel's data update keeps the symbolic factorisation of the KKT system, and
         without equilibration the answer is bit-identical to a fresh solver's.  Should the
         answer not be ``Solved`` / ``AlmostSolved``, the program is solved again by a fresh
         solver with Clarabel's defaults.
         """
+        import scipy.sparse             # here: a plan that needs no cone program loads no scipy
+
         rows, cols, vals, rhs, layout = [], [], [], [], []
         offset = 0
         for kind in ('zero', 'nonneg', 'soc'):
@@ -101,6 +101,8 @@ FAST_SETTINGS = {'iterative_refinement_enable': False, 'equilibrate_enable': Fal
 
 def _new_solver(p_upper, c, a, b, cones, values: dict):
     """Build a Clarabel solver with the settings ``values`` (quiet)."""
+    import clarabel                     # here, as scipy.sparse in ConeProgram.solve
+
     s = clarabel.DefaultSettings()
     s.verbose = False
     for key, value in values.items():
@@ -175,6 +177,8 @@ SOLVER_POOL = _SolverPool(POOL_SIZE)
 @functools.lru_cache(maxsize=64)
 def _cones(layout: tuple[tuple[str, int, int], ...]) -> list:
     """Clarabel cone list of a block layout ((kind, rows, soc_dim), ...), built once."""
+    import clarabel
+
     cones = []
     for kind, m, dim in layout:
         if kind == 'zero':
