@@ -104,7 +104,7 @@ def run(args) -> dict:
     from uavbc_interfaces.msg import Float64Stamped
 
     from uavbc_ros.nodes import conversions as cv
-    from uavbc_ros.nodes.qos import latched_qos, stream_qos
+    from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, stream_qos
 
     duration_s = args.slots * args.slot_s
     sets = {'use_sim_time': True, 'scenario.duration_s': duration_s,
@@ -143,7 +143,7 @@ def run(args) -> dict:
 
     def on_diag(msg):
         for status in msg.status:
-            if status.name.endswith('backscatter_controller'):
+            if status.name == '/backscatter_controller':   # root namespace
                 state['diag'] = cv.diagnostic_values(status)
 
     def on_schedule(msg):
@@ -155,7 +155,7 @@ def run(args) -> dict:
         state['plan_msg'] = msg
     counted = [node.create_subscription(Float64Stamped, 'energy_j', on_energy, stream_qos()),
                node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, stream_qos())]
-    node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, stream_qos())
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diag, diagnostics_qos())
     node.create_subscription(Float64MultiArray, 'schedule', on_schedule, latched_qos())
     node.create_subscription(cv.Path, 'plan', on_plan, latched_qos())
     clock_pub = node.create_publisher(Clock, '/clock', 10)

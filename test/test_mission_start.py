@@ -27,6 +27,7 @@ from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS, SCALAR_QOS
+from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC
 
 DURATION_S = 60.0
 ALTITUDE_M = 8.0
@@ -48,8 +49,10 @@ class Ros:
         self.nodes = []
         self.got = {'plan': [], 'schedule': [], 'plan/preview': [], 'diagnostics': []}
         for topic, kind in (('plan', Path), ('schedule', Float64MultiArray),
-                            ('plan/preview', Path), ('diagnostics', DiagnosticArray)):
+                            ('plan/preview', Path)):
             self.probe.create_subscription(kind, topic, self.got[topic].append, LATCHED_QOS)
+        self.probe.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                       self.got['diagnostics'].append, diagnostics_qos())
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)
         self._thread.start()
 

@@ -23,6 +23,7 @@ from std_srvs.srv import Trigger
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS
+from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC
 
 DURATION_S = 60.0
 SLOT_S = 0.5
@@ -56,8 +57,8 @@ class Ros:
         self.probe.create_subscription(Path, 'plan', self.received['plan'].append, LATCHED_QOS)
         self.probe.create_subscription(Float64MultiArray, 'schedule',
                                        self.received['schedule'].append, LATCHED_QOS)
-        self.probe.create_subscription(DiagnosticArray, 'diagnostics',
-                                       self.received['diagnostics'].append, LATCHED_QOS)
+        self.probe.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                       self.received['diagnostics'].append, diagnostics_qos())
 
     def close(self):
         self.executor.shutdown()

@@ -38,7 +38,8 @@ from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import delivered_bits_per_slot
 from uavbc_ros.core.model import Scenario
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
+from uavbc_ros.nodes.qos import (diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, sensor_qos,
+                                 stream_qos)
 import yaml
 
 BIN = Path(sys.executable).parent
@@ -57,6 +58,15 @@ TYPES = {'plan': PathMsg, 'schedule': Float64MultiArray, 'pose': PoseStamped,
          'backscatter/command': BackscatterCommand,
          'diagnostics': DiagnosticArray}
 QOS = {'plan': latched_qos, 'schedule': latched_qos, 'pose': sensor_qos}
+
+
+def _abs(name):
+    """Return the recorded name of mission topic ``name`` of /ub1 (/diagnostics is shared)."""
+    return '/diagnostics' if name == 'diagnostics' else '/ub1/' + name
+
+
+#: Recorded topic name -> message type.
+RECORDED_TYPES = {_abs(name): cls for name, cls in TYPES.items()}
 
 
 def _wait_for(predicate, timeout_s, what):
@@ -91,7 +101,7 @@ def recording(tmp_path_factory):
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('mission_publishers', namespace='/ub1', context=context)
-    pubs = {name: node.create_publisher(cls, name, QOS.get(name, stream_qos)())
+    pubs = {name: node.create_publisher(cls, _abs(name), QOS.get(name, stream_qos)())
             for name, cls in TYPES.items()}
     clock_pub = node.create_publisher(Clock, '/clock', QoSProfile(depth=10))
     hashes = {}
@@ -99,8 +109,8 @@ def recording(tmp_path_factory):
         _wait_for(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
                   and clock_pub.get_subscription_count() > 0, 40.0, 'the recorder to match')
         for name in TYPES:
-            infos = node.get_publishers_info_by_topic('/ub1/' + name)
-            hashes['/ub1/' + name] = str(infos[0].topic_type_hash)
+            infos = node.get_publishers_info_by_topic(_abs(name))
+            hashes[_abs(name)] = str(infos[0].topic_type_hash)
         sim_s = START_S - 1.0
         clock_pub.publish(_clock(sim_s))
         time.sleep(0.3)
@@ -114,8 +124,10 @@ def recording(tmp_path_factory):
         pubs['plan'].publish(cv.plan_to_path(PLAN_Q, 10.0, START_S, SLOT_S))
         pubs['schedule'].publish(cv.schedule_to_msg(cv.Schedule(START_S, SLOT_S, 0, TAU[0],
                                                                 ETA[0])))
-        pubs['diagnostics'].publish(cv.diagnostic_array(START_S, [cv.diagnostic_status(
-            'planner', 0, 'ok', {'objective_bits': 4321.0})]))
+        # /diagnostics is shared: the report reads only the statuses of its namespace
+        pubs['diagnostics'].publish(cv.diagnostic_array(START_S, [
+            cv.diagnostic_status('/ub2/planner', 0, 'ok', {'objective_bits': 9999.0}),
+            cv.diagnostic_status('/ub1/planner', 0, 'ok', {'objective_bits': 4321.0})]))
         # the report counts the poses received after the plan: the plan is in first
         for name in ('plan', 'schedule', 'diagnostics'):
             assert pubs[name].wait_for_all_acked(Duration(seconds=10.0)), name
@@ -171,23 +183,23 @@ def test_recorder_closes_bag_on_sigint_with_jazzy_metadata(recording):
                        'delivered_bits': len(DELIVERED), 'backscatter/command': len(DELIVERED),
                        'diagnostics': 1}
     for name, count in expected_counts.items():
-        assert topics['/ub1/' + name]['message_count'] == count, name
+        assert topics[_abs(name)]['message_count'] == count, name
     # Best effort over localhost: allow a few drops, but not many.
     assert N_POSES - 3 <= topics['/ub1/pose']['message_count'] <= N_POSES
     assert meta['message_count'] == sum(t['message_count'] for t in topics.values())
     for name, cls in TYPES.items():
-        tmeta = topics['/ub1/' + name]['topic_metadata']
+        tmeta = topics[_abs(name)]['topic_metadata']
         assert tmeta['type'] == '{}/msg/{}'.format(cls.__module__.split('.')[0], cls.__name__)
         assert tmeta['serialization_format'] == 'cdr'
         # rosbags' Jazzy typestore hash equals the hash rclpy advertises on the graph.
-        assert tmeta['type_description_hash'] == recording['hashes']['/ub1/' + name]
+        assert tmeta['type_description_hash'] == recording['hashes'][_abs(name)]
         assert tmeta['type_description_hash'].startswith('RIHS01_')
         (qos,) = tmeta['offered_qos_profiles']
         assert set(qos) == {'history', 'depth', 'reliability', 'durability', 'deadline',
                             'lifespan', 'liveliness', 'liveliness_lease_duration',
                             'avoid_ros_namespace_conventions'}
         assert set(qos['deadline']) == {'sec', 'nsec'}
-    qos = {name: topics['/ub1/' + name]['topic_metadata']['offered_qos_profiles'][0]
+    qos = {name: topics[_abs(name)]['topic_metadata']['offered_qos_profiles'][0]
            for name in TYPES}
     assert (qos['plan']['reliability'], qos['plan']['durability']) == (
         'reliable', 'transient_local')
@@ -218,8 +230,9 @@ def test_mcap_file_reads_with_the_reference_mcap_library(recording):
             schema = summary.schemas[channel.schema_id]
             assert channel.message_encoding == 'cdr'
             assert schema.encoding == 'ros2msg'
-            assert schema.name == {'/ub1/' + n: '{}/msg/{}'.format(
-                c.__module__.split('.')[0], c.__name__) for n, c in TYPES.items()}[channel.topic]
+            assert schema.name == {t: '{}/msg/{}'.format(
+                c.__module__.split('.')[0], c.__name__) for t, c in RECORDED_TYPES.items()}[
+                    channel.topic]
             # The channel metadata carries the same offered QoS as metadata.yaml.
             assert yaml.safe_load(channel.metadata['offered_qos_profiles']) == qos[channel.topic]
             assert summary.statistics.channel_message_counts[channel.id] == counts[channel.topic]
@@ -236,7 +249,7 @@ def test_every_recorded_message_deserializes_with_rclpy(recording):
     by_topic = {}
     stamps = []
     for topic, _msgtype, stamp_ns, raw in iter_raw(recording['bag']):
-        msg = deserialize_message(raw, TYPES[topic[len('/ub1/'):]])
+        msg = deserialize_message(raw, RECORDED_TYPES[topic])
         by_topic.setdefault(topic, []).append(msg)
         stamps.append(stamp_ns)
     assert [m.data for m in by_topic['/ub1/energy_j']] == ENERGY
@@ -249,7 +262,8 @@ def test_every_recorded_message_deserializes_with_rclpy(recording):
     np.testing.assert_array_equal(schedules[1].tau, TAU[1])
     poses = [cv.pose_from_msg(m)[0] for m in by_topic['/ub1/pose']]
     assert poses == sorted(poses)
-    status = by_topic['/ub1/diagnostics'][0].status[0]
+    status = by_topic['/diagnostics'][0].status[1]
+    assert status.name == '/ub1/planner'
     assert cv.diagnostic_values(status)['objective_bits'] == '4321.0'
     # Bag timestamps are the receive times on the simulated clock (use_sim_time), which
     # started at START_S - 1 s, not wall time.
@@ -511,8 +525,8 @@ def test_recorder_on_a_full_disk_warns_and_closes_the_bag_with_what_fits(tmpfs):
     node = rclpy.create_node('full_disk_publishers', namespace='/ub8', context=context)
     command = node.create_publisher(Float64MultiArray, 'backscatter/command', stream_qos())
     warnings = []
-    node.create_subscription(DiagnosticArray, 'diagnostics',
-                             lambda msg: warnings.extend(msg.status), stream_qos())
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                             lambda msg: warnings.extend(msg.status), diagnostics_qos())
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     payload = np.arange(2000, dtype=float)

@@ -22,7 +22,8 @@ from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
+from uavbc_ros.nodes.qos import (diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, sensor_qos,
+                                 stream_qos)
 
 
 def planner_diag(msg):
@@ -71,7 +72,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
             def __len__(self):
                 return len([x for x in got if x[1] is not None])
         schedules = Good()
-        diags = probe.record('diagnostics', DiagnosticArray, latched_qos(),
+        diags = probe.record(DIAGNOSTICS_TOPIC, DiagnosticArray, diagnostics_qos(),
                              convert=planner_diag)
         assert probe.spin_until(lambda: plans and schedules, 60.0), planner.log()
         first = schedules[-1][1]

@@ -31,7 +31,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from uavbc_ros.core.frames import SetpointYaw, YAW_MODES
 from uavbc_ros.core.vehicle_profiles import get_profile, PROFILES, VEHICLES
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.qos import latched_qos, stream_qos
+from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, stream_qos
 
 REPO = Path(__file__).resolve().parents[1]
 STANDIN = REPO / 'test' / 'standin_autopilot.py'
@@ -185,7 +185,7 @@ def test_profile_flies_the_plan_and_backscatters(tmp_path, probe, name):
                                                           m.pose.position.z])))
         delivered = probe.record('delivered_bits', Float64Stamped, stream_qos(),
                                  convert=lambda m: m.data)
-        diags = probe.record('diagnostics', DiagnosticArray, latched_qos())
+        diags = probe.record(DIAGNOSTICS_TOPIC, DiagnosticArray, diagnostics_qos())
 
         def dead():
             return [p for p in procs if p.proc.poll() is not None]

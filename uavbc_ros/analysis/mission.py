@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from .bag import BagError, BagInfo, iter_messages, read_info
-from .topics import MISSION_TOPIC_SPECS, MISSION_TOPICS, relative_name
+from .topics import GLOBAL_TOPIC_SPECS, MISSION_TOPIC_SPECS, MISSION_TOPICS, relative_name
 from ..core.config import Config, ConfigError, SCHEMA
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import energy_margin_j, Scenario
@@ -112,14 +112,20 @@ def find_namespace(info: BagInfo, namespace: str | None) -> str:
     """Return the UB namespace whose mission topics the bag holds ('' for the root).
 
     With ``namespace`` None the bag must hold the mission topics of exactly one namespace.
+    The shared ``/diagnostics`` names no namespace: it is not counted (only when it is the
+    one mission topic of the bag does it stand for the root).
     """
     found: dict[str, int] = {}
     for topic in info.topics:
+        if topic in GLOBAL_TOPIC_SPECS:
+            continue
         for spec in MISSION_TOPICS:
             suffix = '/' + spec.name
             if topic.endswith(suffix):
                 ns = topic[:-len(suffix)]
                 found[ns] = found.get(ns, 0) + 1
+    if not found and any(topic in GLOBAL_TOPIC_SPECS for topic in info.topics):
+        found[''] = 1
     if namespace is not None:
         ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
         if ns not in found:
@@ -201,7 +207,10 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
     ns = find_namespace(info, namespace)
     wanted: dict[str, str] = {}
     for topic, tinfo in info.topics.items():
-        rel = relative_name(topic, ns) if ns else topic.lstrip('/')
+        if topic in GLOBAL_TOPIC_SPECS:     # /diagnostics: shared by every namespace
+            rel = GLOBAL_TOPIC_SPECS[topic].name
+        else:
+            rel = relative_name(topic, ns) if ns else topic.lstrip('/')
         spec = MISSION_TOPIC_SPECS.get(rel or '')
         if spec is None:
             continue
@@ -282,9 +291,21 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
         commands.append((t_s, values[0], values[1]))
     elif rel == 'diagnostics':
         for status in msg.status:
+            if not _status_in_namespace(status.name, data.namespace):
+                continue    # another UB's node on the shared /diagnostics
             level = status.level
             values = {kv.key: kv.value for kv in status.values}
             data.diagnostics.append((t_s, status.name, str(int(level)), values))
+
+
+def _status_in_namespace(name: str, namespace: str) -> bool:
+    """Return True when status ``name`` (a node's fully qualified name) is in ``namespace``.
+
+    Every status counts for the root namespace, and names that are not absolute always.
+    """
+    if not namespace or not name.startswith('/'):
+        return True
+    return name.startswith(namespace.rstrip('/') + '/')
 
 
 # --- configuration and positions ------------------------------------------------------------

@@ -1,6 +1,9 @@
 """The mission topics of the uavbc_ros topic contract, with their types and offered QoS.
 
-Names are relative (resolved in the namespace of one UB).  The QoS classes are what the
+Names are relative (resolved in the namespace of one UB), except ``diagnostics``: it is the
+absolute ``/diagnostics`` that every node of every namespace shares (the ROS convention;
+the status names carry the namespace).  Bags of the older layout hold a relative
+``<ns>/diagnostics``; both are read.  The QoS classes are what the
 publishers of the node set offer (``docs/recording.md``):
 
 * ``latched``: reliable, transient_local, keep_last 1 (``plan``, ``schedule``);
@@ -43,6 +46,13 @@ class TopicSpec:
     qos_class: str
     #: types the topic had before (older bags), still read by report and replay
     legacy_msgtypes: tuple[str, ...] = ()
+    #: True: the topic is the absolute ``/<name>``, shared by every namespace
+    absolute: bool = False
+
+    @property
+    def record_name(self) -> str:
+        """Return the name the recorder subscribes to: ``/diagnostics``, else relative."""
+        return '/' + self.name if self.absolute else self.name
 
     @property
     def msgtypes(self) -> tuple[str, ...]:
@@ -70,11 +80,14 @@ MISSION_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec('delivered_bits', STAMPED, 'reliable', (FLOAT64,)),
     TopicSpec('backscatter/command', 'uavbc_interfaces/msg/BackscatterCommand', 'reliable',
               ('std_msgs/msg/Float64MultiArray',)),
-    TopicSpec('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable'),
+    TopicSpec('diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 'reliable', absolute=True),
 )
 
 #: Relative name -> spec.
 MISSION_TOPIC_SPECS: dict[str, TopicSpec] = {spec.name: spec for spec in MISSION_TOPICS}
+#: Absolute names of the topics shared by every namespace -> spec (``/diagnostics``).
+GLOBAL_TOPIC_SPECS: dict[str, TopicSpec] = {spec.record_name: spec for spec in MISSION_TOPICS
+                                            if spec.absolute}
 
 
 def relative_name(topic: str, namespace: str) -> str | None:

@@ -52,7 +52,8 @@ from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
-from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
+                  POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
 from ..core.energy_buffer import BufferParams
@@ -140,7 +141,8 @@ class BackscatterController(PoseRejections, Node):
                                                   stream_qos())
         self._pub_energy = self.create_publisher(Float64Stamped, 'energy_j', stream_qos())
         self._pub_bits = self.create_publisher(Float64Stamped, 'delivered_bits', stream_qos())
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         # The pair being executed, re-offered latched so that a planner restarted after a
         # crash (whose own latched samples died with it) can resume the mission.
         self._pub_active_plan = self.create_publisher(Path, 'plan/active', latched_qos())
@@ -436,7 +438,7 @@ class BackscatterController(PoseRejections, Node):
             'published_samples': self._published,
             'lockstep_steps': self.lockstep.steps if self.lockstep is not None else 0,
         }
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message, values)
+        status = cv.diagnostic_status(diagnostic_name(self), level, message, values)
         self._pub_diag.publish(cv.diagnostic_array(now, [status]))
 
 

@@ -40,7 +40,8 @@ from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
-from .qos import POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, POSE_QOS_CHOICES,
+                  pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters, install_config_validator
 from ..core.channel import ChannelSample, sample_channel
 from ..core.config import Config, Field
@@ -87,7 +88,8 @@ class ChannelSim(PoseRejections, Node):
         self._pub_rate = self.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
         self._pub_uplink = self.create_publisher(Float64Stamped, 'uplink_rate_bps',
                                                  stream_qos())
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
         self.create_subscription(BackscatterCommand, 'backscatter/command', self._on_command,
@@ -210,7 +212,7 @@ class ChannelSim(PoseRejections, Node):
             level, message = DiagnosticStatus.OK, 'SIMULATED channel running'
         else:
             level, message = DiagnosticStatus.WARN, 'SIMULATED channel waiting for a pose'
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message, values,
+        status = cv.diagnostic_status(diagnostic_name(self), level, message, values,
                                       hardware_id='simulated')
         self._pub_diag.publish(cv.diagnostic_array(now_s(self), [status]))
 

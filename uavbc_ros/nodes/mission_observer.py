@@ -8,7 +8,7 @@ context.  It uses wall-clock ROS time itself (it is the clock source) and record
 * ``pose``: distance from the plan in force (linear between q_n and q_{n+1}, as the
   vehicle's reference) and the speed between consecutive poses;
 * ``energy_j`` (minimum, negative samples), ``delivered_bits`` (last value);
-* the planner's ``diagnostics`` (failed replans, status);
+* the planner's status on ``/diagnostics`` (failed replans, status);
 * in lockstep, ``lockstep/ack`` (the ROS time each simulated node has fully processed),
   which the runner waits for before the next ``/clock`` step.
 
@@ -37,6 +37,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
+from .qos import DIAGNOSTICS_TOPIC
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import downlink_rate_bps, Scenario
@@ -96,7 +97,9 @@ class MissionObserver(Node):
         self.create_subscription(Float64Stamped, 'energy_j', self._on_energy, SCALAR_QOS)
         self.create_subscription(Float64Stamped, 'delivered_bits', self._on_delivered,
                                  SCALAR_QOS)
-        self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, DIAG_QOS)
+        # /diagnostics is shared by every namespace: only this namespace's planner counts
+        self._planner_status_name = self.get_namespace().rstrip('/') + '/planner'
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, self._on_diag, DIAG_QOS)
 
     # --- clock and graph (called from the runner's threads) ---------------------------
     def publish_clock(self, t_s: float) -> None:
@@ -255,7 +258,7 @@ class MissionObserver(Node):
             if self._frozen:
                 return
             for status in msg.status:
-                if status.name.rsplit('/', 1)[-1] == 'planner':
+                if status.name == self._planner_status_name:
                     self._planner_diag = cv.diagnostic_values(status)
                     self._planner_diag['_message'] = status.message
 

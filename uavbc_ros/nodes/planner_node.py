@@ -5,8 +5,9 @@ publishes, latched (reliable, transient_local, depth 1):
 
 * ``plan`` (nav_msgs/Path): q_0..q_N at z = H, pose n stamped mission_start + n slot_s;
 * ``schedule`` (std_msgs/Float64MultiArray): [start, slot_s, plan_id, tau_0..N, eta_0..N];
-* ``diagnostics`` (diagnostic_msgs/DiagnosticArray): status, objective, iterations, solve
-  time and the verdict of every true constraint of P1/P2.
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray; volatile, republished every
+  ``diagnostics_period_s``): status, objective, iterations, solve time and the verdict of
+  every true constraint of P1/P2.
 
 The mission starts (mission time 0) at the ROS time the first plan is published, unless
 ``mission.start_time_s`` pins it.  Online it subscribes to ``pose`` and ``energy_j`` and
@@ -59,6 +60,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from . import conversions as cv
 from .log_throttle import bounded, KeyedThrottle
 from .node_main import run_node
+from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC
 from .ros_params import (config_from_node, declare_config_parameters,
                          install_config_validator, parameter_overrides)
 from ..core.config import Config, ConfigError, load_config
@@ -68,7 +70,7 @@ from ..core.planner import plan_mission, Planner, replan
 from ..core.result import PlanResult, PlanStatus
 from ..core.slot_ipm import describe_backend
 
-#: QoS of the latched topics plan, schedule and diagnostics.
+#: QoS of the latched topics plan and schedule.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          history=HistoryPolicy.KEEP_LAST)
@@ -256,7 +258,8 @@ class PlannerNode(Node):
 
         self._pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
         self._pub_schedule = self.create_publisher(Float64MultiArray, 'schedule', LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  POSE_QOS[self.get_parameter('pose_qos').value])
         self.create_subscription(Float64Stamped, 'energy_j', self._on_energy, SCALAR_QOS)
@@ -905,7 +908,7 @@ class PlannerNode(Node):
         else:
             level = DiagnosticStatus.OK
             message = 'plan {} ({})'.format(self._plan_id, self._current.status.value)
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message,
+        status = cv.diagnostic_status(diagnostic_name(self), level, message,
                                       self.diagnostic_values())
         self._pub_diag.publish(cv.diagnostic_array(self._now_s(), [status]))
 

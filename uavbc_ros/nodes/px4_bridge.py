@@ -42,7 +42,7 @@ from rclpy.node import Node
 from . import conversions as cv
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .qos import sensor_qos, stream_qos
+from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, sensor_qos, stream_qos
 from ..core.config import ConfigError, Field
 from ..core.frames import (enu_to_ned, ned_to_enu, quaternion_xyzw_is_rotation,
                            quaternion_xyzw_to_yaw, yaw_enu_to_ned, yaw_ned_to_enu,
@@ -104,7 +104,8 @@ class Px4Bridge(Node):
         self._pub_mode = self.create_publisher(self._OffboardControlMode,
                                                OFFBOARD_CONTROL_MODE_TOPIC, sensor_qos())
         self._pub_pose = self.create_publisher(PoseStamped, 'pose', sensor_qos())
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self.create_subscription(PoseStamped, 'setpoint/pose', self._on_setpoint_pose,
                                  stream_qos())
         self.create_subscription(TwistStamped, 'setpoint/velocity', self._on_setpoint_velocity,
@@ -211,7 +212,7 @@ class Px4Bridge(Node):
             level, message = DiagnosticStatus.OK, 'offboard heartbeat and setpoints to PX4'
         else:
             level, message = DiagnosticStatus.WARN, 'no fresh setpoint: no offboard heartbeat'
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message, values)
+        status = cv.diagnostic_status(diagnostic_name(self), level, message, values)
         self._pub_diag.publish(cv.diagnostic_array(now, [status]))
 
 

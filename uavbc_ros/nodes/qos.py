@@ -6,8 +6,11 @@
   choose with a ``pose_qos`` parameter: ``sensor_data`` (default; matches both best-effort
   and reliable publishers such as MAVROS and ArduPilot DDS) or ``reliable``.
 * scalars (``energy_j``, ``delivered_bits``, ``harvested_power_w``, ``rate_bps``,
-  ``uplink_rate_bps``), ``backscatter/command``, setpoints and ``diagnostics``: reliable,
-  volatile, depth 10.
+  ``uplink_rate_bps``), ``backscatter/command`` and setpoints: reliable, volatile, depth 10.
+* ``/diagnostics`` (absolute, shared by every node and namespace, as diagnostic_updater and
+  diagnostic_aggregator expect): reliable, volatile, depth 10, for every publisher and
+  subscriber (:func:`diagnostics_qos`); the status name is the node's fully qualified name
+  (:func:`diagnostic_name`), so namespaced nodes stay distinct.
 
 Functions return fresh profiles, so no module holds mutable state.
 """
@@ -16,6 +19,10 @@ from __future__ import annotations
 
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+
+#: Topic of every node's DiagnosticArray: absolute, the ROS convention (diagnostic_updater,
+#: diagnostic_aggregator, rqt_robot_monitor), the same in every namespace.
+DIAGNOSTICS_TOPIC = '/diagnostics'
 
 #: Accepted values of the ``pose_qos`` node parameter.
 POSE_QOS_CHOICES = ('sensor_data', 'reliable')
@@ -33,6 +40,24 @@ def stream_qos() -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+
+
+def diagnostics_qos() -> QoSProfile:
+    """Reliable, volatile, keep-last depth 10: every ``/diagnostics`` publisher and reader.
+
+    Volatile and reliable as diagnostic_updater's publisher (rclcpp and rclpy): a
+    transient_local reader would not match those, and publishers republish periodically.
+    """
+    return stream_qos()
+
+
+def diagnostic_name(node) -> str:
+    """Status name of ``node`` on ``/diagnostics``: its fully qualified name.
+
+    ``/planner`` in the root namespace, ``/ub1/planner`` under ``/ub1``: distinct per
+    namespace, and grouped by :file:`config/diagnostics_aggregator.yaml`.
+    """
+    return node.get_fully_qualified_name()
 
 
 def sensor_qos() -> QoSProfile:

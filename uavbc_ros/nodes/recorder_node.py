@@ -12,7 +12,8 @@ Parameters of the node:
 
 * ``bag_dir`` (string, required): bag directory to create; it must not exist (or be empty).
 * ``topics`` (string array): topics to record, resolved in the node's namespace; default the
-  mission topics of the contract (``plan``, ``schedule``, ``pose``, ...).
+  mission topics of the contract (``plan``, ``schedule``, ``pose``, ..., and the absolute
+  ``/diagnostics``).
 * ``storage`` (string): ``mcap`` (default, Jazzy's default) or ``sqlite3``.
 * ``config_file`` (string): optional uavbc config YAML; its resolved values are stored in
   the bag's ``custom_data`` so that ``uavbc report`` uses the mission's model parameters.
@@ -35,7 +36,7 @@ close).  With MCAP storage the messages are written as a complete chunk every
 loses at most the messages of the last period and a little more (``uavbc bag repair``
 rebuilds the summary).  When a write fails (a full disk, an I/O error), recording stops:
 the bag is closed with what fits, the error is logged, and a WARN status ``recorder`` is
-published on ``diagnostics`` every second; the node keeps running.
+published on ``/diagnostics`` every second; the node keeps running.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 
 from . import conversions as cv
 from .node_main import run_node
-from .qos import stream_qos
+from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC
 from .ros_params import config_from_node, declare_config_parameters, parameter_overrides
 from ..analysis.bag import jazzy_typestore, message_class, qos_from_spec
 from ..analysis.bag_writer import ChunkedWriter
@@ -165,7 +166,7 @@ class Recorder(Node):
         self.declare_parameter('bag_dir', '', ParameterDescriptor(
             description='bag directory to create (must not exist, or be empty)',
             read_only=True))
-        self.declare_parameter('topics', [spec.name for spec in MISSION_TOPICS],
+        self.declare_parameter('topics', [spec.record_name for spec in MISSION_TOPICS],
                                ParameterDescriptor(
                                    description='topics to record, resolved in the node '
                                    'namespace', read_only=True))
@@ -413,7 +414,8 @@ class Recorder(Node):
         self._failure = 'cannot write bag {}: {}; recording stopped, {}'.format(
             writer.path, err.strerror or err, closed)
         self.get_logger().error(self._failure)
-        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self._diag_timer = self.create_timer(
             FAILURE_DIAGNOSTICS_PERIOD_S, self._publish_failure,
             clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -422,7 +424,7 @@ class Recorder(Node):
     def _publish_failure(self) -> None:
         stamp_s = self.get_clock().now().nanoseconds * 1e-9
         self._diag_pub.publish(cv.diagnostic_array(stamp_s, [cv.diagnostic_status(
-            '{}/recorder'.format(self.get_namespace().rstrip('/')), DiagnosticStatus.WARN,
+            diagnostic_name(self), DiagnosticStatus.WARN,
             self._failure, {'recording': False, 'recorded_messages': self._recorded,
                             'dropped_messages': self._dropped})]))
 

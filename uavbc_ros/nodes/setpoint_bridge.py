@@ -43,7 +43,8 @@ from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
-from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
+                  POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Field
 from ..core.frames import (enu_to_ned, quaternion_xyzw_is_rotation, quaternion_xyzw_to_yaw,
@@ -109,7 +110,8 @@ class SetpointBridge(PoseRejections, Node):
         self._pub_vel = (self.create_publisher(TwistStamped, 'setpoint/velocity',
                                                stream_qos())
                          if output in ('velocity', 'both') else None)
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
@@ -217,7 +219,7 @@ class SetpointBridge(PoseRejections, Node):
             level, message = DiagnosticStatus.WARN, 'no fresh pose: feed-forward only'
         else:
             level, message = DiagnosticStatus.OK, 'streaming setpoints'
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message, values)
+        status = cv.diagnostic_status(diagnostic_name(self), level, message, values)
         self._pub_diag.publish(cv.diagnostic_array(now, [status]))
 
 

@@ -27,7 +27,8 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .qos import latched_qos, reliable_pose_qos, sensor_qos, stream_qos
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
+                  reliable_pose_qos, sensor_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
 from ..core.kinematics import KinematicVehicle, TimedPath, VehicleParams
@@ -86,7 +87,8 @@ class VehicleSim(Node):
         # serves best-effort readers); otherwise sensor-data QoS as any autopilot.
         self._pub_pose = self.create_publisher(
             PoseStamped, 'pose', reliable_pose_qos() if self._p['lockstep'] else sensor_qos())
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
         self.lockstep: LockstepStepper | None = None
         if self._p['lockstep']:
@@ -180,7 +182,7 @@ class VehicleSim(Node):
         }
         message = 'SIMULATED vehicle {}'.format(
             'following the plan' if self.vehicle.path is not None else 'holding at start')
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), DiagnosticStatus.OK,
+        status = cv.diagnostic_status(diagnostic_name(self), DiagnosticStatus.OK,
                                       message, values, hardware_id='simulated')
         self._pub_diag.publish(cv.diagnostic_array(now_s(self), [status]))
 
