@@ -54,7 +54,7 @@ from typing import Any
 from uavbc_ros.commands.common import (add_config_arguments, config_from_args, fail,
                                        output_path_error)
 from uavbc_ros.core import vehicle_profiles
-from uavbc_ros.core.config import Config, ConfigError, parse_set_options, SCHEMA
+from uavbc_ros.core.config import Config, ConfigError, Field, parse_set_options, SCHEMA
 from uavbc_ros.nodes.lockstep import ACK_TOPIC
 import yaml
 
@@ -284,6 +284,7 @@ def parse_node_params(items: list[str]) -> dict[str, Any]:
                               '--no-lockstep')
         if not key or any(not part.replace('_', 'a').isalnum() for part in key.split('.')):
             raise ConfigError('--param {!r}: not a valid parameter name'.format(key))
+        check_node_param(key, value)
         if isinstance(value, list):
             if not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                     for v in value):
@@ -293,6 +294,46 @@ def parse_node_params(items: list[str]) -> dict[str, Any]:
         elif not isinstance(value, (bool, int, float, str)):
             raise ConfigError('--param {}: unsupported value {!r}'.format(key, value))
     return params
+
+
+def check_node_param(key: str, value: Any) -> None:
+    """Check ``--param KEY=VALUE`` against every node that declares KEY, before any starts.
+
+    Raises ConfigError (one line) for a name no uavbc_ros node has, naming the closest valid
+    one, and for a value of the wrong type or out of range for one of those nodes.
+    """
+    from uavbc_ros.nodes.node_params import check_field_value
+    from uavbc_ros.nodes.param_check import (is_standard_parameter, known_parameter_names,
+                                             node_parameter_definitions,
+                                             unknown_parameter_text)
+    if is_standard_parameter(key):
+        return
+    names = known_parameter_names() - SCHEMA.keys()
+    if key not in names:
+        raise ConfigError('--param {}: {}'.format(key, unknown_parameter_text(
+            key, names, 'no uavbc_ros node has it')))
+    if key == 'bag_dir':
+        raise ConfigError('--param bag_dir: set by the runner; use --bag')
+    for spec in node_parameter_definitions().get(key, []):
+        if isinstance(spec, Field):
+            try:
+                check_field_value(key, spec, value)
+            except ConfigError as err:
+                raise ConfigError('--param {}'.format(err)) from None
+            continue
+        default, desc = spec
+        ok = type(value) is type(default) or (
+            isinstance(default, float) and isinstance(value, int)
+            and not isinstance(value, bool))
+        for rng in list(desc.floating_point_range) + list(desc.integer_range):
+            ok = ok and rng.from_value <= value <= rng.to_value
+        if not ok:
+            text = desc.additional_constraints or type(default).__name__
+            ranges = list(desc.floating_point_range) + list(desc.integer_range)
+            if ranges:
+                text = 'a {} in [{:g}, {:g}]'.format(type(default).__name__,
+                                                     ranges[0].from_value, ranges[0].to_value)
+            raise ConfigError('--param {} must be {}, got {!r}'.format(key, text, value))
 
 
 def speed_scaled_params(speed: float) -> dict[str, float]:

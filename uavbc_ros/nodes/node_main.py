@@ -15,6 +15,12 @@ pool is joined), the executor is shut down, the node is destroyed (the planner c
 running solve first), and only then is the context shut down.
 A second signal during the teardown exits at once (status 130).
 
+After the node is built, its parameter overrides are checked
+(:func:`.param_check.check_parameter_overrides`): an unknown ``-p NAME:=VALUE`` exits with
+status 2 and one line naming the key and the closest valid name.  A node with
+``use_sim_time`` that has no ``/clock`` after :data:`CLOCK_WAIT_LOG_S` logs once that it is
+waiting for it (:func:`watch_clock`).
+
 Started by ``uavbc mission`` (which sets :data:`PARENT_PID_ENV` to its own pid), a node
 also asks the kernel for a SIGTERM when its parent dies (``prctl(PR_SET_PDEATHSIG)`` on
 Linux), so a SIGKILLed runner leaves no node behind; the SIGTERM takes the same ordered
@@ -33,10 +39,12 @@ import threading
 from typing import Callable
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from .param_check import check_parameter_overrides, UnknownParameterError
 from ..core.config import ConfigError
 
 #: Longest wait for work in one executor turn: the latency of reacting to SIGINT / SIGTERM.
@@ -47,6 +55,38 @@ FORCED_EXIT_STATUS = 130
 PARENT_PID_ENV = 'UAVBC_STOP_WITH_PARENT_PID'
 #: prctl option of Linux: the signal sent to this process when its parent thread exits.
 PR_SET_PDEATHSIG = 1
+#: Wall time after which a ``use_sim_time`` node without ``/clock`` says it is waiting [s].
+CLOCK_WAIT_LOG_S = 1.0
+
+
+def watch_clock(node: Node, after_s: float = CLOCK_WAIT_LOG_S):
+    """Log once "waiting for /clock" when ``node`` uses sim time and no clock came yet.
+
+    Checked on the steady clock ``after_s`` after the start (a mission's first /clock comes
+    within milliseconds: no line then); the timer is cancelled after its first check, and
+    once the clock is there the node logs the ROS time it started at.  Returns the timer,
+    or None without ``use_sim_time``.
+    """
+    if not (node.has_parameter('use_sim_time') and node.get_parameter('use_sim_time').value):
+        return None
+    state = {'waiting': False}
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+
+    def check() -> None:
+        now_ns = node.get_clock().now().nanoseconds
+        if not state['waiting']:
+            if now_ns > 0:
+                timer.cancel()
+                return
+            state['waiting'] = True
+            node.get_logger().info('waiting for /clock (use_sim_time is true: ROS time stays 0 '
+                                   'until the first /clock message)')
+        elif now_ns > 0:
+            timer.cancel()
+            node.get_logger().info('/clock received: ROS time {:.3f} s'.format(now_ns * 1e-9))
+
+    timer = node.create_timer(after_s, check, clock=steady)
+    return timer
 
 
 def stop_with_parent(stop: Callable[[], None], environ=os.environ) -> bool:
@@ -117,9 +157,11 @@ def run_node(program: str, factory: Callable[[], Node], args: list[str] | None =
     try:
         try:
             node = factory()
-        except startup_errors as err:
+            check_parameter_overrides(node, sys.argv if args is None else args)
+        except (UnknownParameterError, *startup_errors) as err:
             print('{}: {}'.format(program, err), file=sys.stderr)
             return 2
+        watch_clock(node)
         executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 \
             else SingleThreadedExecutor()
         executor.add_node(node)

@@ -9,6 +9,8 @@ declared read-only: they fix a node's timers and subscriptions, which are set up
 
 from __future__ import annotations
 
+import math
+import numbers
 from typing import Any, Mapping
 
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -18,6 +20,10 @@ from .ros_params import parameter_descriptor
 from ..core.config import ConfigError, Field
 
 
+def _is_number(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def _check(name: str, field: Field, value: Any) -> Any:
     bad = ConfigError('{} must be {}, got {!r}'.format(name, field.range_text(), value))
     if field.kind == 'str':
@@ -25,13 +31,20 @@ def _check(name: str, field: Field, value: Any) -> Any:
             raise bad
         return value
     if field.kind == 'xy':
-        if len(value) != 2:
+        # rclpy gives double arrays as array.array('d'); a scalar or a string is a wrong type
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or \
+                len(value) != 2 or not all(_is_number(v) for v in value):
             raise bad
-        return [float(v) for v in value]
+        xy = [float(v) for v in value]
+        if not all(math.isfinite(v) for v in xy):
+            raise bad
+        return xy
     if field.kind == 'bool':
         if not isinstance(value, bool):
             raise bad
         return value
+    if not _is_number(value):
+        raise bad
     number = float(value)
     ok = True
     if field.low is not None:
@@ -41,6 +54,18 @@ def _check(name: str, field: Field, value: Any) -> Any:
     if not ok or number != number:
         raise bad
     return int(value) if field.kind == 'int' else number
+
+
+def check_field_value(name: str, field: Field, value: Any) -> Any:
+    """Return ``value`` checked against ``field`` (integers accepted for floats).
+
+    Raises
+    ------
+    ConfigError
+        one line naming the parameter and the allowed values, for a wrong type or range.
+
+    """
+    return _check(name, field, value)
 
 
 def declare_node_parameters(node: Node, fields: Mapping[str, Field]) -> dict[str, Any]:

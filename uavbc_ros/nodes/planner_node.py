@@ -225,6 +225,7 @@ class PlannerNode(Node):
         self._failed_replans = 0
         self._last_replan_reason = ''
         self._last_failure = ''
+        self._last_refusal = ''
         self._last_replan_ros_s = -math.inf
         self._pose: tuple[float, np.ndarray] | None = None
         self._energy_j: float | None = None
@@ -444,10 +445,15 @@ class PlannerNode(Node):
                             scheme=self.get_parameter('scheme').value)
         state = self._replan_state()
         if state is None:
-            self._serve(ticket, False, 'no replan: the mission has (almost) ended; keeping '
-                        'plan {}'.format(self._plan_id))
+            refusal = ('no replan ({}): the mission has (almost) ended, no slot is left to '
+                       're-optimise after the solve time; keeping plan {}'.format(
+                           reason, self._plan_id))
+            self._last_refusal = refusal
+            self.get_logger().warning(refusal)
+            self._serve(ticket, False, refusal)
             with self._lock:
                 self._pending = None
+            self._publish_diagnostics()
             return None
         slot_index, position, energy = state
         return SolveJob(kind='replan', reason=reason, cfg=self._cfg, ticket=ticket,
@@ -867,6 +873,7 @@ class PlannerNode(Node):
             'failed_replans': self._failed_replans,
             'last_replan_reason': self._last_replan_reason,
             'last_failure': self._last_failure,
+            'last_refused_replan': self._last_refusal,
             'deviation_m': self._deviation_m,
             'max_deviation_m': self._dev_max_m,
             'mean_deviation_m': self._dev_sum_m / self._dev_count if self._dev_count else 0.0,

@@ -52,6 +52,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
@@ -158,27 +159,32 @@ class _TopicState:
     failed: bool = False
 
 
+#: Parameters the recorder declares (and the config keys, when given).
+PARAMETER_NAMES = ('bag_dir', 'topics', 'storage', 'config_file', 'discovery_period_s',
+                   'chunk_period_s')
+
+
 class Recorder(Node):
     """Records the mission topics of its namespace into one rosbag2 bag."""
 
     def __init__(self, **kwargs: Any):
         super().__init__('recorder', **kwargs)
-        self.declare_parameter('bag_dir', '', ParameterDescriptor(
+        self._declare('bag_dir', '', ParameterDescriptor(
             description='bag directory to create (must not exist, or be empty)',
             read_only=True))
-        self.declare_parameter('topics', [spec.record_name for spec in MISSION_TOPICS],
-                               ParameterDescriptor(
-                                   description='topics to record, resolved in the node '
-                                   'namespace', read_only=True))
-        self.declare_parameter('storage', 'mcap', ParameterDescriptor(
+        self._declare('topics', [spec.record_name for spec in MISSION_TOPICS],
+                      ParameterDescriptor(
+                          description='topics to record, resolved in the node '
+                          'namespace', read_only=True))
+        self._declare('storage', 'mcap', ParameterDescriptor(
             description='storage plugin: mcap (Jazzy default) or sqlite3', read_only=True))
-        self.declare_parameter('config_file', '', ParameterDescriptor(
+        self._declare('config_file', '', ParameterDescriptor(
             description='optional uavbc config YAML stored in the bag custom_data',
             read_only=True))
-        self.declare_parameter('discovery_period_s', 0.5, ParameterDescriptor(
+        self._declare('discovery_period_s', 0.5, ParameterDescriptor(
             description='period of the ROS graph poll for publishers and their QoS [s]',
             read_only=True))
-        self.declare_parameter('chunk_period_s', MAX_CHUNK_PERIOD_S, ParameterDescriptor(
+        self._declare('chunk_period_s', MAX_CHUNK_PERIOD_S, ParameterDescriptor(
             description='period of writing the open MCAP chunk to disk [s], in (0, 1]',
             read_only=True))
         self._typestore = jazzy_typestore()
@@ -195,6 +201,21 @@ class Recorder(Node):
         except BaseException:
             self.close()
             raise
+
+    def _declare(self, name: str, default: Any, descriptor: ParameterDescriptor) -> None:
+        """Declare a parameter; a wrong override type is a RecorderError (one line)."""
+        value = parameter_overrides(self).get(name, default)
+        if isinstance(default, float) and isinstance(value, int) and \
+                not isinstance(value, bool):
+            value = float(value)
+        kind = {str: 'a string', float: 'a number', list: 'a list of strings'}[type(default)]
+        if type(value) is not type(default) or (
+                isinstance(value, list) and not all(isinstance(v, str) for v in value)):
+            raise RecorderError('parameter {} must be {}, got {!r}'.format(name, kind, value))
+        try:
+            self.declare_parameter(name, value, descriptor, ignore_override=True)
+        except (InvalidParameterTypeException, InvalidParameterValueException) as err:
+            raise RecorderError('parameter {}: {}'.format(name, err)) from None
 
     def _start_recording(self) -> None:
         topics = list(self.get_parameter('topics').value or [])
@@ -462,11 +483,12 @@ class Recorder(Node):
 
 
 def _close_bag(node: Recorder) -> None:
+    """Close the bag at exit and log it (rclpy logger: ``[INFO] [...] [recorder]: ...``)."""
     closed = node.close()
     if closed is not None:
-        print('recorder: closed bag {} ({} messages)'.format(*closed), file=sys.stderr)
+        node.get_logger().info('closed bag {} ({} messages)'.format(*closed))
     if node.failure:
-        print('recorder: {}'.format(node.failure), file=sys.stderr)
+        node.get_logger().error(node.failure)
 
 
 def main(args: list[str] | None = None) -> int:

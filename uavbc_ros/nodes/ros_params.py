@@ -196,7 +196,7 @@ def install_config_validator(
     post-set callback (the parameters are then in place).  Call this after
     :func:`declare_config_parameters`.
     """
-    convert = _make_pre_set_converter()
+    convert = _make_pre_set_converter(node)
     node.add_pre_set_parameters_callback(convert)
 
     def validate(parameters: list[Parameter]) -> SetParametersResult:
@@ -221,8 +221,13 @@ def install_config_validator(
         node.add_post_set_parameters_callback(after)
 
 
-def _make_pre_set_converter() -> Callable[[list[Parameter]], list[Parameter]]:
-    """Pre-set callback converting integers for DOUBLE keys (ints in xy lists) to floats."""
+def _make_pre_set_converter(node: Node | None = None
+                            ) -> Callable[[list[Parameter]], list[Parameter]]:
+    """Pre-set callback converting integers for DOUBLE keys (ints in xy lists) to floats.
+
+    With ``node``, integers for the node's own DOUBLE parameters are converted too
+    (``ros2 param set /planner replan.deviation_m 3``).
+    """
     def convert(parameters: list[Parameter]) -> list[Parameter]:
         out = []
         for param in parameters:
@@ -231,6 +236,10 @@ def _make_pre_set_converter() -> Callable[[list[Parameter]], list[Parameter]]:
                 value = _converted_override(field, param.value)
                 if value is not param.value:
                     param = Parameter(param.name, value=value)
+            elif (node is not None and param.type_ == Parameter.Type.INTEGER
+                  and node.has_parameter(param.name) and node.get_parameter(
+                      param.name).type_ == Parameter.Type.DOUBLE):
+                param = Parameter(param.name, value=float(param.value))
             out.append(param)
         return out
     return convert

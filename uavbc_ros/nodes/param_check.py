@@ -1,0 +1,131 @@
+"""Unknown parameter overrides: rejected at start, naming the key and the closest valid name.
+
+rclpy keeps every ``--ros-args -p NAME:=VALUE`` and ``--params-file`` value that a node did
+not declare in ``Node._parameter_overrides`` and ignores it, so a misspelt
+``-p scenario.altitud_m:=12.0`` used to be silently without effect.  After a node is built,
+:func:`check_parameter_overrides` compares the overrides it received with what it declared:
+
+* a name given with ``-p`` / ``--param`` on the node's own command line must be declared by
+  the node (the user addressed this node), or be a configuration key: those are shared by
+  every node, and each node declares only the keys it uses;
+* a name from a parameters file must be a parameter of some uavbc_ros node
+  (:func:`known_parameter_names`): the files of ``uavbc mission``, the launch file and
+  ``config/uavbc_ros.yaml`` give every node the shared ``/**`` section;
+* ROS's own parameters (``use_sim_time``, ``start_type_description_service``,
+  ``qos_overrides.*``) are always accepted.
+
+The error names the key and the closest valid name (:func:`closest_name`, difflib), and
+:func:`uavbc_ros.nodes.node_main.run_node` turns it into one line on stderr and exit 2.
+"""
+
+from __future__ import annotations
+
+import difflib
+import functools
+import importlib
+from typing import Any, Iterable, Sequence
+
+from ..core.config import ConfigError, SCHEMA
+
+#: Parameters rclpy / rcl define for every node.
+STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
+#: Prefixes of parameters rclpy declares itself (QoS overrides of publishers/subscriptions).
+STANDARD_PREFIXES = ('qos_overrides.',)
+#: Modules whose ``NODE_PARAMETERS`` (name -> Field or (default, descriptor)) a node declares
+#: (the recorder lists its names in ``PARAMETER_NAMES``).
+NODE_PARAMETER_MODULES = (
+    'uavbc_ros.nodes.planner_node',
+    'uavbc_ros.nodes.backscatter_controller',
+    'uavbc_ros.nodes.channel_sim',
+    'uavbc_ros.nodes.vehicle_sim',
+    'uavbc_ros.nodes.setpoint_bridge',
+    'uavbc_ros.nodes.px4_bridge',
+    'uavbc_ros.nodes.recorder_node',
+)
+#: Parameters declared outside ``NODE_PARAMETERS`` (pose_input, lockstep).
+SHARED_NODE_PARAMETERS = ('pose_frame_id', 'lockstep')
+
+
+class UnknownParameterError(ConfigError):
+    """An override names a parameter that the node (or no uavbc_ros node) has."""
+
+
+def is_standard_parameter(name: str) -> bool:
+    """Return True for ROS's own parameters (``use_sim_time``, ``qos_overrides.*``)."""
+    return name in STANDARD_PARAMETERS or name.startswith(STANDARD_PREFIXES)
+
+
+def node_parameter_definitions() -> dict[str, list[Any]]:
+    """Return name -> definitions (Field or (default, descriptor)) over every node module."""
+    found: dict[str, list[Any]] = {}
+    for module_name in NODE_PARAMETER_MODULES:
+        module = importlib.import_module(module_name)
+        for name, spec in getattr(module, 'NODE_PARAMETERS', {}).items():
+            found.setdefault(name, []).append(spec)
+        for name in getattr(module, 'PARAMETER_NAMES', ()):
+            found.setdefault(name, [])
+    return found
+
+
+@functools.lru_cache(maxsize=1)
+def known_parameter_names() -> frozenset[str]:
+    """Return every parameter name a uavbc_ros node declares (config keys, node parameters)."""
+    return frozenset(SCHEMA) | frozenset(node_parameter_definitions()) | frozenset(
+        SHARED_NODE_PARAMETERS) | STANDARD_PARAMETERS
+
+
+def closest_name(name: str, candidates: Iterable[str]) -> str | None:
+    """Return the candidate most like ``name`` (difflib, ratio >= 0.6), or None."""
+    matches = difflib.get_close_matches(name, sorted(set(candidates)), n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+def unknown_parameter_text(name: str, candidates: Iterable[str], where: str) -> str:
+    """One line: ``unknown parameter NAME (WHERE); did you mean CLOSEST?``."""
+    suggestion = closest_name(name, candidates)
+    hint = '; did you mean {}?'.format(suggestion) if suggestion else \
+        '; see docs/interfaces.md for the parameters'
+    return 'unknown parameter {} ({}){}'.format(name, where, hint)
+
+
+def command_line_parameter_names(args: Sequence[str] | None) -> set[str]:
+    """Names given with ``-p`` / ``--param NAME:=VALUE`` inside ``--ros-args`` of ``args``.
+
+    A node-qualified ``-p planner:NAME:=VALUE`` counts as ``NAME``.
+    """
+    names: set[str] = set()
+    in_ros_args = False
+    tokens = list(args or [])
+    k = 0
+    while k < len(tokens):
+        token = tokens[k]
+        if token == '--ros-args':
+            in_ros_args = True
+        elif token == '--':
+            in_ros_args = False
+        elif in_ros_args and token in ('-p', '--param') and k + 1 < len(tokens):
+            k += 1
+            rule = tokens[k].split(':=', 1)[0]
+            names.add(rule.rsplit(':', 1)[-1])
+        k += 1
+    return names
+
+
+def check_parameter_overrides(node, args: Sequence[str] | None) -> None:
+    """Raise :class:`UnknownParameterError` for an override ``node`` has not declared.
+
+    ``args`` are the command-line arguments the node's context was initialised with.
+    """
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    declared = set(getattr(node, '_parameters', {}) or {})
+    on_command_line = command_line_parameter_names(args)
+    for name in sorted(overrides):
+        if name in declared or is_standard_parameter(name):
+            continue
+        if name in on_command_line and name not in SCHEMA:
+            raise UnknownParameterError(unknown_parameter_text(
+                name, declared, 'not a parameter of node {}'.format(
+                    node.get_fully_qualified_name())))
+        if name not in known_parameter_names():
+            raise UnknownParameterError(unknown_parameter_text(
+                name, known_parameter_names() | declared, 'no uavbc_ros node has it'))
