@@ -1,6 +1,6 @@
 """Command line of the nodes (issue 19, item 4): typos and wrong types are caught, one line.
 
-* an unknown ``-p NAME:=VALUE`` (or a name no node has in a params file) exits 2 naming the
+* a ``-p NAME:=VALUE`` or params-file name that no uavbc_ros node has exits 2 naming the
   key and the closest valid name; ``uavbc mission --param`` checks the same before any node
   starts;
 * a wrong type at start is one line and exit 2; on ``set_parameters`` (the service behind
@@ -111,10 +111,13 @@ def test_shared_and_ros_parameters_are_accepted_in_process(tmp_path):
     try:
         node = VehicleSim(context=context)
         check_parameter_overrides(node, args)          # no exception
-        # the same name given on this node's command line addresses this node: rejected
-        with pytest.raises(UnknownParameterError, match='unknown parameter pose_timeout_s '
-                           r'\(not a parameter of node /vehicle_sim\)'):
-            check_parameter_overrides(node, args + ['-p', 'pose_timeout_s:=2.0'])
+        # given on this node's command line, another node's parameter is logged as ignored
+        assert check_parameter_overrides(node, args + ['-p', 'pose_timeout_s:=2.0']) == [
+            'pose_timeout_s']
+        with pytest.raises(UnknownParameterError, match='unknown parameter pose_timeout '
+                           r'\(not a parameter of node /vehicle_sim\); did you mean'):
+            node._parameter_overrides['pose_timeout'] = Parameter('pose_timeout', value=2.0)
+            check_parameter_overrides(node, args + ['-p', 'pose_timeout:=2.0'])
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)

@@ -5,16 +5,18 @@ not declare in ``Node._parameter_overrides`` and ignores it, so a misspelt
 ``-p scenario.altitud_m:=12.0`` used to be silently without effect.  After a node is built,
 :func:`check_parameter_overrides` compares the overrides it received with what it declared:
 
-* a name given with ``-p`` / ``--param`` on the node's own command line must be declared by
-  the node (the user addressed this node), or be a configuration key: those are shared by
-  every node, and each node declares only the keys it uses;
-* a name from a parameters file must be a parameter of some uavbc_ros node
-  (:func:`known_parameter_names`): the files of ``uavbc mission``, the launch file and
-  ``config/uavbc_ros.yaml`` give every node the shared ``/**`` section;
+* a name that no uavbc_ros node has (:func:`known_parameter_names`: the configuration keys
+  and every node's own parameters) is an error, from the command line or from a
+  parameters file;
+* a name that another uavbc_ros node has is accepted: the files of ``uavbc mission``, the
+  launch file and ``config/uavbc_ros.yaml`` give every node one shared ``/**`` section,
+  scripts pass one set of ``-p`` to several nodes, and each node declares only the keys it
+  uses.  Given with ``-p`` on the node's own command line it is logged as ignored;
 * ROS's own parameters (``use_sim_time``, ``start_type_description_service``,
   ``qos_overrides.*``) are always accepted.
 
-The error names the key and the closest valid name (:func:`closest_name`, difflib), and
+The error names the key and the closest valid name (:func:`closest_name`, difflib: among
+the node's own parameters for a ``-p`` name, among every node's otherwise), and
 :func:`uavbc_ros.nodes.node_main.run_node` turns it into one line on stderr and exit 2.
 """
 
@@ -111,21 +113,32 @@ def command_line_parameter_names(args: Sequence[str] | None) -> set[str]:
     return names
 
 
-def check_parameter_overrides(node, args: Sequence[str] | None) -> None:
-    """Raise :class:`UnknownParameterError` for an override ``node`` has not declared.
+def check_parameter_overrides(node, args: Sequence[str] | None) -> list[str]:
+    """Raise :class:`UnknownParameterError` for an override that no uavbc_ros node has.
 
     ``args`` are the command-line arguments the node's context was initialised with.
+    Returns the names given with ``-p`` that the node does not use (logged as ignored).
     """
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     declared = set(getattr(node, '_parameters', {}) or {})
     on_command_line = command_line_parameter_names(args)
+    ignored = []
     for name in sorted(overrides):
         if name in declared or is_standard_parameter(name):
             continue
-        if name in on_command_line and name not in SCHEMA:
-            raise UnknownParameterError(unknown_parameter_text(
-                name, declared, 'not a parameter of node {}'.format(
-                    node.get_fully_qualified_name())))
         if name not in known_parameter_names():
-            raise UnknownParameterError(unknown_parameter_text(
-                name, known_parameter_names() | declared, 'no uavbc_ros node has it'))
+            if name in on_command_line:
+                where = 'not a parameter of node {}'.format(node.get_fully_qualified_name())
+                candidates = declared
+            else:
+                where, candidates = 'no uavbc_ros node has it', known_parameter_names()
+            if closest_name(name, candidates) is None:
+                candidates = set(candidates) | known_parameter_names()
+            raise UnknownParameterError(unknown_parameter_text(name, candidates, where))
+        if name in on_command_line and name not in SCHEMA:
+            ignored.append(name)
+    if ignored:
+        node.get_logger().warning('parameter{} {} not used by node {}: ignored'.format(
+            's' if len(ignored) > 1 else '', ', '.join(ignored),
+            node.get_fully_qualified_name()))
+    return ignored
