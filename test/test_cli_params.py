@@ -280,9 +280,9 @@ def test_replan_after_the_mission_end_says_why(ros):
     assert result.successful, result.reason
     assert _wait_for(lambda: planner.diagnostic_values()['last_refused_replan'])
     refusal = planner.diagnostic_values()['last_refused_replan']
-    assert refusal.startswith('no replan (parameter change: radio.source_power_w): the '
-                              'mission has (almost) ended'), refusal
-    assert refusal.endswith('keeping plan 0')
+    assert refusal.startswith('no replan: the mission has (almost) ended'), refusal
+    assert refusal.endswith('(requested by parameter change: radio.source_power_w); keeping '
+                            'plan 0'), refusal
     assert planner.diagnostic_values()['plan_id'] == 0
     name = planner.get_fully_qualified_name().lstrip('/').replace('/', '.')
     assert _wait_for(lambda: any(m.name == name and m.msg == refusal and m.level == Log.WARN

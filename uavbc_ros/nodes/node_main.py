@@ -16,8 +16,9 @@ running solve first), and only then is the context shut down.
 A second signal during the teardown exits at once (status 130).
 
 After the node is built, its parameter overrides are checked
-(:func:`.param_check.check_parameter_overrides`): an unknown ``-p NAME:=VALUE`` exits with
-status 2 and one line naming the key and the closest valid name.  A node with
+(:func:`.param_check.check_parameter_overrides`): a ``-p NAME:=VALUE`` (or params-file)
+name that no uavbc_ros node has exits with status 2 and one line naming the key and the
+closest valid name.  A node with
 ``use_sim_time`` that has no ``/clock`` after :data:`CLOCK_WAIT_LOG_S` logs once that it is
 waiting for it (:func:`watch_clock`).
 
@@ -62,10 +63,11 @@ CLOCK_WAIT_LOG_S = 1.0
 def watch_clock(node: Node, after_s: float = CLOCK_WAIT_LOG_S):
     """Log once "waiting for /clock" when ``node`` uses sim time and no clock came yet.
 
-    Checked on the steady clock ``after_s`` after the start (a mission's first /clock comes
-    within milliseconds: no line then); the timer is cancelled after its first check, and
-    once the clock is there the node logs the ROS time it started at.  Returns the timer,
-    or None without ``use_sim_time``.
+    Checked every ``after_s`` on the steady clock, first ``after_s`` after the start (a
+    mission's first /clock comes within milliseconds: no line then).  The first check
+    without a clock logs the line, later ones stay quiet; once the clock is there the node
+    logs the ROS time it got and the timer is cancelled.  Returns the timer, or None
+    without ``use_sim_time``.
     """
     if not (node.has_parameter('use_sim_time') and node.get_parameter('use_sim_time').value):
         return None

@@ -445,9 +445,9 @@ class PlannerNode(Node):
                             scheme=self.get_parameter('scheme').value)
         state = self._replan_state()
         if state is None:
-            refusal = ('no replan ({}): the mission has (almost) ended, no slot is left to '
-                       're-optimise after the solve time; keeping plan {}'.format(
-                           reason, self._plan_id))
+            refusal = ('no replan: the mission has (almost) ended, no slot is left to '
+                       're-optimise after the solve time (requested by {}); keeping plan '
+                       '{}'.format(reason, self._plan_id))
             self._last_refusal = refusal
             self.get_logger().warning(refusal)
             self._serve(ticket, False, refusal)
