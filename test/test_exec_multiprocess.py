@@ -31,7 +31,8 @@ from uavbc_ros.core.model import downlink_rate_bps, Scenario
 from uavbc_ros.core.planner import plan_mission
 from uavbc_ros.core.stamped import as_flown_bits, phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
+from uavbc_ros.nodes.qos import (diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, sensor_qos,
+                                 stream_qos)
 
 VENV_BIN = Path(sys.executable).parent
 CONFIG = {'scenario.duration_s': 3.0, 'cache.demand_bits': 1.0e5}
@@ -104,7 +105,8 @@ def test_vehicle_channel_controller_execute_plan(processes):
             values = cv.diagnostic_values(status)
             if status.name.endswith('backscatter_controller') and values['plan_id'] == '0':
                 got['adopted'].append(now())
-    node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, stream_qos())
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diagnostics,
+                             diagnostics_qos())
     plan_pub = node.create_publisher(cv.Path, 'plan', latched_qos())
     sched_pub = node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
 

@@ -37,7 +37,8 @@ from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario
 from uavbc_ros.core.stamped import phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
+from uavbc_ros.nodes.qos import (diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, sensor_qos,
+                                 stream_qos)
 
 CONTROLLER = {'buffer.capacity_j': 1.0, 'buffer.initial_energy_j': 1e-3, 'rate_hz': 50.0,
               'pose_timeout_s': 0.5, 'diagnostics_period_s': 0.1}
@@ -85,7 +86,7 @@ class Io:
                                    convert=lambda m: m.data)
         self.bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
                                  convert=lambda m: m.data)
-        self.diag = probe.record('diagnostics', DiagnosticArray, stream_qos(),
+        self.diag = probe.record(DIAGNOSTICS_TOPIC, DiagnosticArray, diagnostics_qos(),
                                  convert=controller_diag)
         self.plans = probe.record('plan', cv.Path, latched_qos())
         self.schedules = probe.record('schedule', Float64MultiArray, latched_qos())
@@ -308,7 +309,8 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
                         convert=lambda m: (cv.time_from_msg(m.header.stamp), m.data))
     plans = probe.record('plan', cv.Path, latched_qos())
     schedules = probe.record('schedule', Float64MultiArray, latched_qos())
-    diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
+    diags = probe.record(DIAGNOSTICS_TOPIC, DiagnosticArray, diagnostics_qos(),
+                         convert=controller_diag)
     adopted = probe.record('schedule/active', Float64MultiArray, latched_qos())
     clock = LockstepClock(probe, ('vehicle_sim', 'channel_sim', 'backscatter_controller'), t0)
     clock.start()
@@ -352,7 +354,8 @@ def test_clock_jumping_back_crashes_no_node(tmp_path, procs, probe):
     ctrl = nodes[1]
     energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
     bits = probe.record('delivered_bits', Float64Stamped, stream_qos(), convert=lambda m: m.data)
-    diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
+    diags = probe.record(DIAGNOSTICS_TOPIC, DiagnosticArray, diagnostics_qos(),
+                         convert=controller_diag)
     schedules = probe.record('schedule', Float64MultiArray, latched_qos())
     clock = {'t': 100.0, 'wall': time.monotonic()}
 

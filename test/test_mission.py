@@ -103,11 +103,15 @@ def test_mission_with_rician_fading_reports_the_gap_and_records_a_bag(tmp_path):
 
 
 def test_mission_fails_when_a_node_fails(tmp_path):
-    done, data = mission(tmp_path, '--param', 'rate_hz=-5.0', timeout_s=120.0)
+    # a missing file is found by the node that reads it (an out-of-range --param such as
+    # rate_hz=-5.0 is now refused before any node starts)
+    missing = tmp_path / 'missing_planner_config.yaml'
+    done, data = mission(tmp_path, '--param', 'config_file={}'.format(missing),
+                         timeout_s=120.0)
     assert done.returncode == 1, done.stdout + done.stderr
     assert not data['ok'] and not data['nodes_ok']
     assert 'exited with status' in done.stderr
-    assert 'rate_hz' in done.stderr
+    assert 'missing_planner_config.yaml' in done.stderr
 
 
 @pytest.mark.parametrize('args, reason', [
@@ -122,6 +126,8 @@ def test_mission_fails_when_a_node_fails(tmp_path):
     (['--lockstep-step', '5'], '--lockstep-step'),
     (['--param', 'lockstep=false'], 'set by the runner'),
     (['--param', 'scenario.altitude_m=3'], 'given with --set'),
+    (['--param', 'rate_hz=-5.0'], '--param rate_hz must be a finite number > 0'),
+    (['--param', 'replan.deviaton_m=1.0'], 'did you mean replan.deviation_m?'),
 ])
 def test_mission_bad_input_exits_2_with_one_line(tmp_path, args, reason):
     done = subprocess.run([str(BIN / 'uavbc'), 'mission', *args], capture_output=True,
