@@ -65,6 +65,8 @@ def ros():
     yield context, executor, nodes
     executor.shutdown()
     for node in nodes:
+        if isinstance(node, Recorder):
+            node.close()
         node.destroy_node()
     rclpy.try_shutdown(context=context)
 
