@@ -12,8 +12,10 @@ separate processes (``use_sim_time``, localhost DDS, the caller's ``ROS_DOMAIN_I
 * the clock is back-pressured: it advances only while the newest sample received on both
   counted topics is at most ``--max-lag-ticks`` controller periods old, so a probe that is
   descheduled on a loaded machine never lets the controller's keep-last writer (depth 10)
-  overwrite samples the probe has not taken yet.  ``--speed`` is therefore an upper bound;
-  the summary reports the speed reached (``achieved_speed``);
+  overwrite samples the probe has not taken yet; and one clock message advances the clock
+  by at most one controller period, so the controller ticks once per period whatever the
+  load.  ``--speed`` is therefore an upper bound; the summary reports the speed reached
+  (``achieved_speed``);
 * no ``plan``/``schedule`` lost: the plan_ids received are contiguous;
 * resident memory (psutil RSS) of every node grows less than ``--max-growth`` between 25 %
   and 100 % of the mission;
@@ -201,7 +203,9 @@ def run(args) -> dict:
             now = time.monotonic()
             if now >= next_clock:
                 if advance and not behind():
-                    sim['t'] += args.speed * (now - last)
+                    # at most one controller period per clock message: the tick count
+                    # (one per period) then does not depend on how late this loop ran
+                    sim['t'] += min(args.speed * (now - last), 1.0 / args.controller_hz)
                 elif advance:
                     state['held_wall_s'] += now - last
                 last = now
