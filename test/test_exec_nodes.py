@@ -223,6 +223,51 @@ def test_controller_credits_no_bits_while_the_channel_is_stale(harness):
     assert min(m.data for m in rec.msgs['energy_j']) >= 0.0
 
 
+def test_controller_warns_about_a_schedule_from_another_planner(harness):
+    # issue 20 D12: a second planner took over the controller with an INFO line only.  A
+    # replan (same start, next plan_id) is not foreign; a jumping start or a plan_id going
+    # back while the mission runs is a WARN diagnostic, counted, and a warning line.
+    h = harness
+    ctrl = _controller(h)
+    rec, pose_pub, harvest_pub, rate_pub = _controller_io(h)
+    n = 40
+    q, tau, eta = np.zeros((n, 2)), np.ones(n), np.full(n, 0.2)
+    plan_pub, sched_pub = _latched_inputs(h, q, tau, eta, plan_id=3)
+    h.now_s = START_S + 1.0
+    h.settle()
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None)
+
+    def publish_pair(start_s, plan_id):
+        plan_pub.publish(cv.plan_to_path(q, 10.0, start_s, 0.5))
+        sched_pub.publish(cv.schedule_to_msg(cv.Schedule(start_s, 0.5, plan_id, tau, eta)))
+        assert h.wait_for(lambda: (ctrl.slot_executor.schedule.plan_id == plan_id
+                                   and ctrl.slot_executor.schedule.start_time_s == start_s))
+
+    def last_values():
+        h.run_until(h.now_s + 0.3)
+        return _diag_values(rec.last('diagnostics')), rec.last('diagnostics').status[0]
+
+    publish_pair(START_S, 4)                  # a replan of the same mission
+    values, status = last_values()
+    assert int(values['foreign_schedules']) == 0 and 'foreign' not in status.message
+    assert int(values['schedule_publishers']) == 1
+    publish_pair(START_S + 7.0, 0)            # another planner's mission start
+    values, status = last_values()
+    assert int(values['foreign_schedules']) == 1
+    assert status.level == b'\x01' and status.message.startswith('foreign schedule: ')
+    assert 'mission start jumped' in values['last_foreign_schedule']
+    publish_pair(START_S + 7.0, 5)
+    publish_pair(START_S + 7.0, 2)            # plan_id goes back, same start
+    values, status = last_values()
+    assert int(values['foreign_schedules']) == 2
+    assert 'plan_id went back from 5 to 2' in values['last_foreign_schedule']
+    # after the mission's end a new mission may start: not foreign
+    h.run_until(START_S + 7.0 + n * 0.5 + 0.1, step_s=0.5)
+    publish_pair(START_S + 100.0, 0)
+    values, status = last_values()
+    assert int(values['foreign_schedules']) == 2 and 'foreign' not in status.message
+
+
 def test_controller_rejects_non_finite_and_absurd_samples(harness):
     # issue 20 D6 / D13: a rate of 1.7e308 made delivered_bits inf; NaN or negative power
     # was dropped silently.  Every bad sample is counted and nothing published is inf.

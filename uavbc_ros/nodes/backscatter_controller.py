@@ -32,6 +32,14 @@ schedule length or timing different from the plan's) are rejected with a logged 
 the last good schedule stays in force.  A schedule whose plan has not arrived yet is
 adopted; once a plan is known, a schedule and a plan are adopted together only when they
 match (the pair of a replan may arrive in either order).
+
+Foreign planners (issue 20 D12): while the active mission has not ended, a schedule whose
+mission start differs from the active one (by more than ``schedule_timing_tol_s``) or whose
+plan_id goes back comes from another planner (a restarted planner resumes the mission with
+the same start and the next plan_ids).  It is still adopted (the newest writer wins, as
+before), but with a throttled warning, a WARN diagnostic ``foreign schedule: ...`` until
+both missions have ended, and the values ``foreign_schedules`` / ``last_foreign_schedule``;
+``schedule_publishers`` counts the writers of ``schedule``.
 """
 
 from __future__ import annotations
@@ -135,6 +143,9 @@ class BackscatterController(PoseRejections, Node):
         self._stale_warned = False
         self._command = self._slots.command_at(0.0)
         self._last_report = None
+        self._foreign_schedules = 0
+        self._last_foreign = ''
+        self._foreign_warn_until_s = -math.inf
 
         self._pub_command = self.create_publisher(BackscatterCommand, 'backscatter/command',
                                                   stream_qos())
@@ -248,6 +259,8 @@ class BackscatterController(PoseRejections, Node):
                 self._reject('schedule/plan pair', reason)
                 return
         previous = self._slots.schedule
+        if previous is not None:
+            self._check_foreign(previous, schedule)
         self._slots.set_schedule(schedule)
         self._plan = plan
         self._candidate_schedule = None
@@ -259,6 +272,41 @@ class BackscatterController(PoseRejections, Node):
                 'executing schedule plan_id {} ({} slots of {:g} s from t = {:.3f} s)'.format(
                     schedule.plan_id, schedule.num_slots, schedule.slot_s,
                     schedule.start_time_s))
+
+    def foreign_reason(self, previous: Schedule, schedule: Schedule, now: float) -> str | None:
+        """Why ``schedule`` comes from another planner than ``previous`` (None: it does not).
+
+        Only while ``previous``'s mission runs (``now`` before its end): then a different
+        mission start or a plan_id that goes back is foreign.  After its end a new mission
+        may start.
+        """
+        if now >= previous.end_time_s:
+            return None
+        if abs(schedule.start_time_s - previous.start_time_s) > self._p['schedule_timing_tol_s']:
+            return ('mission start jumped from {:.3f} s to {:.3f} s (plan_id {} -> {}) while '
+                    'the mission runs'.format(previous.start_time_s, schedule.start_time_s,
+                                              previous.plan_id, schedule.plan_id))
+        if schedule.plan_id < previous.plan_id:
+            return 'plan_id went back from {} to {} (same mission start {:.3f} s)'.format(
+                previous.plan_id, schedule.plan_id, schedule.start_time_s)
+        return None
+
+    def _check_foreign(self, previous: Schedule, schedule: Schedule) -> None:
+        now = now_s(self)
+        reason = self.foreign_reason(previous, schedule, now)
+        if reason is None:
+            return
+        self._foreign_schedules += 1
+        self._last_foreign = reason
+        self._foreign_warn_until_s = max(previous.end_time_s, schedule.end_time_s)
+        self.get_logger().warning(
+            'schedule from another planner ({} publisher(s) of schedule): {}; adopting '
+            'it'.format(self.count_publishers('schedule'), reason), throttle_duration_sec=5.0)
+
+    @property
+    def foreign_schedules(self) -> int:
+        """Return how many schedules were adopted from another planner (issue 20 D12)."""
+        return self._foreign_schedules
 
     def _on_pose(self, msg: PoseStamped) -> None:
         now = now_s(self)
@@ -393,6 +441,9 @@ class BackscatterController(PoseRejections, Node):
         cmd = self._command
         if schedule is None:
             level, message = DiagnosticStatus.OK, 'harvest-only: no valid schedule yet'
+        elif now < self._foreign_warn_until_s:
+            level, message = (DiagnosticStatus.WARN,
+                              'foreign schedule: ' + bounded(self._last_foreign))
         elif not self._pose_fresh:
             level, message = DiagnosticStatus.WARN, 'harvest-only fallback: no fresh pose'
         elif self._stale_warned or self.channel_age_s(self._rate, now) > \
@@ -431,6 +482,9 @@ class BackscatterController(PoseRejections, Node):
             'plan_id': schedule.plan_id if schedule is not None else -1,
             'rejected_messages': self._rejections,
             'last_rejection': self._last_rejection,
+            'foreign_schedules': self._foreign_schedules,
+            'last_foreign_schedule': self._last_foreign,
+            'schedule_publishers': self.count_publishers('schedule'),
             'rejected_poses': self.pose_rejections,
             'last_pose_rejection': self.last_pose_rejection,
             'published_samples': self._published,
