@@ -30,6 +30,13 @@ and prints a summary computed from what it observed on the topics:
   speed between consecutive poses (against ``scenario.max_speed_mps``);
 * wall time, and every node's exit status.
 
+Foreign planners (issue 20 D12): before starting the nodes the runner listens for
+``DOMAIN_CHECK_S`` and refuses to start (exit 1, one line) when its ROS domain already has a
+uavbc node or a publisher of ``plan`` / ``schedule`` (another mission, a stale planner, a
+replay).  A foreign plan during the mission (another publisher of ``plan`` / ``schedule``,
+or a schedule of another mission start or with a plan_id that goes back) stops the mission:
+every node is stopped, the summary says ``foreign_planner`` and the run fails (exit 1).
+
 Exit status: 0 when every node ran and stopped cleanly, 1 when a node failed (died, exited
 non-zero, or had to be killed) or the mission did not complete, 2 on bad input.
 """
@@ -95,6 +102,10 @@ LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller')
 LOCKSTEP_STEP_S = 0.05
 #: Wall period of re-sending the current step while waiting for the reports [s].
 LOCKSTEP_RESEND_S = 0.05
+#: Wall time the runner listens on its domain for other uavbc nodes before starting [s].
+DOMAIN_CHECK_S = 1.0
+#: Wall period of the check for a foreign planner during the mission [s].
+FOREIGN_CHECK_S = 0.2
 #: Default wall-clock watchdog of one lockstep step [s]: a step normally takes milliseconds;
 #: this only has to outlast a stalled machine, not a slow one.
 LOCKSTEP_TIMEOUT_S = 30.0
@@ -180,6 +191,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         summary = runner.run()
     except MissionError as err:
+        runner.remove_own_log_dir()
         return fail(str(err), EXIT_FAILED)
     print(format_summary(summary))
     if options.summary_json is not None:
@@ -341,6 +353,11 @@ class MissionRunner:
         self._own_log_dir = options.log_dir is None
         self.log_dir = options.log_dir or Path(tempfile.mkdtemp(prefix='uavbc_mission_'))
 
+    def remove_own_log_dir(self) -> None:
+        """Remove the temporary log directory (not one given with --log-dir)."""
+        if self._own_log_dir:
+            shutil.rmtree(self.log_dir, ignore_errors=True)
+
     # --- processes ----------------------------------------------------------------------
     def _write_params(self) -> Path:
         from uavbc_ros.nodes.ros_params import config_to_ros_yaml_dict
@@ -444,7 +461,12 @@ class MissionRunner:
         else:
             clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
         failure = ''
+        self._observer = observer
+        self._foreign_checked = -math.inf
         try:
+            busy = self._domain_busy(observer)
+            if busy:
+                raise MissionError(busy)
             clock.start()
             for name, module, extra in vehicle_profiles.mission_processes(
                     self.options.vehicle, MISSION_NODES):
@@ -487,6 +509,35 @@ class MissionRunner:
             summary['log_dir'] = str(self.log_dir)
         return summary
 
+    def _domain_busy(self, observer) -> str:
+        """'' when the domain is free for this mission, else the one-line reason."""
+        deadline = time.monotonic() + DOMAIN_CHECK_S
+        while True:
+            busy = observer.domain_busy()
+            if busy:
+                return ('ROS domain {} is in use: {}; stop it or choose another --domain-id'
+                        .format(self.options.domain_id, busy))
+            if time.monotonic() >= deadline:
+                return ''
+            time.sleep(0.05)
+
+    def _foreign(self) -> str:
+        """'' or the failure text when another planner is on the domain (throttled)."""
+        if time.monotonic() - self._foreign_checked < FOREIGN_CHECK_S:
+            return ''
+        self._foreign_checked = time.monotonic()
+        reason = self._observer.foreign_planner()
+        if not reason:
+            return ''
+        return ('foreign planner on ROS domain {}: {}; the mission was stopped'.format(
+            self.options.domain_id, reason))
+
+    def _dead_or_foreign(self) -> str:
+        dead = self._dead()
+        if dead:
+            return self._death_text(dead)
+        return self._foreign()
+
     def _wait_ready(self, observer, clock) -> str:
         """Wait until every node is up and the first plan is latched; '' or the failure."""
         required = {name for name, _, _ in vehicle_profiles.mission_processes(
@@ -511,9 +562,9 @@ class MissionRunner:
         want_matches = (3 + extra, 2 + extra)
         ready_since = None
         while time.monotonic() < deadline:
-            dead = self._dead()
-            if dead:
-                return self._death_text(dead)
+            failure = self._dead_or_foreign()
+            if failure:
+                return failure
             up = (required <= observer.node_names() and observer.has_schedule()
                   and all(observer.count_publishers(t) >= 1 for t in ready_publishers)
                   and all(nodes <= observer.subscriber_nodes(t)
@@ -537,9 +588,9 @@ class MissionRunner:
         """Lockstep: wait until the step topics are matched, before any /clock."""
         ready_since = None
         while time.monotonic() < deadline:
-            dead = self._dead()
-            if dead:
-                return self._death_text(dead)
+            failure = self._dead_or_foreign()
+            if failure:
+                return failure
             up = (required <= observer.node_names()
                   and all(observer.count_publishers(t) >= 1 for t in READY_PUBLISHERS)
                   and all(nodes <= observer.subscriber_nodes(t)
@@ -572,7 +623,8 @@ class MissionRunner:
                 sched = latest
                 boundaries = phase_boundaries_s(sched.start_time_s, sched.slot_s, sched.tau)
             failure = clock.advance(min(lockstep_next_s(
-                clock.now_s(), self.options.lockstep_step_s, boundaries), stop_s))
+                clock.now_s(), self.options.lockstep_step_s, boundaries), stop_s)) \
+                or self._foreign()
             if failure:
                 progress.done()
                 return failure
@@ -597,10 +649,10 @@ class MissionRunner:
         last_print = 0.0
         progress = Progress(self.options.progress, end_s - observer.mission_start_s())
         while True:
-            dead = self._dead()
-            if dead:
+            failure = self._dead_or_foreign()
+            if failure:
                 progress.done()
-                return self._death_text(dead)
+                return failure
             now = clock.now_s()
             if time.monotonic() - last_print > 0.5:
                 last_print = time.monotonic()

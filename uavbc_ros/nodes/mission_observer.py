@@ -12,6 +12,14 @@ context.  It uses wall-clock ROS time itself (it is the clock source) and record
 * in lockstep, ``lockstep/ack`` (the ROS time each simulated node has fully processed),
   which the runner waits for before the next ``/clock`` step.
 
+Foreign planners (issue 20 D12): :meth:`MissionObserver.domain_busy` tells whether other
+uavbc nodes or publishers of ``plan`` / ``schedule`` are on the domain before the mission
+starts; :meth:`MissionObserver.foreign_planner` whether another planner appeared since: a
+schedule or plan whose mission start differs from the first schedule's, a plan_id that goes
+back, or a publisher of ``plan`` / ``schedule`` other than the first one seen (by endpoint
+GID).  Such schedules and plans are kept out of the summary, so ``replans`` (never
+negative) and the planned bits are those of the mission's own planner.
+
 The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
 evaluated with the model on the positions actually flown
 (:func:`uavbc_ros.core.stamped.as_flown_bits`).
@@ -52,6 +60,15 @@ LOCKSTEP_POSE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABL
                                history=HistoryPolicy.KEEP_LAST)
 #: Poses closer in time than this are not used for the speed estimate [s].
 MIN_SPEED_DT_S = 1e-3
+#: Topics only the mission's own planner publishes.
+PLANNER_TOPICS = ('plan', 'schedule')
+#: Node names of uavbc (the runner's own observer is ``uavbc_mission``).
+UAVBC_NODE_NAMES = frozenset({'planner', 'backscatter_controller', 'channel_sim',
+                              'vehicle_sim', 'recorder', 'setpoint_bridge', 'px4_bridge',
+                              'uavbc_mission'})
+#: Largest difference of mission start between the schedules of one mission [s] (as the
+#: controller's default ``schedule_timing_tol_s``).
+START_TOL_S = 1e-3
 
 
 class MissionObserver(Node):
@@ -83,6 +100,8 @@ class MissionObserver(Node):
         self._delivered = math.nan
         self._planner_diag: dict[str, str] = {}
         self._rejected: dict[str, int] = {}
+        self._foreign = ''
+        self._own_gids: dict[str, set[bytes]] = {}
         # lockstep: every step must reach every node (reliable; a reliable writer serves the
         # nodes' best-effort time sources too) and every pose must be seen for as_flown_bits
         self._pub_clock = self.create_publisher(Clock, '/clock',
@@ -135,6 +154,63 @@ class MissionObserver(Node):
         name = self.resolve_topic_name(topic)
         return {info.node_name for info in self.get_subscriptions_info_by_topic(name)}
 
+    def domain_busy(self) -> str:
+        """'' when the domain has no other uavbc node, publisher of plan/schedule or schedule.
+
+        Otherwise a one-line reason naming what was found (called before the nodes start).
+        """
+        names = [name for name, _ in self.get_node_names_and_namespaces()]
+        names.remove(self.get_name())   # this node itself
+        found = sorted({name for name in names if name in UAVBC_NODE_NAMES})
+        if found:
+            return 'uavbc node(s) {} already running'.format(', '.join(found))
+        for topic in PLANNER_TOPICS:
+            nodes = sorted({_node_text(info) for info in self._planner_topic_publishers(topic)})
+            if nodes:
+                return '{} already published by node(s) {}'.format(
+                    self.resolve_topic_name(topic), ', '.join(nodes))
+        with self._lock:
+            if self._schedules or self._plans:
+                return 'a latched plan/schedule of another mission was received'
+        return ''
+
+    def _planner_topic_publishers(self, topic: str) -> list:
+        return self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+
+    def foreign_planner(self) -> str:
+        """'' or why another planner than the mission's own is on the domain (D12).
+
+        The first publisher of each of ``plan`` / ``schedule`` seen (after
+        :meth:`domain_busy` found the domain empty) is the mission's planner; any other one,
+        and any schedule or plan of another mission start, is foreign.  Sticky.
+        """
+        with self._lock:
+            if self._foreign:
+                return self._foreign
+        for topic in PLANNER_TOPICS:
+            infos = self._planner_topic_publishers(topic)
+            gids = {bytes(info.endpoint_gid): info for info in infos}
+            own = self._own_gids.get(topic)
+            if own is None:
+                if len(gids) > 1:
+                    return self._set_foreign('{} publishers of {} (nodes {})'.format(
+                        len(gids), self.resolve_topic_name(topic),
+                        ', '.join(sorted({_node_text(i) for i in infos}))))
+                if gids:
+                    self._own_gids[topic] = set(gids)
+                continue
+            other = [info for gid, info in gids.items() if gid not in own]
+            if other:
+                return self._set_foreign('another publisher of {} appeared: node {}'.format(
+                    self.resolve_topic_name(topic),
+                    ', '.join(sorted({_node_text(i) for i in other}))))
+        return ''
+
+    def _set_foreign(self, reason: str) -> str:
+        with self._lock:
+            self._foreign = self._foreign or reason
+            return self._foreign
+
     def planner_matches(self) -> tuple[int, int]:
         """Subscriptions matched by the planner's plan and schedule publishers."""
         with self._lock:
@@ -183,9 +259,16 @@ class MissionObserver(Node):
             self._reject('plan')
             return
         with self._lock:
-            if not self._frozen:
-                self._plans.append(plan)
-                self._pair_first()
+            if self._frozen:
+                return
+            if self._schedules and abs(plan.start_time_s - self._schedules[0].start_time_s) \
+                    > START_TOL_S:
+                self._foreign = self._foreign or (
+                    'a plan of another mission start ({:.3f} s, not {:.3f} s)'.format(
+                        plan.start_time_s, self._schedules[0].start_time_s))
+                return
+            self._plans.append(plan)
+            self._pair_first()
 
     def _on_schedule(self, msg: Float64MultiArray) -> None:
         try:
@@ -194,9 +277,22 @@ class MissionObserver(Node):
             self._reject('schedule')
             return
         with self._lock:
-            if not self._frozen:
-                self._schedules.append(sched)
-                self._pair_first()
+            if self._frozen:
+                return
+            if self._schedules:
+                first, last = self._schedules[0], self._schedules[-1]
+                reason = ''
+                if abs(sched.start_time_s - first.start_time_s) > START_TOL_S:
+                    reason = 'a schedule of another mission start ({:.3f} s, not {:.3f} s)'\
+                        .format(sched.start_time_s, first.start_time_s)
+                elif sched.plan_id < last.plan_id:
+                    reason = 'a schedule whose plan_id went back from {} to {}'.format(
+                        last.plan_id, sched.plan_id)
+                if reason:
+                    self._foreign = self._foreign or reason
+                    return
+            self._schedules.append(sched)
+            self._pair_first()
 
     def _pair_first(self) -> None:
         if self._first_pair is None and self._plans and self._schedules:
@@ -283,7 +379,7 @@ class MissionObserver(Node):
                 planned = self._bits(self._plans[-1], self._schedules[-1])
                 as_flown = self._as_flown(self._schedules[-1])
                 initial = self._bits(*self._first_pair)
-                replans = self._schedules[-1].plan_id - self._schedules[0].plan_id
+                replans = max(0, self._schedules[-1].plan_id - self._schedules[0].plan_id)
             delivered = self._delivered
             gap = delivered - planned
             diag = dict(self._planner_diag)
@@ -321,8 +417,16 @@ class MissionObserver(Node):
                 'planner_message': diag.get('_message'),
                 'fading': self.cfg.channel.fading,
                 'rejected_messages': dict(self._rejected),
+                'foreign_planner': self._foreign or None,
             }
         return out
+
+
+def _node_text(info) -> str:
+    """Fully qualified node name of an endpoint (its graph entry may not be discovered yet)."""
+    if not info.node_name or info.node_name.startswith('_NODE_NAME_UNKNOWN'):
+        return '(not yet named, endpoint {})'.format(bytes(info.endpoint_gid).hex()[:16])
+    return info.node_namespace.rstrip('/') + '/' + info.node_name
 
 
 def _num(value: float) -> float | None:
