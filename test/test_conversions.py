@@ -5,11 +5,13 @@ import math
 from diagnostic_msgs.msg import DiagnosticStatus
 import numpy as np
 import pytest
+from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 
 from uavbc_ros.core.stamped import StampedSample
 from uavbc_ros.nodes import conversions as cv
+from uavbc_ros.nodes.plan_intake import path_arrays_from_cdr, plan_from_cdr
 
 
 def _plan(n_slots=4, seed=3):
@@ -69,6 +71,60 @@ def test_path_validation():
         cv.plan_to_path(np.zeros((3,)), 10.0, 0.0, 0.5)
     with pytest.raises(ValueError, match='slot_s'):
         cv.plan_to_path(q, 10.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('path_frame', ['map', '', 'a', 'odom', 'world_frame_x'])
+@pytest.mark.parametrize('pose_frame', ['path', ''])
+@pytest.mark.parametrize('poses', [2, 3, 8, 101])
+def test_plan_from_cdr_matches_rclpy_deserialization(path_frame, pose_frame, poses):
+    # issue 20 D7: the plan intake reads the bytes of a uniform Path with numpy (rclpy's
+    # deserialization took 1.1 s at N = 20 000); the result must be the same, bit for bit,
+    # for every alignment the frame lengths make
+    rng = np.random.default_rng(poses)
+    msg = cv.plan_to_path(rng.normal(size=(poses, 2)) * 100.0, 12.5, 123.456, 0.37,
+                          frame_id=path_frame)
+    for pose in msg.poses:
+        pose.header.frame_id = path_frame if pose_frame == 'path' else ''
+    raw = serialize_message(msg)
+    assert path_arrays_from_cdr(raw) is not None          # the fast reader is used
+    fast = plan_from_cdr(raw, expected_frame=None)
+    slow = cv.path_to_plan(deserialize_message(raw, cv.Path), expected_frame=None)
+    assert np.array_equal(fast.q_xy_m, slow.q_xy_m)
+    assert (fast.start_time_s, fast.slot_s, fast.altitude_m, fast.frame_id) == (
+        slow.start_time_s, slow.slot_s, slow.altitude_m, slow.frame_id)
+
+
+def test_plan_from_cdr_rejects_as_path_to_plan_does():
+    q, _, _ = _plan()
+
+    def reason(msg, expected='map'):
+        with pytest.raises(ValueError) as fast:
+            plan_from_cdr(serialize_message(msg), expected)
+        with pytest.raises(ValueError) as slow:
+            cv.path_to_plan(msg, expected)
+        assert str(fast.value) == str(slow.value)
+        return str(fast.value)
+    assert "frame must be 'map'" in reason(cv.plan_to_path(q, 10.0, 0.0, 0.5, frame_id='odom'))
+    msg = cv.plan_to_path(q, 10.0, 0.0, 0.5)
+    msg.poses[2].pose.position.x = float('nan')
+    assert 'finite' in reason(msg)
+    msg = cv.plan_to_path(q, 10.0, 0.0, 0.5)
+    msg.poses[3].header.stamp = cv.time_to_msg(5.0)
+    assert 'equally spaced' in reason(msg)
+    msg = cv.plan_to_path(q, 10.0, 0.0, 0.5)
+    msg.poses[1].pose.position.z = 11.0
+    assert 'one altitude' in reason(msg)
+    msg = cv.plan_to_path(q, 10.0, 0.0, 0.5)
+    msg.poses = msg.poses[:1]
+    assert '>= 2 poses' in reason(msg)
+    msg = cv.plan_to_path(q, 10.0, 0.0, 0.5)
+    msg.poses[1].header.frame_id = 'odom'                 # mixed frames: rclpy's reader
+    assert path_arrays_from_cdr(serialize_message(msg)) is None
+    assert "pose frame 'odom' differs" in reason(msg)
+    raw = serialize_message(cv.plan_to_path(q, 10.0, 0.0, 0.5))
+    for cut in (raw[:3], raw[:30], raw[:-9], b'\x00\x07' + raw[2:]):
+        with pytest.raises(ValueError):
+            plan_from_cdr(cut)
 
 
 def test_schedule_layout_matches_contract():

@@ -8,6 +8,7 @@ messages over DDS (domain from UAVBC_TEST_DOMAIN_ID, localhost only).
 import importlib
 import math
 from pathlib import Path
+import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 from exec_harness import overrides, SimHarness
@@ -628,3 +629,69 @@ def test_every_node_parameter_is_documented(module):
     for name, field in mod.NODE_PARAMETERS.items():
         assert '| `{}` |'.format(name) in section, name
         assert field.description in section, name
+
+
+# --- big plans (issue 20 D7) ---------------------------------------------------------------
+def test_big_plans_are_converted_off_the_control_thread(harness):
+    # Before: a valid plan of N = 20 000 was deserialized and converted inside the plan
+    # callback, on the executor's only thread: the controller's loop stalled 1.23 s and
+    # setpoint_bridge was silent.  Now the executor only copies the bytes; a worker thread
+    # converts them, and every loop goes on ticking meanwhile.  Judged by counts, not by
+    # wall time: while a node's plan is in conversion its loop keeps publishing.  (The
+    # uniform plans of our planner are read from the bytes in milliseconds, see
+    # test_conversions.py::test_plan_from_cdr_matches_rclpy_deserialization.)
+    h = harness
+    ctrl = _controller(h)
+    bridge = h.add(SetpointBridge, parameter_overrides=overrides(rate_hz=50.0))
+    veh = h.add(VehicleSim, parameter_overrides=overrides(rate_hz=50.0))
+    nodes = {'backscatter_controller': ctrl, 'setpoint_bridge': bridge, 'vehicle_sim': veh}
+    rec = Recorder(h.node, [('backscatter/command', BackscatterCommand, stream_qos()),
+                            ('pose', PoseStamped, sensor_qos()),
+                            ('setpoint/pose', PoseStamped, stream_qos())])
+    outputs = {'backscatter_controller': 'backscatter/command',
+               'setpoint_bridge': 'setpoint/pose', 'vehicle_sim': 'pose'}
+    n = 5
+    plan_pub, sched_pub = _latched_inputs(h, np.zeros((n, 2)), np.full(n, 0.5),
+                                          np.full(n, 0.2), plan_id=0)
+    h.now_s = START_S - 5.0
+    h.settle()
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None
+                      and ctrl.plan_intake.converted == 1
+                      and bridge.plan_intake.converted == 1 and veh.plan_intake.converted == 1)
+    h.run_until(h.now_s + 0.2)
+    assert all(rec.msgs[topic] for topic in outputs.values())
+    big = 20000
+    q = np.zeros((big + 1, 2))
+    q[:, 0] = np.linspace(0.0, 1.0, big + 1)
+    plan = cv.plan_to_path(q, 10.0, START_S, 0.5)
+    for pose in plan.poses[::2]:
+        # valid, but not the uniform layout read straight from the bytes: rclpy's own
+        # deserialization (seconds at this N) runs, as it did in the callback before
+        pose.header.frame_id = ''
+    plan_pub.publish(plan)
+    sched_pub.publish(cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 1, np.full(big + 1, 0.5),
+                                                     np.full(big + 1, 0.2))))
+    during = dict.fromkeys(nodes, 0)    # outputs published while the plan converts
+    counts = {name: len(rec.msgs[topic]) for name, topic in outputs.items()}
+
+    def watch(t):
+        for name, node in nodes.items():
+            now = len(rec.msgs[outputs[name]])
+            if node.plan_intake.busy and now > counts[name]:
+                during[name] += now - counts[name]
+            counts[name] = now
+
+    end = h.now_s + 600.0
+    while h.now_s < end and not all(node.plan_intake.converted == 2 for node in nodes.values()):
+        h.run_until(h.now_s + 0.02, before_step=watch)
+    assert all(node.plan_intake.converted == 2 for node in nodes.values()), 'not converted'
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule.plan_id == 1)
+    assert ctrl.slot_executor.schedule.num_slots == big + 1
+    assert veh.vehicle.path is not None and bridge._path is not None
+    assert ctrl.rejections == 0
+    for name, node in nodes.items():
+        # the conversion ran on the intake's worker, never on the executor's thread (this
+        # test's), and the loop published while it ran
+        assert node.plan_intake.converter_threads, name
+        assert threading.get_ident() not in node.plan_intake.converter_threads, name
+        assert during[name] > 0, (name, during)

@@ -59,6 +59,7 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
+from .plan_intake import PlanIntake
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
@@ -157,9 +158,13 @@ class BackscatterController(PoseRejections, Node):
         self._pub_active_plan = self.create_publisher(Path, 'plan/active', latched_qos())
         self._pub_active_schedule = self.create_publisher(Float64MultiArray, 'schedule/active',
                                                           latched_qos())
-        self._candidate_plan_msg: Path | None = None
+        self._candidate_plan_msg: bytes | None = None
+        self._schedule_waits = False   # a candidate schedule waits for a plan in conversion
         self._candidate_schedule_msg: Float64MultiArray | None = None
-        self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
+        # a plan of N + 1 poses is deserialized and converted off the executor thread, so
+        # the control loop keeps its rate at any N (issue 20 D7; plan_intake)
+        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['frame_id'],
+                                       self._on_plan, self._on_bad_plan)
         self.create_subscription(Float64MultiArray, 'schedule', self._on_schedule,
                                  latched_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
@@ -209,15 +214,29 @@ class BackscatterController(PoseRejections, Node):
             what, reason, 'schedule plan_id {}'.format(active.plan_id) if active is not None
             else 'harvest-only mode (no valid schedule yet)'))
 
-    def _on_plan(self, msg: Path) -> None:
-        try:
-            plan = cv.path_to_plan(msg, expected_frame=self._p['frame_id'])
-        except ValueError as err:
-            self._reject('plan', str(err))
-            return
+    def _on_bad_plan(self, err: ValueError) -> None:
+        self._reject('plan', str(err))
+        if self._schedule_waits:
+            self._try_adopt()   # the schedule held for this plan, against the last good one
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
+    def _on_plan(self, plan: cv.PathPlan, raw: bytes) -> None:
         self._candidate_plan = plan
-        self._candidate_plan_msg = msg
+        self._candidate_plan_msg = raw   # re-published as it came, on plan/active
         self._try_adopt()
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
+    @property
+    def plan_intake(self) -> PlanIntake:
+        """Return the plan intake (conversion counts, worker threads)."""
+        return self._plan_intake
+
+    def destroy_node(self) -> None:
+        """Stop the plan intake's worker, then destroy the node."""
+        self._plan_intake.close()
+        super().destroy_node()
 
     def _on_schedule(self, msg: Float64MultiArray) -> None:
         try:
@@ -246,6 +265,9 @@ class BackscatterController(PoseRejections, Node):
 
     def _try_adopt(self) -> None:
         schedule, plan = self._candidate_schedule, self._candidate_plan
+        self._schedule_waits = schedule is not None and self._plan_intake.busy
+        if self._schedule_waits:
+            return   # a plan is being converted: judge the pair when it is here
         if schedule is None:
             active = self._slots.schedule
             if plan is not None and active is not None and self._mismatch(active, plan) is None:
@@ -349,6 +371,8 @@ class BackscatterController(PoseRejections, Node):
 
     def _lockstep_step(self, t_s: float) -> bool:
         """One lockstep tick at t_s, once the channel's samples of the last step are in."""
+        if self._plan_intake.busy:
+            return False   # a received plan first (it is polled again when handed over)
         last = self._last_t
         if last is not None and last < t_s and not (self._harvest.covers(last)
                                                     and self._rate.covers(last)):

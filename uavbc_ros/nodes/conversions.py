@@ -124,9 +124,19 @@ def path_to_plan(msg: Path, expected_frame: str | None = DEFAULT_FRAME_ID,
                 pose.header.frame_id, frame))
     xyz = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                     for p in msg.poses], dtype=float)
+    stamps = np.array([time_from_msg(p.header.stamp) for p in msg.poses])
+    return plan_from_arrays(frame, xyz, stamps, stamp_tol_s)
+
+
+def plan_from_arrays(frame: str, xyz: np.ndarray, stamps: np.ndarray,
+                     stamp_tol_s: float = 1e-6) -> PathPlan:
+    """Path frame, (N + 1, 3) positions and N + 1 stamps [s] -> :class:`PathPlan`, validated.
+
+    The array checks of :func:`path_to_plan` (finite coordinates, stamps equally spaced by
+    slot_s > 0, one altitude); the frame checks are the caller's.
+    """
     if not np.all(np.isfinite(xyz)):
         raise ValueError('plan positions must be finite')
-    stamps = np.array([time_from_msg(p.header.stamp) for p in msg.poses])
     steps = np.diff(stamps)
     slot_s = float(steps[0])
     if slot_s <= 0.0 or np.max(np.abs(steps - slot_s)) > stamp_tol_s + 1e-9 * stamps[-1]:

@@ -34,7 +34,6 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
 
@@ -42,6 +41,7 @@ from . import conversions as cv
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
+from .plan_intake import PlanIntake
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
@@ -110,7 +110,11 @@ class SetpointBridge(PoseRejections, Node):
                                                stream_qos())
                          if output in ('velocity', 'both') else None)
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
-        self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
+        # a plan of N + 1 poses is deserialized and converted off the executor thread, so
+        # the loop keeps its rate at any N (issue 20 D7; plan_intake)
+        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['plan_frame_id'],
+                                       self._on_plan, self._on_bad_plan,
+                                       convert=self._timed_path)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
         self.create_timer(1.0 / self._p['rate_hz'], self._tick)
@@ -128,19 +132,32 @@ class SetpointBridge(PoseRejections, Node):
         """Reason of the last rejected plan ('' if none)."""
         return self._last_plan_rejection
 
-    def _on_plan(self, msg: Path) -> None:
-        try:
-            plan = cv.path_to_plan(msg, expected_frame=self._p['plan_frame_id'])
-            self._path = TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
-                                              plan.altitude_m)
-        except ValueError as err:
-            self._plan_rejections += 1
-            self._last_plan_rejection = bounded(err)
-            self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
-                self._last_plan_rejection))
-            return
+    @staticmethod
+    def _timed_path(plan: cv.PathPlan) -> tuple[cv.PathPlan, TimedPath]:
+        """Worker thread of the plan intake: the plan as a timed path."""
+        return plan, TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
+                                          plan.altitude_m)
+
+    def _on_bad_plan(self, err: ValueError) -> None:
+        self._plan_rejections += 1
+        self._last_plan_rejection = bounded(err)
+        self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
+            self._last_plan_rejection))
+
+    def _on_plan(self, converted: tuple[cv.PathPlan, TimedPath], raw: bytes) -> None:
+        plan, self._path = converted
         self.get_logger().info('streaming setpoints of a plan with {} poses'.format(
             plan.num_slots + 1))
+
+    @property
+    def plan_intake(self) -> PlanIntake:
+        """Return the plan intake (conversion counts, worker threads)."""
+        return self._plan_intake
+
+    def destroy_node(self) -> None:
+        """Stop the plan intake's worker, then destroy the node."""
+        self._plan_intake.close()
+        super().destroy_node()
 
     def _on_pose(self, msg: PoseStamped) -> None:
         now = now_s(self)

@@ -18,7 +18,6 @@ import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
 
@@ -27,6 +26,7 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
+from .plan_intake import PlanIntake
 from .qos import latched_qos, reliable_pose_qos, sensor_qos, stream_qos
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
@@ -87,7 +87,11 @@ class VehicleSim(Node):
         self._pub_pose = self.create_publisher(
             PoseStamped, 'pose', reliable_pose_qos() if self._p['lockstep'] else sensor_qos())
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
-        self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
+        # a plan of N + 1 poses is deserialized and converted off the executor thread, so
+        # the loop keeps its rate at any N (issue 20 D7; plan_intake)
+        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['frame_id'],
+                                       self._on_plan, self._on_bad_plan,
+                                       convert=self._timed_path)
         self.lockstep: LockstepStepper | None = None
         if self._p['lockstep']:
             self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
@@ -110,24 +114,43 @@ class VehicleSim(Node):
         """Reason of the last rejected plan ('' if none)."""
         return self._last_plan_rejection
 
-    def _on_plan(self, msg: Path) -> None:
-        try:
-            plan = cv.path_to_plan(msg, expected_frame=self._p['frame_id'])
-            path = TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
-                                        plan.altitude_m)
-        except ValueError as err:
-            self._plan_rejections += 1
-            self._last_plan_rejection = bounded(err)
-            self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
-                self._last_plan_rejection))
-            return
+    @staticmethod
+    def _timed_path(plan: cv.PathPlan) -> tuple[cv.PathPlan, TimedPath]:
+        """Worker thread of the plan intake: the plan as a timed path."""
+        return plan, TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
+                                          plan.altitude_m)
+
+    def _on_bad_plan(self, err: ValueError) -> None:
+        self._plan_rejections += 1
+        self._last_plan_rejection = bounded(err)
+        self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
+            self._last_plan_rejection))
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
+    def _on_plan(self, converted: tuple[cv.PathPlan, TimedPath], raw: bytes) -> None:
+        plan, path = converted
         self.vehicle.set_path(path)
         self._altitude_m = plan.altitude_m
         self._plan_start_s = plan.start_time_s
         self.get_logger().info('SIMULATED vehicle following a plan of {} poses from t = '
                                '{:.3f} s'.format(plan.num_slots + 1, plan.start_time_s))
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
+    @property
+    def plan_intake(self) -> PlanIntake:
+        """Return the plan intake (conversion counts, worker threads)."""
+        return self._plan_intake
+
+    def destroy_node(self) -> None:
+        """Stop the plan intake's worker, then destroy the node."""
+        self._plan_intake.close()
+        super().destroy_node()
 
     def _lockstep_step(self, t_s: float) -> bool:
+        if self._plan_intake.busy:
+            return False   # a received plan first (it is polled again when handed over)
         self._tick_at(t_s)
         return True
 
