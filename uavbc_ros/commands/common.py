@@ -39,7 +39,8 @@ def output_path_error(files: Mapping[str, object] | None = None,
     written into (created with its parents if missing): an existing path must be a writable
     directory, else its nearest existing ancestor must be a writable directory.  So a
     mission does not fly, and a plan is not solved, only to lose the result to a path that
-    cannot be written.
+    cannot be written.  A file system with less than :data:`MIN_FREE_BYTES` free (a full
+    disk) is refused too (issue 20 D11).
     """
     for option, value in (files or {}).items():
         if value is None or value == '':
@@ -57,6 +58,9 @@ def output_path_error(files: Mapping[str, object] | None = None,
                 return '{} {}: the file is not writable'.format(option, path)
         elif not os.access(parent, os.W_OK | os.X_OK):
             return '{} {}: directory {} is not writable'.format(option, path, parent)
+        full = _full_disk(option, path, parent)
+        if full:
+            return full
     for option, value in (dirs or {}).items():
         if value is None or value == '':
             continue
@@ -66,6 +70,9 @@ def output_path_error(files: Mapping[str, object] | None = None,
                 return '{} {}: exists and is not a directory'.format(option, path)
             if not os.access(path, os.W_OK | os.X_OK):
                 return '{} {}: directory is not writable'.format(option, path)
+            full = _full_disk(option, path, path)
+            if full:
+                return full
             continue
         ancestor = path.parent
         while not ancestor.exists() and ancestor != ancestor.parent:
@@ -74,6 +81,65 @@ def output_path_error(files: Mapping[str, object] | None = None,
             return '{} {}: {} is not a directory'.format(option, path, ancestor)
         if not os.access(ancestor, os.W_OK | os.X_OK):
             return '{} {}: directory {} is not writable'.format(option, path, ancestor)
+        full = _full_disk(option, path, ancestor)
+        if full:
+            return full
+    return None
+
+
+#: Free space below which an output's file system counts as full [bytes].
+MIN_FREE_BYTES = 64 * 1024
+
+
+def _full_disk(option: str, path: Path, directory: Path) -> str | None:
+    try:
+        stat = os.statvfs(directory)
+    except OSError:
+        return None   # no statvfs here: the write itself will tell
+    free = stat.f_bavail * stat.f_frsize
+    if free < MIN_FREE_BYTES:
+        return ('{} {}: no space left on its file system ({} bytes free, at least {} '
+                'needed)'.format(option, path, free, MIN_FREE_BYTES))
+    return None
+
+
+def emit(text: str) -> str | None:
+    """Print ``text`` on stdout and flush; None, or a one-line reason when stdout fails.
+
+    On a full disk or ``> /dev/full`` the write fails with ENOSPC; stdout is then pointed at
+    /dev/null, so that the buffered rest cannot fail again (with a multi-line "Exception
+    ignored" report) when Python exits (issue 20 D11).
+    """
+    try:
+        print(text, flush=True)
+    except OSError as err:
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+        return 'cannot write to stdout: {}'.format(err.strerror or err)
+    return None
+
+
+def write_output(path: Path, text: str) -> str | None:
+    """Write ``text`` to ``path`` whole or not at all; None, or a one-line reason.
+
+    The text goes to a temporary file in the same directory, which then replaces ``path``
+    (a rename): a full disk (ENOSPC), a quota or an I/O error leave no truncated file and
+    an existing ``path`` unchanged (issue 20 D11).
+    """
+    path = Path(path)
+    tmp = path.with_name('.{}.{}.tmp'.format(path.name, os.getpid()))
+    try:
+        with open(tmp, 'w', encoding='utf-8') as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        return 'cannot write {}: {}'.format(path, err.strerror or err)
     return None
 
 
@@ -114,4 +180,4 @@ def fail(message: str, code: int = 2) -> int:
 
 
 __all__ = ['add_config_arguments', 'config_from_args', 'fail', 'ConfigError',
-           'output_path_error', 'collected_warnings']
+           'output_path_error', 'collected_warnings', 'emit', 'write_output']

@@ -58,8 +58,8 @@ import threading
 import time
 from typing import Any
 
-from uavbc_ros.commands.common import (add_config_arguments, config_from_args, fail,
-                                       output_path_error)
+from uavbc_ros.commands.common import (add_config_arguments, config_from_args, emit, fail,
+                                       output_path_error, write_output)
 from uavbc_ros.core import vehicle_profiles
 from uavbc_ros.core.config import Config, ConfigError, parse_set_options, SCHEMA
 from uavbc_ros.nodes.lockstep import ACK_TOPIC
@@ -187,15 +187,32 @@ def run(args: argparse.Namespace) -> int:
         options = options_from_args(args)
     except ConfigError as err:
         return fail(str(err))
-    runner = MissionRunner(cfg, options)
+    try:
+        runner = MissionRunner(cfg, options)
+    except OSError as err:   # the temporary log directory (a full /tmp)
+        return fail('cannot create a log directory: {}'.format(err.strerror or err),
+                    EXIT_FAILED)
     try:
         summary = runner.run()
     except MissionError as err:
         runner.remove_own_log_dir()
         return fail(str(err), EXIT_FAILED)
-    print(format_summary(summary))
+    # Issue 20 D11: on a full disk every output fails alone, with one line; the summary is
+    # kept wherever it can be written (the JSON goes to stdout if its file cannot be).
+    stdout_error = emit(format_summary(summary))
     if options.summary_json is not None:
-        options.summary_json.write_text(json.dumps(summary, indent=2, sort_keys=True) + '\n')
+        text = json.dumps(summary, indent=2, sort_keys=True)
+        error = write_output(options.summary_json, text + '\n')
+        if error:
+            if stdout_error or emit(text):
+                return fail('--summary-json: {}; and {}: the summary is lost'.format(
+                    error, stdout_error or 'stdout failed too'), EXIT_FAILED)
+            return fail('--summary-json: {}; the summary JSON was printed on stdout '
+                        'instead'.format(error), EXIT_FAILED)
+    if stdout_error:
+        return fail('{}; the summary is in --summary-json {}'.format(
+            stdout_error, options.summary_json) if options.summary_json is not None
+            else stdout_error + ': the summary is lost', EXIT_FAILED)
     return EXIT_OK if summary['ok'] else EXIT_FAILED
 
 
@@ -373,7 +390,10 @@ class MissionRunner:
         extra['lockstep'] = bool(self.options.lockstep)
         data = config_to_ros_yaml_dict(self.cfg, '/**', extra)
         path = self.log_dir / 'mission_params.yaml'
-        path.write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+        error = write_output(path, yaml.safe_dump(data, sort_keys=False,
+                                                  default_flow_style=None))
+        if error:
+            raise MissionError('parameter file: {}'.format(error))
         return path
 
     def _env(self) -> dict[str, str]:
@@ -395,7 +415,11 @@ class MissionRunner:
 
     def _start(self, name: str, module: str, params_file: Path, extra: list[str]) -> None:
         log_path = self.log_dir / '{}.log'.format(name)
-        log = open(log_path, 'wb')  # noqa: SIM115 - handed to the child, closed below
+        try:
+            log = open(log_path, 'wb')  # noqa: SIM115 - handed to the child, closed below
+        except OSError as err:
+            raise MissionError('cannot create the log {}: {}'.format(
+                log_path, err.strerror or err)) from None
         cmd = self._command(name, module) + ['--ros-args', '--params-file', str(params_file)]
         cmd += extra
         try:
