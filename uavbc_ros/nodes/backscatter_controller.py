@@ -31,7 +31,10 @@ Malformed schedules or paths (layout, NaN, tau outside [0, 1], eta outside [0, e
 schedule length or timing different from the plan's) are rejected with a logged reason and
 the last good schedule stays in force.  A schedule whose plan has not arrived yet is
 adopted; once a plan is known, a schedule and a plan are adopted together only when they
-match (the pair of a replan may arrive in either order).
+match (the pair of a replan may arrive in either order).  ``plan`` is taken raw and converted
+on a worker thread (:mod:`uavbc_ros.nodes.plan_intake`, issue 20 D7), so the loop keeps its
+rate at any N; a schedule waits for a plan in conversion, and in lockstep so does the next
+step.
 
 Foreign planners (issue 20 D12): while the active mission has not ended, a schedule whose
 mission start differs from the active one (by more than ``schedule_timing_tol_s``) or whose
