@@ -44,6 +44,7 @@ from uavbc_interfaces.msg import Float64Stamped
 
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
+from .plan_intake import plan_from_cdr
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
@@ -106,7 +107,9 @@ class MissionObserver(Node):
         # nodes' best-effort time sources too) and every pose must be seen for as_flown_bits
         self._pub_clock = self.create_publisher(Clock, '/clock',
                                                 clock_qos() if lockstep else CLOCK_QOS)
-        self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
+        # raw: a big plan is read from its bytes in milliseconds (plan_intake), not turned
+        # into 100 000 Python objects on the thread that also takes the lockstep reports
+        self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS, raw=True)
         self.create_subscription(Float64MultiArray, 'schedule', self._on_schedule, LATCHED_QOS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  LOCKSTEP_POSE_QOS if lockstep else POSE_QOS['sensor_data'])
@@ -160,7 +163,8 @@ class MissionObserver(Node):
         Otherwise a one-line reason naming what was found (called before the nodes start).
         """
         names = [name for name, _ in self.get_node_names_and_namespaces()]
-        names.remove(self.get_name())   # this node itself
+        if self.get_name() in names:
+            names.remove(self.get_name())   # this node itself
         found = sorted({name for name in names if name in UAVBC_NODE_NAMES})
         if found:
             return 'uavbc node(s) {} already running'.format(', '.join(found))
@@ -252,9 +256,9 @@ class MissionObserver(Node):
     def _reject(self, topic: str) -> None:
         self._rejected[topic] = self._rejected.get(topic, 0) + 1
 
-    def _on_plan(self, msg: Path) -> None:
+    def _on_plan(self, raw: bytes) -> None:
         try:
-            plan = cv.path_to_plan(msg)
+            plan = plan_from_cdr(raw)
         except ValueError:
             self._reject('plan')
             return
