@@ -122,3 +122,36 @@ def test_stdout_on_a_full_device_still_writes_the_summary_json(tmp_path):
     assert str(summary) in lines[0]
     data = json.loads(summary.read_text())
     assert data['ok'] and data['mission_completed']
+
+
+def test_bag_on_a_disk_that_fills_during_the_mission_fails_the_run_with_one_line(
+        tmpfs, tmp_path):
+    # The recorder stops and closes the bag with what fits (test_recording.py); the mission
+    # said "completed", exit 0, as if the recording were whole.
+    bag = tmpfs / 'bag'
+    summary = tmp_path / 'summary.json'
+    proc = subprocess.Popen([str(BIN / 'uavbc'), 'mission', *SHORT, '--bag', str(bag),
+                             '--summary-json', str(summary)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        end = time.monotonic() + 180.0
+        while not (bag / 'metadata.yaml').exists() and proc.poll() is None \
+                and time.monotonic() < end:
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(2.0)                 # the mission flies at --speed max
+        fill(tmpfs)
+        out, err = proc.communicate(timeout=180)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, out + err
+    assert 'Traceback' not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and 'recording failed' in lines[0], err
+    assert 'No space left on device' in lines[0] or 'metadata.yaml' in lines[0], lines[0]
+    assert 'recording         FAILED' in out
+    data = json.loads(summary.read_text())
+    assert data['mission_completed'] and data['nodes_ok'] and not data['ok']
+    assert data['recording_failure']

@@ -525,13 +525,32 @@ class MissionRunner:
             summary.update(clock.flight_stats())
         summary['domain_id'] = self.options.domain_id
         summary['bag_dir'] = str(self.options.bag_dir) if self.options.bag_dir else None
-        summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed'])
+        self._check_recording(summary)
+        summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed']
+                             and not summary['recording_failure'])
         if summary['ok'] and self._own_log_dir:
             shutil.rmtree(self.log_dir, ignore_errors=True)
             summary['log_dir'] = None
         else:
             summary['log_dir'] = str(self.log_dir)
         return summary
+
+    def _check_recording(self, summary: dict[str, Any]) -> None:
+        """With --bag: a recording the recorder reported stopped, or one without metadata.
+
+        The mission itself may have flown to its end; the run fails with one line saying
+        what the bag holds (issue 20 D11: a full disk).
+        """
+        bag = self.options.bag_dir
+        if bag is None:
+            summary['recording_failure'] = None
+            return
+        if not summary.get('recording_failure') and not (bag / 'metadata.yaml').is_file():
+            summary['recording_failure'] = ('the bag {} has no metadata.yaml: run uavbc bag '
+                                            'repair {}'.format(bag, bag))
+        if summary['recording_failure'] and not summary.get('failure'):
+            print('uavbc mission: recording failed: {}'.format(
+                ' '.join(str(summary['recording_failure']).split())), file=sys.stderr)
 
     def _domain_busy(self, observer) -> str:
         """'' when the domain is free for this mission, else the one-line reason."""
@@ -911,6 +930,10 @@ def format_summary(summary: dict[str, Any]) -> str:
             '{} {}'.format(name, 'ok' if info['ok'] else 'FAILED (status {})'.format(
                 info['exit_code'])) for name, info in summary.get('nodes', {}).items())),
     ]
+    if summary.get('recording_failure'):
+        lines.append('  recording         FAILED: {}'.format(summary['recording_failure']))
+    if summary.get('foreign_planner'):
+        lines.append('  foreign planner   {}'.format(summary['foreign_planner']))
     if summary.get('log_dir'):
         lines.append('  logs              {}'.format(summary['log_dir']))
     return '\n'.join(lines)

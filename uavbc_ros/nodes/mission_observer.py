@@ -31,7 +31,7 @@ import math
 import threading
 from typing import Any
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
@@ -61,6 +61,8 @@ LOCKSTEP_POSE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABL
                                history=HistoryPolicy.KEEP_LAST)
 #: Poses closer in time than this are not used for the speed estimate [s].
 MIN_SPEED_DT_S = 1e-3
+#: DiagnosticStatus.WARN as a number.
+WARN_LEVEL = DiagnosticStatus.WARN[0]
 #: Topics only the mission's own planner publishes.
 PLANNER_TOPICS = ('plan', 'schedule')
 #: Node names of uavbc (the runner's own observer is ``uavbc_mission``).
@@ -103,6 +105,7 @@ class MissionObserver(Node):
         self._rejected: dict[str, int] = {}
         self._foreign = ''
         self._own_gids: dict[str, set[bytes]] = {}
+        self._recording_failure = ''
         # lockstep: every step must reach every node (reliable; a reliable writer serves the
         # nodes' best-effort time sources too) and every pose must be seen for as_flown_bits
         self._pub_clock = self.create_publisher(Clock, '/clock',
@@ -355,9 +358,14 @@ class MissionObserver(Node):
             if self._frozen:
                 return
             for status in msg.status:
-                if status.name.rsplit('/', 1)[-1] == 'planner':
+                node = status.name.rsplit('/', 1)[-1]
+                if node == 'planner':
                     self._planner_diag = cv.diagnostic_values(status)
                     self._planner_diag['_message'] = status.message
+                elif node == 'recorder' and cv.diagnostic_level(status) >= WARN_LEVEL \
+                        and not self._recording_failure:
+                    # a full disk or another write error stopped the recording (D11)
+                    self._recording_failure = status.message
 
     # --- summary ------------------------------------------------------------------------
     def _bits(self, plan: cv.PathPlan, sched: cv.Schedule) -> float:
@@ -422,6 +430,7 @@ class MissionObserver(Node):
                 'fading': self.cfg.channel.fading,
                 'rejected_messages': dict(self._rejected),
                 'foreign_planner': self._foreign or None,
+                'recording_failure': self._recording_failure or None,
             }
         return out
 
