@@ -24,6 +24,7 @@ import warnings
 import numpy as np
 
 from . import slot_ipm
+from .acceleration import excess_m
 from .evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
 from .model import Scenario
 from .trajectory_step import caching_implied
@@ -154,4 +155,7 @@ def evaluate_candidate(sc: Scenario, params: np.ndarray, q: np.ndarray, eta: np.
     if status == _DECLINED:
         return None
     _status(status, lib)
-    return tau_out, eta_out, plan_verdicts(sc, PlanNumbers(*out.tolist()), False)
+    numbers = PlanNumbers(*out.tolist())
+    if sc.max_accel_mps2 > 0.0:      # the kernel has no acceleration term (D11): numpy
+        numbers = numbers._replace(acceleration_m=excess_m(sc, q))
+    return tau_out, eta_out, plan_verdicts(sc, numbers, False)

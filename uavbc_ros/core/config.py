@@ -103,6 +103,10 @@ SCHEMA: dict[str, Field] = {
                          high=3600.0),
     'scenario.max_speed_mps': F('float', 20.0, 'maximum UB speed V_max (eq. 1)', 'm/s',
                                 low=0.0, low_open=True, high=1000.0),
+    'scenario.max_accel_mps2': F('float', 0.0, 'maximum UB acceleration a_max: '
+                                 '|q_{n+1} - 2 q_n + q_{n-1}| <= a_max slot_s^2, at rest at '
+                                 'q_I and q_F (docs/model.md D11); 0 = unlimited, as in the '
+                                 'paper', 'm/s^2', low=0.0, high=1000.0),
     # --- radio (eqs. 4-6, 14-18, Lemma 1) ---
     'radio.source_power_w': F('float', 5.0, 'source transmit power P_s', 'W', low=0.0,
                               low_open=True, high=1.0e4),

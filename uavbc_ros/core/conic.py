@@ -25,6 +25,7 @@ import clarabel
 import numpy as np
 import scipy.sparse
 
+from .acceleration import add_acceleration
 from .model import Scenario
 from .tau_step import SubproblemError
 
@@ -191,6 +192,8 @@ def add_geometry(prog: ConeProgram, sc: Scenario, n1: int, u_d_includes_altitude
                  with_u_d: bool = True) -> None:
     """End points (eq. 2), speed (eq. 1), u_s >= H^2 + |q - w_s|^2, u_d >= ... (SOC form).
 
+    With ``sc.max_accel_mps2`` > 0 also the acceleration limit (docs/model.md D11).
+
     Variable blocks: q_x [0, n1), q_y [n1, 2 n1), u_s [2 n1, 3 n1), u_d [3 n1, 4 n1) (left
     out with ``with_u_d=False``).
     ``u >= h + |q - w|^2`` is the rotated cone |(2 (q - w), u - h - 1)| <= u - h + 1.
@@ -227,6 +230,9 @@ def add_geometry(prog: ConeProgram, sc: Scenario, n1: int, u_d_includes_altitude
         b = np.zeros(3 * m)
         b[0::3] = sc.step_m
         prog.add('soc', rows, cols, vals, b, soc_dim=3)
+    if sc.accel_step_m > 0.0:
+        # |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2, at rest at the ends (D11)
+        add_acceleration(prog, sc, n1, 0, n1, sc.accel_step_m)
     if trust_radius_m > 0.0 and q_prev is not None:
         base = 3 * ix
         rows = np.concatenate([base + 1, base + 2])

@@ -25,13 +25,15 @@ class _FlightModel:
     """What both steps share: q, u_s, u_d, the end points and the speed limit.
 
     The squared distances u_s, u_d (eqs. 3-4), the end points (eq. 2) and the speed limit
-    (eq. 1), with the scenario's numbers as cvxpy parameters.
+    (eq. 1), with the scenario's numbers as cvxpy parameters; with ``accel`` also the
+    acceleration limit of docs/model.md D11 (the model then needs a_max > 0).
     """
 
-    def __init__(self, num_slots: int, backend: str):
+    def __init__(self, num_slots: int, backend: str, accel: bool = False):
         n1 = num_slots + 1
         self.num_slots = num_slots
         self.backend = backend
+        self.accel = accel
         self.q = cp.Variable((n1, 2), name='q_xy_m')
         self.u_s = cp.Variable(n1, name='u_s_m2')
         self.u_d = cp.Variable(n1, name='u_d_m2')
@@ -44,6 +46,9 @@ class _FlightModel:
         self.q_start = cp.Parameter(2, name='q_start')
         self.q_end = cp.Parameter(2, name='q_end')
         self.step_m = cp.Parameter(nonneg=True, name='step_m')
+        if self.accel:
+            self.accel_m = cp.Parameter(nonneg=True, name='accel_step_m')
+            self.before = cp.Parameter(2, name='q_before')
         d_s = cp.sum(cp.square(self.q - cp.reshape(self.w_s, (1, 2), order='C')), axis=1)
         d_d = cp.sum(cp.square(self.q - cp.reshape(self.w_d, (1, 2), order='C')), axis=1)
         return d_s, d_d
@@ -58,6 +63,15 @@ class _FlightModel:
         rows = [self.q[0] == self.q_start, self.q[n1 - 1] == self.q_end]
         if n1 > 1:
             rows.append(cp.norm(self.q[1:] - self.q[:-1], 2, axis=1) <= self.step_m)
+        if self.accel and n1 > 1:
+            # |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2 with q_{-1} = before (q_I when
+            # at rest) and q_{N+1} = q_N (docs/model.md D11)
+            q = self.q
+            rows += [cp.norm(q[1] - 2.0 * q[0] + self.before) <= self.accel_m,
+                     cp.norm(q[n1 - 2] - q[n1 - 1]) <= self.accel_m]
+            if n1 > 2:
+                rows.append(cp.norm(q[2:] - 2.0 * q[1:-1] + q[:-2], 2, axis=1)
+                            <= self.accel_m)
         return rows
 
     def _set_scenario(self, sc: Scenario) -> None:
@@ -68,6 +82,10 @@ class _FlightModel:
         self.q_start.value = sc.start_xy_m
         self.q_end.value = sc.end_xy_m
         self.step_m.value = sc.step_m
+        if self.accel:
+            self.accel_m.value = sc.accel_step_m
+            self.before.value = (sc.start_xy_m if sc.before_xy_m is None
+                                 else np.asarray(sc.before_xy_m, dtype=float))
 
     def _solve_problem(self, label: str) -> None:
         """Solve; :class:`SubproblemError` unless cvxpy reports an (inaccurate) optimum."""
@@ -93,8 +111,8 @@ class TrajectoryStep(_FlightModel):
     """Re-solvable SOCP of the trajectory step for a horizon of ``num_slots`` slots."""
 
     def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel',
-                 trust_region: bool = False, capped: bool = False):
-        super().__init__(num_slots, backend)
+                 trust_region: bool = False, capped: bool = False, accel: bool = False):
+        super().__init__(num_slots, backend, accel)
         n1 = num_slots + 1
         self.capped = capped
         self.c_s = cp.Parameter(n1, nonneg=True, name='c_s')
@@ -156,8 +174,8 @@ class TrajectoryStep(_FlightModel):
 class JointStep(_FlightModel):
     """Re-solvable joint SCA subproblem in (q, tau) for a horizon of ``num_slots`` slots."""
 
-    def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel'):
-        super().__init__(num_slots, backend)
+    def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel', accel: bool = False):
+        super().__init__(num_slots, backend, accel)
         n1 = num_slots + 1
         self.tau = cp.Variable(n1, name='tau')
         self.v = cp.Variable(n1, name='energy_square')

@@ -13,6 +13,7 @@ import typing
 
 import numpy as np
 
+from .acceleration import excess_m as accel_excess_m
 from .model import (downlink_rate_bps, energy_margin_j, harvest_power_at, Scenario,
                     SlotDistances, uplink_rate_at)
 
@@ -137,8 +138,9 @@ def evaluate_plan(sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
     energy_beyond = float((-margin - resolution).max())
     tau_v = float(max((-tau).max(), (tau - 1.0).max()))
     eta_v = float(max((-eta).max(), (eta - sc.eta_max).max()))
+    accel_v = accel_excess_m(sc, q) if sc.max_accel_mps2 > 0.0 else 0.0
     return plan_verdicts(sc, PlanNumbers(delivered, uplink, speed_v, end_v, energy_v, used,
-                                         tau_v, eta_v), check_demand, energy_beyond)
+                                         tau_v, eta_v, accel_v), check_demand, energy_beyond)
 
 
 class PlanNumbers(typing.NamedTuple):
@@ -146,7 +148,9 @@ class PlanNumbers(typing.NamedTuple):
 
     ``delivered_bits`` (P1:a) and ``uplink_bits``; the largest violations ``speed_m`` (step
     minus V_max delta_t, eq. 1), ``endpoints_m`` (eq. 2), ``energy_j`` (minus the smallest
-    energy margin, eq. 8), ``tau_bounds`` and ``eta_bounds``; ``circuit_energy_j`` the
+    energy margin, eq. 8), ``tau_bounds``, ``eta_bounds`` and ``acceleration_m`` (largest
+    |q_{n+1} - 2 q_n + q_{n-1}| minus a_max delta_t^2, docs/model.md D11; 0 when a_max =
+    0, and then no ``acceleration`` verdict); ``circuit_energy_j`` the
     energy the schedule uses (the scale of the energy tolerance).  Also computed compiled
     for the planner's line-search candidates (:mod:`.candidate`).
     """
@@ -159,6 +163,7 @@ class PlanNumbers(typing.NamedTuple):
     circuit_energy_j: float
     tau_bounds: float
     eta_bounds: float
+    acceleration_m: float = 0.0
 
 
 def plan_verdicts(sc: Scenario, x: PlanNumbers, check_demand: bool = True,
@@ -177,6 +182,11 @@ def plan_verdicts(sc: Scenario, x: PlanNumbers, check_demand: bool = True,
                                       'P1:e / eq. 1')
     checks['endpoints'] = ConstraintCheck(x.endpoints_m <= POSITION_TOL_M, x.endpoints_m,
                                           'm', 'P1:f / eq. 2')
+    if sc.max_accel_mps2 > 0.0:
+        # judged in metres of second difference (as speed), reported in m/s^2
+        checks['acceleration'] = ConstraintCheck(
+            x.acceleration_m <= POSITION_TOL_M, x.acceleration_m / sc.slot_s ** 2, 'm/s^2',
+            'docs/model.md D11, |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2')
     checks['energy_causality'] = ConstraintCheck(
         beyond <= ENERGY_TOL_J + 1e-9 * x.circuit_energy_j, x.energy_j, 'J',
         'P1:d / P2:c / eq. 8, one per slot')

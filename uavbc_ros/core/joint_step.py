@@ -133,7 +133,9 @@ class DirectJointStep:
                 eta: np.ndarray) -> tuple[JointData, SlotQcqp | None]:
         """Minorants at the previous iterate and, when ``structured``, the QCQP to solve."""
         d = joint_data(sc, q_prev, tau_prev, eta)
-        return d, joint_qcqp(sc, d, q_prev, tau_prev) if self.structured else None
+        # the acceleration limit (D11) couples three slots: Clarabel solves that step
+        structured = self.structured and not sc.accel_step_m > 0.0
+        return d, joint_qcqp(sc, d, q_prev, tau_prev) if structured else None
 
     def complete(self, sc: Scenario, d: JointData, x: np.ndarray | None
                  ) -> tuple[np.ndarray, np.ndarray]:

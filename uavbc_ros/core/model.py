@@ -31,7 +31,9 @@ class Scenario:
     sigma_d^2 of Lemma 1.  ``uplink_noise_w`` is the noise the uplink SNR is divided by
     (sigma_d^2, or 1 when the paper is taken literally, docs/model.md D1).
     ``cache_credit_bits`` replaces sigma S in (P1:b) when replanning mid-mission (None: use
-    sigma S).
+    sigma S).  ``max_accel_mps2`` is a_max (0: unlimited, the paper's problem) and
+    ``before_xy_m`` the virtual position q_{-1} one slot before q_0 that carries the
+    velocity the UB has at the start (None: at rest, q_{-1} = q_0; docs/model.md D11).
     """
 
     source_xy_m: np.ndarray
@@ -60,6 +62,8 @@ class Scenario:
     initial_energy_j: float
     capacity_j: float
     cache_credit_bits: float | None = None
+    max_accel_mps2: float = 0.0
+    before_xy_m: np.ndarray | None = None
 
     @classmethod
     def from_config(cls, cfg: Config) -> 'Scenario':
@@ -91,6 +95,7 @@ class Scenario:
             demand_bits=float(cfg.cache.demand_bits),
             initial_energy_j=float(cfg.buffer.initial_energy_j),
             capacity_j=float(cfg.buffer.capacity_j),
+            max_accel_mps2=float(cfg.scenario.max_accel_mps2),
         )
 
     def replace(self, **changes) -> 'Scenario':
@@ -106,6 +111,11 @@ class Scenario:
     def step_m(self) -> float:
         """delta_d = V_max delta_t, the largest move between consecutive positions (eq. 1)."""
         return self.max_speed_mps * self.slot_s
+
+    @property
+    def accel_step_m(self) -> float:
+        """a_max delta_t^2, the bound of |q_{n+1} - 2 q_n + q_{n-1}| (0: unlimited, D11)."""
+        return self.max_accel_mps2 * self.slot_s ** 2
 
     @property
     def theta(self) -> float:

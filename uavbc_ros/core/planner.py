@@ -30,6 +30,7 @@ import time
 import numpy as np
 
 from . import slot_ipm
+from .acceleration import max_reach_m, min_accel_mps2, project_path
 from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config, ConfigError
 from .eta_step import eta_closed_form, eta_exact
@@ -91,8 +92,8 @@ class _StepCache:
         self._joint: dict[tuple, object] = {}
         self._lock = threading.Lock()     # runs of a portfolio may share it from threads
 
-    def joint(self, num_slots: int, backend: str):
-        key = (num_slots, backend)
+    def joint(self, num_slots: int, backend: str, accel: bool = False):
+        key = (num_slots, backend, accel)
         with self._lock:
             if key not in self._joint:
                 if len(self._joint) > 4:
@@ -101,11 +102,12 @@ class _StepCache:
                     self._joint[key] = DirectJointStep(num_slots, backend == 'slot_ipm')
                 else:
                     from .cvxpy_steps import JointStep
-                    self._joint[key] = JointStep(num_slots, backend)
+                    self._joint[key] = JointStep(num_slots, backend, accel)
             return self._joint[key]
 
-    def get(self, num_slots: int, backend: str, trust: bool, capped: bool = False):
-        key = (num_slots, backend, trust, capped)
+    def get(self, num_slots: int, backend: str, trust: bool, capped: bool = False,
+            accel: bool = False):
+        key = (num_slots, backend, trust, capped, accel)
         with self._lock:
             if key not in self._steps:
                 if len(self._steps) > 8:
@@ -115,7 +117,8 @@ class _StepCache:
                                                             backend == 'slot_ipm')
                 else:
                     from .cvxpy_steps import TrajectoryStep   # imports cvxpy only when asked
-                    self._steps[key] = TrajectoryStep(num_slots, backend, trust, capped)
+                    self._steps[key] = TrajectoryStep(num_slots, backend, trust, capped,
+                                                      accel)
             return self._steps[key]
 
 
@@ -221,11 +224,28 @@ class Planner:
         reach = float(np.linalg.norm(sc.end_xy_m - sc.start_xy_m))
         if reach > sc.num_slots * sc.step_m * (1.0 + 1e-12):
             return self._unreachable(sc, scheme, reach, self._clock() - t0)
-        best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0)
+        if sc.accel_step_m > 0.0 and sc.before_xy_m is None \
+                and reach > max_reach_m(sc) * (1.0 + 1e-9):
+            return self._infeasible(sc, scheme, self._clock() - t0, (
+                'infeasible: the end point is {:.6g} m from the start but at most {:.6g} m '
+                'can be flown in {:g} s from rest to rest at scenario.max_accel_mps2 = {:g} '
+                'm/s^2 and {:g} m/s (needs >= {:.6g} m/s^2); best achievable delivery is 0 '
+                'bit'.format(reach, max_reach_m(sc), sc.duration_s, sc.max_accel_mps2,
+                             sc.max_speed_mps, min_accel_mps2(sc, reach))))
+        try:
+            best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0)
+        except _NoFlyablePath:
+            return self._infeasible(sc, scheme, self._clock() - t0, (
+                'infeasible: no path from the start (with its velocity) to the end point '
+                'meets scenario.max_accel_mps2 = {:g} m/s^2 and the speed limit in {:g} s; '
+                'best achievable delivery is 0 bit'.format(sc.max_accel_mps2,
+                                                           sc.duration_s)))
         timings = {'tau_eta_s': sum(r.tau_eta_s for r in all_runs),
                    'trajectory_s': sum(r.trajectory_s for r in all_runs)}
         final = evaluate_plan(sc, best.q, best.tau, best.eta, check_demand=True)
         status, message = self._final_status(sc, final, best.status, best.message)
+        if sc.accel_step_m > 0.0 and opts.backend == 'slot_ipm':
+            message = (message + '; ' if message else '') + ACCEL_BACKEND_INFO
         return PlanResult(status=status, q_xy_m=best.q, tau=best.tau, eta=best.eta,
                           evaluation=final, history_bits=best.history,
                           iterations=best.iterations,
@@ -251,6 +271,12 @@ class Planner:
             starts = self._coarse_starts(sc, scheme, opts, t0)
         else:
             starts = distinct_paths(initial_paths(sc, opts.initial_trajectory))
+        if sc.accel_step_m > 0.0:
+            # the nearest path that meets the acceleration limit (docs/model.md D11): the
+            # line search keeps every iterate feasible only from a feasible start
+            starts = [q for q in (project_path(sc, q) for q in starts) if q is not None]
+            if not starts:
+                raise _NoFlyablePath()
         runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0) for q in starts]
         if opts.initial_trajectory == 'multi_start' and initial_q is None \
                 and opts.method == 'joint' and not fixed_path \
@@ -363,7 +389,7 @@ class Planner:
         other = 'cvxpy_ecos' if opts.backend != 'cvxpy_ecos' else 'clarabel'
         try:
             return self._cache.get(sc.num_slots, other, radius > 0.0,
-                                   not caching_implied(sc)).solve(
+                                   not caching_implied(sc), sc.accel_step_m > 0.0).solve(
                 sc, q, tau, eta, radius)
         except SubproblemError:
             return None
@@ -384,21 +410,36 @@ class Planner:
     @staticmethod
     def _unreachable(sc: Scenario, scheme: str, reach_m: float, elapsed: float
                      ) -> PlanResult:
+        need = reach_m / sc.duration_s
+        return Planner._infeasible(
+            sc, scheme, elapsed,
+            'infeasible: the end point is {:.6g} m from the start but at most '
+            '{:.6g} m can be flown in {:g} s at {:g} m/s (needs >= {:.6g} m/s); '
+            'best achievable delivery is 0 bit'.format(
+                reach_m, sc.num_slots * sc.step_m, sc.duration_s, sc.max_speed_mps, need))
+
+    @staticmethod
+    def _infeasible(sc: Scenario, scheme: str, elapsed: float, message: str) -> PlanResult:
+        """The straight line with tau = eta = 0, status infeasible, and ``message``."""
         q = straight_line(sc)
         n1 = sc.num_slots + 1
         tau = np.zeros(n1)
         eta = np.zeros(n1)
         ev = evaluate_plan(sc, q, tau, eta)
-        need = reach_m / sc.duration_s
         return PlanResult(
             status=PlanStatus.INFEASIBLE, q_xy_m=q, tau=tau, eta=eta, evaluation=ev,
             history_bits=[0.0], iterations=0, solve_time_s=elapsed, scheme=scheme, scenario=sc,
-            message=('infeasible: the end point is {:.6g} m from the start but at most '
-                     '{:.6g} m can be flown in {:g} s at {:g} m/s (needs >= {:.6g} m/s); '
-                     'best achievable delivery is 0 bit'.format(
-                         reach_m, sc.num_slots * sc.step_m, sc.duration_s, sc.max_speed_mps,
-                         need)))
+            message=message)
 
+
+class _NoFlyablePath(Exception):
+    """No start path can be made to meet the acceleration limit (the plan is infeasible)."""
+
+
+#: Appended to the message of a plan with a_max > 0 on the slot_ipm backend: its compiled
+#: solver has no acceleration rows (they couple three slots), Clarabel solves those steps.
+ACCEL_BACKEND_INFO = ('scenario.max_accel_mps2 > 0: trajectory steps solved by Clarabel '
+                      '(slot_ipm has no acceleration rows)')
 
 #: Longest horizon planned with the full multi-start portfolio; longer missions run it on a
 #: grid of this many slots and refine its plan at full resolution (Planner._coarse_starts).
@@ -430,7 +471,7 @@ class _BcdRun:
         self.message = ''
         self.done = False
         self.step = planner._cache.get(sc.num_slots, opts.backend, opts.trust_region_m > 0.0,
-                                       not caching_implied(sc))
+                                       not caching_implied(sc), sc.accel_step_m > 0.0)
         # solver.method = joint widens the trajectory block to (q, tau) (joint_step.py);
         # it needs (P1:b) implied and tau free, else the paper's q-only step is used
         self.small_steps = 0
@@ -500,7 +541,8 @@ class _BcdRun:
         self.iterations += 1
         ts = time.perf_counter()
         if self.phase == 'joint':
-            step = self.planner._cache.joint(sc.num_slots, opts.backend)
+            step = self.planner._cache.joint(sc.num_slots, opts.backend,
+                                             sc.accel_step_m > 0.0)
             try:
                 q_new = step.solve(sc, self.q, self.tau, self.eta,
                                    **self._warm_start('joint'))[0]
@@ -796,7 +838,9 @@ def remaining_scenario(sc: Scenario, previous: PlanResult, slot_index: int,
     """Scenario of the rest of the mission from slot ``slot_index`` at ``position_xy_m``.
 
     The demand still to deliver and the cache credit of (P1:b) are reduced by what the
-    previous plan delivered (and received) in the slots already flown.
+    previous plan delivered (and received) in the slots already flown.  With an
+    acceleration limit the UB is taken to move at the previous plan's velocity of slot
+    k - 1 (``before_xy_m``, docs/model.md D11), not at rest.
     """
     k = int(slot_index)
     past = slice(0, k)
@@ -805,7 +849,12 @@ def remaining_scenario(sc: Scenario, previous: PlanResult, slot_index: int,
                              * np.log2(1.0 + downlink_snr(sc, q_past, previous.eta[past]))))
     uplink = float(np.sum(previous.tau[past] * sc.slot_s * uplink_rate_bps(sc, q_past)))
     credit = sc.cache_budget_bits + uplink - delivered
-    return sc.replace(start_xy_m=np.asarray(position_xy_m, dtype=float),
+    position = np.asarray(position_xy_m, dtype=float)
+    before = None
+    if sc.accel_step_m > 0.0 and k >= 1:
+        # the UB flies on at the previous plan's velocity of slot k - 1 (D11): q_{-1}
+        before = position - (previous.q_xy_m[k] - previous.q_xy_m[k - 1])
+    return sc.replace(start_xy_m=position, before_xy_m=before,
                       num_slots=sc.num_slots - k,
                       initial_energy_j=max(float(energy_j), 0.0),
                       demand_bits=max(sc.demand_bits - delivered, 0.0),

@@ -152,9 +152,14 @@ class DirectTrajectoryStep:
 
     def prepare(self, sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
                 trust_radius_m: float = 0.0) -> tuple[TrajectoryData, SlotQcqp | None]:
-        """Step data at the previous iterate and, when ``structured``, the QCQP to solve."""
+        """Step data at the previous iterate and, when ``structured``, the QCQP to solve.
+
+        No QCQP (Clarabel solves the step) when ``sc`` limits the acceleration.
+        """
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
-        if not self.structured:
+        if not self.structured or sc.accel_step_m > 0.0:
+            # the slot solver couples neighbouring slots only: the acceleration limit
+            # (three slots, docs/model.md D11) is solved by Clarabel
             return data, None
         radius = trust_radius_m if self.trust_region else 0.0
         return data, trajectory_qcqp(sc, data, q_prev, radius)
