@@ -22,6 +22,10 @@ symbolically (shapes: q (N + 1, 2), tau and eta (N + 1,)):
   the sums literally (dense Jacobian).  Both describe the same feasible set;
 * speed (P1:e) in squared form ||q_{n+1} - q_n||^2 <= (V_max delta_t)^2;
 * end points (P1:f) q_0 = q_I, q_N = q_F (fixed by bounds);
+* with ``scenario.max_accel_mps2`` > 0 the acceleration limit of docs/model.md D11 in
+  squared form |q_{n+1} - 2 q_n + q_{n-1}|^2 <= (a_max delta_t^2)^2 for n = 0..N, with
+  q_{-1} = q_0 (or ``Scenario.before_xy_m``) and q_{N+1} = q_N; path starts are then
+  projected onto the feasible paths first (:func:`.acceleration.project_path`);
 * 0 <= tau_n <= 1 (P1:g), 0 <= eta_n <= eta_max (P1:h).
 
 Scaling (docs/model.md D8): bits in megabits, energies in microjoules, squared steps
@@ -43,6 +47,7 @@ import casadi as ca
 import numpy as np
 
 from .config import Config
+from .acceleration import project_path
 from .evaluate import evaluate_plan, PlanEvaluation
 from .model import (energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line,
                     via_point)
@@ -154,6 +159,19 @@ def _terms(sc: Scenario, qx, qy, tau, eta):
     return delivered, uplink, slot_energy
 
 
+def _accel_rows(sc: Scenario, qx, qy):
+    """|q_{n+1} - 2 q_n + q_{n-1}|^2 / (a_max delta_t^2)^2 for n = 0..N (D11 end points)."""
+    if sc.before_xy_m is None:
+        bx, by = qx[0], qy[0]
+    else:
+        bx, by = float(sc.before_xy_m[0]), float(sc.before_xy_m[1])
+    ex = ca.vertcat(bx, qx, qx[-1])
+    ey = ca.vertcat(by, qy, qy[-1])
+    d2x = ex[2:] - 2.0 * ex[1:-1] + ex[:-2]
+    d2y = ey[2:] - 2.0 * ey[1:-1] + ey[:-2]
+    return (d2x ** 2 + d2y ** 2) / sc.accel_step_m ** 2
+
+
 # --- starts -------------------------------------------------------------------------------
 def energy_neutral_tau(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
     """tau_n = P_h / (P_h + P_c): each slot spends exactly what it harvests (feasible, eq. 8)."""
@@ -178,6 +196,9 @@ def start_plan(sc: Scenario, start: Any) -> tuple[str, np.ndarray, np.ndarray, n
         else:
             raise ValueError('unknown start {!r}: use straight, via_midpoint, a (q, tau, eta) '
                              'tuple or a plan'.format(start))
+        if sc.accel_step_m > 0.0:
+            projected = project_path(sc, q)
+            q = projected if projected is not None else q
         tau = energy_neutral_tau(sc, q)
         eta = np.full(sc.num_slots + 1, sc.eta_max)
         return start, q, tau, eta
@@ -269,6 +290,10 @@ def solve_reference(cfg: Config | Scenario, start: Any = 'straight', check_deman
     g_list = [g_energy, g_speed, g_cache]
     lbg = [np.zeros(n1), np.full(n1 - 1, -np.inf), [-np.inf]]
     ubg = [energy_ub, np.full(n1 - 1, 1.0 - SPEED_MARGIN), [0.0]]
+    if sc.accel_step_m > 0.0:
+        g_list.append(_accel_rows(sc, qx, qy))      # <= 1 - margin
+        lbg.append(np.full(n1, -np.inf))
+        ubg.append(np.full(n1, 1.0 - SPEED_MARGIN))
     if check_demand:
         g_list.append(sc.demand_bits / BITS_PER_MBIT - delivered)   # <= 0
         lbg.append([-np.inf])

@@ -5,7 +5,8 @@ the position q_n to reach at its stamp) with a ground speed of at most
 ``scenario.max_speed_mps`` (eq. 1), under an optional constant wind ``vehicle.wind_mps``
 [vx, vy] (m/s, ENU) and an optional seeded gust (``vehicle.gust_std_mps``,
 ``vehicle.gust_time_constant_s``, ``vehicle.seed``), with position-error feedback
-``vehicle.position_gain_per_s``; see :mod:`uavbc_ros.core.kinematics`.  Before a plan
+``vehicle.position_gain_per_s`` and acceleration saturation ``vehicle.max_accel_mps2``
+(default 5 m/s^2, 0 unlimited); see :mod:`uavbc_ros.core.kinematics`.  Before a plan
 arrives it holds at ``scenario.start_xy_m``.  It publishes ``pose`` (geometry_msgs/
 PoseStamped, frame ``frame_id`` = ``map``, ENU, z = the plan altitude or
 ``scenario.altitude_m``) at ``rate_hz`` on ROS time with sensor-data QoS, and
@@ -47,6 +48,10 @@ NODE_PARAMETERS = {
                                           low=0.0, low_open=True, high=1.0e4),
     'vehicle.position_gain_per_s': Field('float', 1.0, 'position-error feedback gain', '1/s',
                                          low=0.0, high=100.0),
+    'vehicle.max_accel_mps2': Field('float', 5.0, 'largest acceleration of the simulated '
+                                    'vehicle (0: unlimited); its follower blends the '
+                                    'corners of the plan within it', 'm/s^2', low=0.0,
+                                    high=1000.0),
     'vehicle.seed': Field('int', 0, 'seed of the gusts', '', low=0, high=2**31 - 1),
     'max_gap_s': Field('float', 30.0, 'ROS time gaps longer than this (clock jumps) are '
                        'skipped instead of integrated', 's', low=0.0, low_open=True,
@@ -71,7 +76,8 @@ class VehicleSim(Node):
                 wind_mps=tuple(self._p['vehicle.wind_mps']),
                 gust_std_mps=self._p['vehicle.gust_std_mps'],
                 gust_time_constant_s=self._p['vehicle.gust_time_constant_s'],
-                position_gain_per_s=self._p['vehicle.position_gain_per_s'])
+                position_gain_per_s=self._p['vehicle.position_gain_per_s'],
+                max_accel_mps2=self._p['vehicle.max_accel_mps2'])
         except ValueError as err:
             raise ConfigError(str(err)) from None
         self._altitude_m = float(cfg.scenario.altitude_m)
@@ -95,10 +101,11 @@ class VehicleSim(Node):
             self.create_timer(1.0 / self._p['rate_hz'], self._tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(
-            'SIMULATED vehicle holding at {} until a plan arrives (V_max {:g} m/s, wind {} '
-            'm/s, gust std {:g} m/s)'.format(list(cfg.scenario.start_xy_m),
-                                             params.max_speed_mps, list(params.wind_mps),
-                                             params.gust_std_mps))
+            'SIMULATED vehicle holding at {} until a plan arrives (V_max {:g} m/s, a_max {} '
+            'wind {} m/s, gust std {:g} m/s)'.format(
+                list(cfg.scenario.start_xy_m), params.max_speed_mps,
+                '{:g} m/s^2,'.format(params.max_accel_mps2) if params.max_accel_mps2 > 0
+                else 'unlimited,', list(params.wind_mps), params.gust_std_mps))
 
     @property
     def plan_rejections(self) -> int:
