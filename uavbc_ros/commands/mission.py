@@ -831,6 +831,10 @@ def format_summary(summary: dict[str, Any]) -> str:
                                                          num('mean_deviation_m', '{:.3g}')),
         '  max speed         {} m/s (limit {:g} m/s)'.format(num('max_speed_mps', '{:.4g}'),
                                                              summary.get('speed_limit_mps')),
+        '  plan accel        max {} m/s^2 (limit {})'.format(
+            num('plan_max_accel_mps2', '{:.4g}'),
+            '{:g} m/s^2'.format(summary['accel_limit_mps2'])
+            if summary.get('accel_limit_mps2') else 'none'),
         '  nodes             {}'.format(', '.join(
             '{} {}'.format(name, 'ok' if info['ok'] else 'FAILED (status {})'.format(
                 info['exit_code'])) for name, info in summary.get('nodes', {}).items())),

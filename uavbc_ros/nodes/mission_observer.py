@@ -37,6 +37,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
+from ..core.acceleration import peak_accel_mps2
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import downlink_rate_bps, Scenario
@@ -310,6 +311,11 @@ class MissionObserver(Node):
                 'mean_deviation_m': _num(self._dev_sum / self._dev_n) if self._dev_n else None,
                 'max_speed_mps': _num(self._speed_max) if self._poses > 1 else None,
                 'speed_limit_mps': float(self.cfg.scenario.max_speed_mps),
+                # largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of the plan in force, at
+                # rest at both ends (the true constraint 'acceleration', docs/model.md D11)
+                'plan_max_accel_mps2': _num(peak_accel_mps2(self._sc, self._plans[-1].q_xy_m))
+                if self._plans else None,
+                'accel_limit_mps2': float(self.cfg.scenario.max_accel_mps2),
                 'poses_received': self._poses,
                 'num_slots': self.cfg.num_slots,
                 'slot_s': float(self.cfg.scenario.slot_s),
