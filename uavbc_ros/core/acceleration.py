@@ -2,19 +2,27 @@
 
 With ``scenario.max_accel_mps2`` = a_max > 0 every plan must meet
 
-    |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2,   n = 0..N,
+    |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2,   n = 1..N-1,
 
 the change of the per-slot velocity (q_{n+1} - q_n) / delta_t between consecutive slots is
 at most a_max delta_t.  The paper's q_I and q_F are positions without a velocity state, so
-the two ends use virtual positions: q_{-1} = q_0 and q_{N+1} = q_N (the UB is at rest before
-t_0 and after t_N, as the reference of :func:`.kinematics.reference_at` holds it), which
-gives |q_1 - q_0| <= a_max delta_t^2 and |q_N - q_{N-1}| <= a_max delta_t^2.  A replan
-from a moving UB passes its velocity as ``Scenario.before_xy_m`` (q_{-1}) instead.
+the ends need a boundary condition.  The UB is at rest at both ends: q_1 = q_0 and
+q_{N-1} = q_N (it hovers the first and the last slot).  That is the causal choice: a
+follower that turns each corner of the plan within half a slot on either side
+(:func:`.kinematics.blended_reference_at`) then leaves q_I no earlier than t_0 + delta_t / 2
+and is at rest at q_F by t_N - delta_t / 2, with at most a_max of acceleration.  The
+weaker condition with a virtual q_{-1} = q_0 (only |q_1 - q_0| <= a_max delta_t^2) lets the
+UB be moving at t_0, so a vehicle that is handed the plan at t_0 starts half a slot late
+and, on a plan that uses the whole limit, never catches up (measured: 2 m of lag at
+a_max = 2 m/s^2, a replan).  A replan from a moving UB passes its velocity as
+``Scenario.before_xy_m`` (a virtual q_{-1}) instead of the rest condition at the start:
+|q_1 - 2 q_0 + q_{-1}| <= a_max delta_t^2.
 
-The constraint is convex (a second-order cone per slot), so it is kept exactly in the
-convex trajectory and joint steps (:func:`add_acceleration`), it is preserved by the line
-search's convex combinations of feasible paths, and :func:`project_path` makes any start
-path feasible by the nearest feasible path.  a_max = 0 means unlimited (nothing is added).
+The constraint is convex (a second-order cone per slot and two equalities), so it is kept
+exactly in the convex trajectory and joint steps (:func:`add_acceleration`), it is
+preserved by the line search's convex combinations of feasible paths, and
+:func:`project_path` makes any start path feasible by the nearest feasible path.
+a_max = 0 means unlimited (nothing is added).
 """
 
 from __future__ import annotations
@@ -37,69 +45,106 @@ def limited(sc: Scenario) -> bool:
     return sc.max_accel_mps2 > 0.0
 
 
-def difference_operator(sc: Scenario, n1: int) -> tuple[scipy.sparse.csr_matrix, np.ndarray]:
-    """Return (D, c) with second differences D q + c, shapes (n1, n1) and (n1, 2).
+def rest_pairs(sc: Scenario, n1: int) -> list[tuple[int, int]]:
+    """Index pairs (i, j) with q_i = q_j: (1, 0) at rest at the start, (N - 1, N) at the end."""
+    if n1 < 2:
+        return []
+    pairs = [] if sc.before_xy_m is not None else [(1, 0)]
+    if (n1 - 2, n1 - 1) not in [(j, i) for i, j in pairs]:
+        pairs.append((n1 - 2, n1 - 1))
+    return pairs
 
-    Row n is q_{n+1} - 2 q_n + q_{n-1} with q_{-1} = ``sc.before_xy_m`` (or q_0 when it is
-    None: at rest) and q_{N+1} = q_N (at rest at q_F).
+
+def difference_operator(sc: Scenario, n1: int) -> tuple[scipy.sparse.csr_matrix, np.ndarray]:
+    """Return (D, c): the bounded second differences are the rows of D q + c.
+
+    Rows n = 1..N-1 are q_{n+1} - 2 q_n + q_{n-1}; with ``sc.before_xy_m`` a first row
+    q_1 - 2 q_0 + q_{-1} with q_{-1} = before_xy_m (the constant in c).  Shapes (m, n1) and
+    (m, 2).
     """
-    rows, cols, vals = [], [], []
-    const = np.zeros((n1, 2))
-    for n in range(n1):
-        rows.append(n)
-        cols.append(n)
-        vals.append(-2.0)
-        if n > 0:
-            rows.append(n)
-            cols.append(n - 1)
-            vals.append(1.0)
-        elif sc.before_xy_m is not None:
-            const[0] = np.asarray(sc.before_xy_m, dtype=float)
-        else:
-            rows.append(n)
-            cols.append(0)
-            vals.append(1.0)
-        rows.append(n)
-        cols.append(min(n + 1, n1 - 1))
-        vals.append(1.0)
-    d = scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(n1, n1))
-    d.sum_duplicates()
+    rows, cols, vals, consts = [], [], [], []
+    r = 0
+    if sc.before_xy_m is not None and n1 >= 2:
+        rows += [r, r]
+        cols += [0, 1]
+        vals += [-2.0, 1.0]
+        consts.append(np.asarray(sc.before_xy_m, dtype=float))
+        r += 1
+    for n in range(1, n1 - 1):
+        rows += [r, r, r]
+        cols += [n - 1, n, n + 1]
+        vals += [1.0, -2.0, 1.0]
+        consts.append(np.zeros(2))
+        r += 1
+    d = scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r, n1))
+    const = np.array(consts).reshape(r, 2)
     return d, const
 
 
 def second_differences_m(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
-    """Return |q_{n+1} - 2 q_n + q_{n-1}| for n = 0..N with the virtual end points; (N + 1,)."""
+    """Return |D q + c| of :func:`difference_operator`, the bounded second differences [m]."""
     q = np.asarray(q_xy_m, dtype=float)
-    before = q[0] if sc.before_xy_m is None else np.asarray(sc.before_xy_m, dtype=float)
-    ext = np.vstack([before[None, :], q, q[-1:]])
-    d2 = ext[2:] - 2.0 * ext[1:-1] + ext[:-2]
+    d, const = difference_operator(sc, q.shape[0])
+    if d.shape[0] == 0:
+        return np.zeros(0)
+    d2 = d @ q + const
     return np.sqrt(np.add.reduce(d2 * d2, axis=1))
 
 
+def rest_excess_m(sc: Scenario, q_xy_m: np.ndarray) -> float:
+    """Largest |q_i - q_j| over :func:`rest_pairs` [m] (0: at rest where D11 requires it)."""
+    q = np.asarray(q_xy_m, dtype=float)
+    gaps = [float(np.hypot(*(q[i] - q[j]))) for i, j in rest_pairs(sc, q.shape[0])]
+    return max(gaps, default=0.0)
+
+
 def excess_m(sc: Scenario, q_xy_m: np.ndarray) -> float:
-    """Largest |q_{n+1} - 2 q_n + q_{n-1}| - a_max delta_t^2 [m] (<= 0: the limit holds)."""
-    return float(np.max(second_differences_m(sc, q_xy_m))) - sc.accel_step_m
+    """Largest violation of D11 [m]: second difference minus a_max delta_t^2, or rest gap.
+
+    <= 0 (or 0 with no bounded row) when the limit holds.
+    """
+    d2 = second_differences_m(sc, q_xy_m)
+    worst = float(np.max(d2)) - sc.accel_step_m if d2.size else -sc.accel_step_m
+    return max(worst, rest_excess_m(sc, q_xy_m))
 
 
 def peak_accel_mps2(sc: Scenario, q_xy_m: np.ndarray) -> float:
-    """Largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of a path, the virtual ends included."""
-    return float(np.max(second_differences_m(sc, q_xy_m))) / sc.slot_s ** 2
+    """Largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of a path, with q_{-1} = q_0 and
+    q_{N+1} = q_N (the velocity jumps a follower sees at t_0 and t_N)."""
+    q = np.asarray(q_xy_m, dtype=float)
+    ext = np.vstack([q[:1], q, q[-1:]])
+    d2 = ext[2:] - 2.0 * ext[1:-1] + ext[:-2]
+    return float(np.max(np.sqrt(np.add.reduce(d2 * d2, axis=1)))) / sc.slot_s ** 2
 
 
 def add_acceleration(prog, sc: Scenario, n1: int, qx0: int, qy0: int,
                      bound_m: float) -> None:
-    """Add |D q + c|_n <= ``bound_m`` per slot (second-order cones of dimension 3).
+    """Add D11 to a program: |D q + c|_n <= ``bound_m`` (SOC, dimension 3) and the rests.
 
     ``prog`` is a :class:`.conic.ConeProgram`; ``qx0``, ``qy0`` are the first columns of
-    its q_x, q_y blocks.
+    its q_x, q_y blocks.  The rest conditions q_i = q_j of :func:`rest_pairs` are equality
+    rows.
     """
+    pairs = rest_pairs(sc, n1)
+    if pairs:
+        k = np.arange(len(pairs))
+        i = np.array([p[0] for p in pairs])
+        j = np.array([p[1] for p in pairs])
+        rows = np.concatenate([2 * k, 2 * k, 2 * k + 1, 2 * k + 1])
+        cols = np.concatenate([qx0 + i, qx0 + j, qy0 + i, qy0 + j])
+        vals = np.concatenate([np.ones(k.size), -np.ones(k.size), np.ones(k.size),
+                               -np.ones(k.size)])
+        prog.add('zero', rows, cols, vals, np.zeros(2 * k.size))
     d, const = difference_operator(sc, n1)
+    m = d.shape[0]
+    if m == 0:
+        return
     coo = d.tocoo()
     base = 3 * coo.row
     rows = np.concatenate([base + 1, base + 2])
     cols = np.concatenate([qx0 + coo.col, qy0 + coo.col])
     vals = -np.concatenate([coo.data, coo.data])
-    b = np.zeros(3 * n1)
+    b = np.zeros(3 * m)
     b[0::3] = bound_m
     b[1::3] = const[:, 0]
     b[2::3] = const[:, 1]
@@ -108,20 +153,21 @@ def add_acceleration(prog, sc: Scenario, n1: int, qx0: int, qy0: int,
 
 
 def max_reach_m(sc: Scenario, max_accel_mps2: float | None = None) -> float:
-    """Longest straight distance flown in N slots from rest to rest (D11 ends).
+    """Longest straight distance flown in N slots from rest to rest (the D11 ends).
 
     The largest displacement along any direction is that of the 1-D problem (project a
-    path onto the direction): steps s_n <= min(V delta_t, (n + 1) A, (N - n) A) with
-    A = a_max delta_t^2, which a path meets with equality.  Infinite when a_max = 0.
+    path onto the direction): steps s_0 = s_{N-1} = 0 (rest) and s_n <= min(V delta_t,
+    n A, (N - 1 - n) A) with A = a_max delta_t^2, which a path meets with equality.
+    Infinite when a_max = 0.
     """
     a = sc.max_accel_mps2 if max_accel_mps2 is None else max_accel_mps2
     if a <= 0.0:
         return math.inf
     big_a = a * sc.slot_s ** 2
     n = sc.num_slots
-    k = np.arange(n, dtype=float)
-    steps = np.minimum(np.minimum((k + 1.0) * big_a, (n - k) * big_a), sc.step_m)
-    return float(np.sum(steps))
+    k = np.arange(1, max(n - 1, 1), dtype=float)
+    steps = np.minimum(np.minimum(k * big_a, (n - 1 - k) * big_a), sc.step_m)
+    return float(np.sum(np.maximum(steps, 0.0)))
 
 
 def min_accel_mps2(sc: Scenario, distance_m: float) -> float:
@@ -176,4 +222,13 @@ def project_path(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray | None:
     q = np.column_stack([x[:n1], x[n1:]])
     q[0] = sc.start_xy_m
     q[-1] = sc.end_xy_m
+    for i, j in rest_pairs(sc, n1):      # exact rests (the solver meets them to ~1e-9)
+        q[i] = q[j]
     return q
+
+
+def mode(sc: Scenario) -> int:
+    """0: no limit; 1: limit, at rest at the start; 2: limit, moving start (before_xy_m)."""
+    if sc.max_accel_mps2 <= 0.0:
+        return 0
+    return 1 if sc.before_xy_m is None else 2

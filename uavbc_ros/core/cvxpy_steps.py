@@ -13,6 +13,7 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
+from .acceleration import mode as accel_mode
 from .joint_step import joint_data
 from .model import Scenario
 from .tau_step import SubproblemError
@@ -25,11 +26,12 @@ class _FlightModel:
     """What both steps share: q, u_s, u_d, the end points and the speed limit.
 
     The squared distances u_s, u_d (eqs. 3-4), the end points (eq. 2) and the speed limit
-    (eq. 1), with the scenario's numbers as cvxpy parameters; with ``accel`` also the
-    acceleration limit of docs/model.md D11 (the model then needs a_max > 0).
+    (eq. 1), with the scenario's numbers as cvxpy parameters; with ``accel`` (the
+    :func:`.acceleration.mode` of the scenarios it solves) also the acceleration limit of
+    docs/model.md D11.
     """
 
-    def __init__(self, num_slots: int, backend: str, accel: bool = False):
+    def __init__(self, num_slots: int, backend: str, accel: int = 0):
         n1 = num_slots + 1
         self.num_slots = num_slots
         self.backend = backend
@@ -64,11 +66,15 @@ class _FlightModel:
         if n1 > 1:
             rows.append(cp.norm(self.q[1:] - self.q[:-1], 2, axis=1) <= self.step_m)
         if self.accel and n1 > 1:
-            # |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2 with q_{-1} = before (q_I when
-            # at rest) and q_{N+1} = q_N (docs/model.md D11)
+            # docs/model.md D11: |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2 for
+            # n = 1..N-1, at rest in the last slot and in the first (accel = 1) or with the
+            # start velocity of q_{-1} = before (accel = 2)
             q = self.q
-            rows += [cp.norm(q[1] - 2.0 * q[0] + self.before) <= self.accel_m,
-                     cp.norm(q[n1 - 2] - q[n1 - 1]) <= self.accel_m]
+            rows.append(q[n1 - 2] == q[n1 - 1])
+            if self.accel == 2:
+                rows.append(cp.norm(q[1] - 2.0 * q[0] + self.before) <= self.accel_m)
+            else:
+                rows.append(q[1] == q[0])
             if n1 > 2:
                 rows.append(cp.norm(q[2:] - 2.0 * q[1:-1] + q[:-2], 2, axis=1)
                             <= self.accel_m)
@@ -86,6 +92,9 @@ class _FlightModel:
             self.accel_m.value = sc.accel_step_m
             self.before.value = (sc.start_xy_m if sc.before_xy_m is None
                                  else np.asarray(sc.before_xy_m, dtype=float))
+            if self.accel != accel_mode(sc):
+                raise ValueError('this model was built for acceleration mode {}, the scenario '
+                                 'has {}'.format(self.accel, accel_mode(sc)))
 
     def _solve_problem(self, label: str) -> None:
         """Solve; :class:`SubproblemError` unless cvxpy reports an (inaccurate) optimum."""
@@ -111,7 +120,7 @@ class TrajectoryStep(_FlightModel):
     """Re-solvable SOCP of the trajectory step for a horizon of ``num_slots`` slots."""
 
     def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel',
-                 trust_region: bool = False, capped: bool = False, accel: bool = False):
+                 trust_region: bool = False, capped: bool = False, accel: int = 0):
         super().__init__(num_slots, backend, accel)
         n1 = num_slots + 1
         self.capped = capped
@@ -174,7 +183,7 @@ class TrajectoryStep(_FlightModel):
 class JointStep(_FlightModel):
     """Re-solvable joint SCA subproblem in (q, tau) for a horizon of ``num_slots`` slots."""
 
-    def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel', accel: bool = False):
+    def __init__(self, num_slots: int, backend: str = 'cvxpy_clarabel', accel: int = 0):
         super().__init__(num_slots, backend, accel)
         n1 = num_slots + 1
         self.tau = cp.Variable(n1, name='tau')

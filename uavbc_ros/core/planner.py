@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from . import slot_ipm
-from .acceleration import max_reach_m, min_accel_mps2, project_path
+from .acceleration import max_reach_m, min_accel_mps2, mode as accel_mode, project_path
 from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config, ConfigError
 from .eta_step import eta_closed_form, eta_exact
@@ -92,7 +92,7 @@ class _StepCache:
         self._joint: dict[tuple, object] = {}
         self._lock = threading.Lock()     # runs of a portfolio may share it from threads
 
-    def joint(self, num_slots: int, backend: str, accel: bool = False):
+    def joint(self, num_slots: int, backend: str, accel: int = 0):
         key = (num_slots, backend, accel)
         with self._lock:
             if key not in self._joint:
@@ -106,7 +106,7 @@ class _StepCache:
             return self._joint[key]
 
     def get(self, num_slots: int, backend: str, trust: bool, capped: bool = False,
-            accel: bool = False):
+            accel: int = 0):
         key = (num_slots, backend, trust, capped, accel)
         with self._lock:
             if key not in self._steps:
@@ -226,12 +226,15 @@ class Planner:
             return self._unreachable(sc, scheme, reach, self._clock() - t0)
         if sc.accel_step_m > 0.0 and sc.before_xy_m is None \
                 and reach > max_reach_m(sc) * (1.0 + 1e-9):
+            need = min_accel_mps2(sc, reach)
             return self._infeasible(sc, scheme, self._clock() - t0, (
                 'infeasible: the end point is {:.6g} m from the start but at most {:.6g} m '
-                'can be flown in {:g} s from rest to rest at scenario.max_accel_mps2 = {:g} '
-                'm/s^2 and {:g} m/s (needs >= {:.6g} m/s^2); best achievable delivery is 0 '
-                'bit'.format(reach, max_reach_m(sc), sc.duration_s, sc.max_accel_mps2,
-                             sc.max_speed_mps, min_accel_mps2(sc, reach))))
+                'can be flown in {:g} s from rest to rest (docs/model.md D11) at '
+                'scenario.max_accel_mps2 = {:g} m/s^2 and {:g} m/s ({}); best achievable '
+                'delivery is 0 bit'.format(
+                    reach, max_reach_m(sc), sc.duration_s, sc.max_accel_mps2,
+                    sc.max_speed_mps, 'needs >= {:.6g} m/s^2'.format(need) if need < 1e11
+                    else 'no acceleration suffices: the two rest slots leave N - 2 slots')))
         try:
             best, all_runs = self._portfolio(sc, scheme, opts, initial_q, t0)
         except _NoFlyablePath:
@@ -389,7 +392,7 @@ class Planner:
         other = 'cvxpy_ecos' if opts.backend != 'cvxpy_ecos' else 'clarabel'
         try:
             return self._cache.get(sc.num_slots, other, radius > 0.0,
-                                   not caching_implied(sc), sc.accel_step_m > 0.0).solve(
+                                   not caching_implied(sc), accel_mode(sc)).solve(
                 sc, q, tau, eta, radius)
         except SubproblemError:
             return None
@@ -471,7 +474,7 @@ class _BcdRun:
         self.message = ''
         self.done = False
         self.step = planner._cache.get(sc.num_slots, opts.backend, opts.trust_region_m > 0.0,
-                                       not caching_implied(sc), sc.accel_step_m > 0.0)
+                                       not caching_implied(sc), accel_mode(sc))
         # solver.method = joint widens the trajectory block to (q, tau) (joint_step.py);
         # it needs (P1:b) implied and tau free, else the paper's q-only step is used
         self.small_steps = 0
@@ -541,8 +544,7 @@ class _BcdRun:
         self.iterations += 1
         ts = time.perf_counter()
         if self.phase == 'joint':
-            step = self.planner._cache.joint(sc.num_slots, opts.backend,
-                                             sc.accel_step_m > 0.0)
+            step = self.planner._cache.joint(sc.num_slots, opts.backend, accel_mode(sc))
             try:
                 q_new = step.solve(sc, self.q, self.tau, self.eta,
                                    **self._warm_start('joint'))[0]

@@ -23,9 +23,10 @@ symbolically (shapes: q (N + 1, 2), tau and eta (N + 1,)):
 * speed (P1:e) in squared form ||q_{n+1} - q_n||^2 <= (V_max delta_t)^2;
 * end points (P1:f) q_0 = q_I, q_N = q_F (fixed by bounds);
 * with ``scenario.max_accel_mps2`` > 0 the acceleration limit of docs/model.md D11 in
-  squared form |q_{n+1} - 2 q_n + q_{n-1}|^2 <= (a_max delta_t^2)^2 for n = 0..N, with
-  q_{-1} = q_0 (or ``Scenario.before_xy_m``) and q_{N+1} = q_N; path starts are then
-  projected onto the feasible paths first (:func:`.acceleration.project_path`);
+  squared form |q_{n+1} - 2 q_n + q_{n-1}|^2 <= (a_max delta_t^2)^2 for n = 1..N-1, at
+  rest in the first and last slot (q_1 = q_I, q_{N-1} = q_F by bounds; a replan's
+  ``Scenario.before_xy_m`` replaces the first rest by a row with q_{-1}); path starts are
+  then projected onto the feasible paths first (:func:`.acceleration.project_path`);
 * 0 <= tau_n <= 1 (P1:g), 0 <= eta_n <= eta_max (P1:h).
 
 Scaling (docs/model.md D8): bits in megabits, energies in microjoules, squared steps
@@ -47,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from .config import Config
-from .acceleration import project_path
+from .acceleration import project_path, rest_pairs
 from .evaluate import evaluate_plan, PlanEvaluation
 from .model import (energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line,
                     via_point)
@@ -160,15 +161,17 @@ def _terms(sc: Scenario, qx, qy, tau, eta):
 
 
 def _accel_rows(sc: Scenario, qx, qy):
-    """|q_{n+1} - 2 q_n + q_{n-1}|^2 / (a_max delta_t^2)^2 for n = 0..N (D11 end points)."""
-    if sc.before_xy_m is None:
-        bx, by = qx[0], qy[0]
-    else:
-        bx, by = float(sc.before_xy_m[0]), float(sc.before_xy_m[1])
-    ex = ca.vertcat(bx, qx, qx[-1])
-    ey = ca.vertcat(by, qy, qy[-1])
-    d2x = ex[2:] - 2.0 * ex[1:-1] + ex[:-2]
-    d2y = ey[2:] - 2.0 * ey[1:-1] + ey[:-2]
+    """Bounded second differences of D11 squared, over (a_max delta_t^2)^2.
+
+    Rows n = 1..N-1, |q_{n+1} - 2 q_n + q_{n-1}|^2, and with ``Scenario.before_xy_m`` also
+    |q_1 - 2 q_0 + q_{-1}|^2; the rests (q_1 = q_0 at the start without before_xy_m,
+    q_{N-1} = q_N) are bounds of the variables.
+    """
+    d2x = qx[2:] - 2.0 * qx[1:-1] + qx[:-2]
+    d2y = qy[2:] - 2.0 * qy[1:-1] + qy[:-2]
+    if sc.before_xy_m is not None:
+        d2x = ca.vertcat(qx[1] - 2.0 * qx[0] + float(sc.before_xy_m[0]), d2x)
+        d2y = ca.vertcat(qy[1] - 2.0 * qy[0] + float(sc.before_xy_m[1]), d2y)
     return (d2x ** 2 + d2y ** 2) / sc.accel_step_m ** 2
 
 
@@ -290,10 +293,11 @@ def solve_reference(cfg: Config | Scenario, start: Any = 'straight', check_deman
     g_list = [g_energy, g_speed, g_cache]
     lbg = [np.zeros(n1), np.full(n1 - 1, -np.inf), [-np.inf]]
     ubg = [energy_ub, np.full(n1 - 1, 1.0 - SPEED_MARGIN), [0.0]]
-    if sc.accel_step_m > 0.0:
-        g_list.append(_accel_rows(sc, qx, qy))      # <= 1 - margin
-        lbg.append(np.full(n1, -np.inf))
-        ubg.append(np.full(n1, 1.0 - SPEED_MARGIN))
+    if sc.accel_step_m > 0.0 and n1 > 2:
+        g_accel = _accel_rows(sc, qx, qy)               # <= 1 - margin
+        g_list.append(g_accel)
+        lbg.append(np.full(g_accel.shape[0], -np.inf))
+        ubg.append(np.full(g_accel.shape[0], 1.0 - SPEED_MARGIN))
     if check_demand:
         g_list.append(sc.demand_bits / BITS_PER_MBIT - delivered)   # <= 0
         lbg.append([-np.inf])
@@ -309,6 +313,11 @@ def solve_reference(cfg: Config | Scenario, start: Any = 'straight', check_deman
     lbx_qy[0] = ubx_qy[0] = sc.start_xy_m[1]
     lbx_qx[-1] = ubx_qx[-1] = sc.end_xy_m[0]
     lbx_qy[-1] = ubx_qy[-1] = sc.end_xy_m[1]
+    if sc.accel_step_m > 0.0:
+        for i, j in rest_pairs(sc, n1):     # at rest in the first / last slot (D11)
+            point = sc.start_xy_m if j == 0 else sc.end_xy_m
+            lbx_qx[i] = ubx_qx[i] = point[0]
+            lbx_qy[i] = ubx_qy[i] = point[1]
     lbx = [lbx_qx, lbx_qy, np.zeros(n1), np.zeros(n1)]
     ubx = [ubx_qx, ubx_qy, np.ones(n1), np.full(n1, sc.eta_max)]
     x0 = [q0[:, 0], q0[:, 1], np.clip(tau0, 0.0, 1.0), np.clip(eta0, 0.0, sc.eta_max)]
