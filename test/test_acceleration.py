@@ -16,9 +16,9 @@ import subprocess
 import sys
 
 import numpy as np
+from process_harness import NodeProcess
 import pytest
 
-from process_harness import NodeProcess
 from uavbc_ros.core import acceleration
 from uavbc_ros.core.config import Config, ConfigError
 from uavbc_ros.core.evaluate import evaluate_plan, POSITION_TOL_M
@@ -41,7 +41,7 @@ def planner():
 
 
 def assert_accel_limited(sc, q):
-    """The D11 constraint, from the path itself (not from evaluate)."""
+    """Check the D11 constraint on the path itself (not through evaluate)."""
     q = np.asarray(q)
     bound = sc.max_accel_mps2 * sc.slot_s ** 2
     d2 = q[2:] - 2.0 * q[1:-1] + q[:-2]

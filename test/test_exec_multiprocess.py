@@ -55,7 +55,8 @@ def _spawn(name, params, log_dir):
 def processes(tmp_path):
     durations = {'scenario.duration_s': CONFIG['scenario.duration_s']}
     started = [
-        _spawn('vehicle_sim', durations, tmp_path),
+        # unlimited acceleration: the (unlimited) plan is flown as planned
+        _spawn('vehicle_sim', {**durations, 'vehicle.max_accel_mps2': 0.0}, tmp_path),
         _spawn('channel_sim', durations, tmp_path),
         _spawn('backscatter_controller', {'rate_hz': 50.0}, tmp_path),
     ]

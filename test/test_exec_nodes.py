@@ -472,7 +472,8 @@ def _poses(rec):
 def test_vehicle_holds_then_follows_plan_within_speed_limit(harness):
     h = harness
     veh = h.add(VehicleSim, parameter_overrides=overrides(
-        scenario__start_xy_m=[1.0, 2.0], scenario__max_speed_mps=4.0, rate_hz=20.0))
+        scenario__start_xy_m=[1.0, 2.0], scenario__max_speed_mps=4.0, rate_hz=20.0,
+        vehicle__max_accel_mps2=0.0))       # unlimited: the plan is followed exactly
     rec = Recorder(h.node, [('pose', PoseStamped, sensor_qos())])
     h.settle()
     h.run_until(h.now_s + 0.5, step_s=0.05)

@@ -291,7 +291,9 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
                        {'rate_hz': 50.0, 'use_sim_time': True, 'lockstep': True},
                        remaps={'pose': 'pose_lossy'})
     procs += [planner.start(), ctrl.start(),
-              NodeProcess('vehicle_sim', tmp_path, {**cfg_sets, **lockstep}).start(),
+              # unlimited acceleration: the unlimited plan is flown as planned
+              NodeProcess('vehicle_sim', tmp_path, {**cfg_sets, **lockstep,
+                                                    'vehicle.max_accel_mps2': 0.0}).start(),
               NodeProcess('channel_sim', tmp_path, {**cfg_sets, **lockstep}).start()]
     rng = np.random.default_rng(20)
     lossy = probe.node.create_publisher(PoseStamped, 'pose_lossy', sensor_qos())

@@ -52,7 +52,11 @@ def test_mission_without_fading_or_wind_delivers_the_planned_bits(tmp_path):
     # Lockstep: no latency becomes ROS time.  What is left between plan and delivery is
     # the model's discretisation (slot n is evaluated at q_n, the vehicle moves within the
     # slot: about -0.9 %), and as_flown_bits (the model on the flown poses) takes it out.
-    done, data = mission(tmp_path, *NO_FADING)
+    # The plan and vehicle_sim share an acceleration limit (docs/model.md D11): an
+    # unlimited plan jumps by 20 m/s between slots, which vehicle_sim's 5 m/s^2 default
+    # lags behind by metres (and replans); the limited plan is tracked within a dt^2 / 8.
+    done, data = mission(tmp_path, *NO_FADING, '--set', 'scenario.max_accel_mps2=2',
+                         '--param', 'vehicle.max_accel_mps2=2')
     check_common(done, data)
     assert data['lockstep'] and data['lockstep_steps'] > 400
     assert data['planned_bits'] > 1e6

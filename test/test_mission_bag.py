@@ -21,6 +21,8 @@ def test_mission_bag_report_matches_the_runner_summary(tmp_path):
     summary_json = tmp_path / 'mission.json'
     proc = subprocess.run(
         [str(BIN / 'uavbc'), 'mission', '--set', 'scenario.duration_s=10', '--speed', '5',
+         # a plan vehicle_sim can fly (docs/model.md D11): tracked within 0.5 m
+         '--set', 'scenario.max_accel_mps2=2', '--param', 'vehicle.max_accel_mps2=2',
          '--bag', str(bag), '--summary-json', str(summary_json), '--quiet'],
         capture_output=True, text=True, timeout=240, env=dict(os.environ))
     assert proc.returncode == 0, proc.stdout + proc.stderr

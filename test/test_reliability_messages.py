@@ -220,7 +220,8 @@ def test_channel_keeps_last_good_position_on_bad_poses_and_commands(harness):
 # --- vehicle_sim ------------------------------------------------------------------------------
 def test_vehicle_rejects_bad_plans_and_keeps_following_the_last_good_one(harness):
     h = harness
-    veh = h.add(VehicleSim, parameter_overrides=overrides(scenario__start_xy_m=[0.0, 0.0]))
+    veh = h.add(VehicleSim, parameter_overrides=overrides(scenario__start_xy_m=[0.0, 0.0],
+                                                          vehicle__max_accel_mps2=0.0))
     plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
     h.settle()
     q = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]])

@@ -109,8 +109,10 @@ def excess_m(sc: Scenario, q_xy_m: np.ndarray) -> float:
 
 
 def peak_accel_mps2(sc: Scenario, q_xy_m: np.ndarray) -> float:
-    """Largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of a path, with q_{-1} = q_0 and
-    q_{N+1} = q_N (the velocity jumps a follower sees at t_0 and t_N)."""
+    """Return the largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of a path [m/s^2].
+
+    With q_{-1} = q_0 and q_{N+1} = q_N: the velocity jumps a follower sees at t_0 and t_N.
+    """
     q = np.asarray(q_xy_m, dtype=float)
     ext = np.vstack([q[:1], q, q[-1:]])
     d2 = ext[2:] - 2.0 * ext[1:-1] + ext[:-2]

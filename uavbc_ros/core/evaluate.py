@@ -186,7 +186,8 @@ def plan_verdicts(sc: Scenario, x: PlanNumbers, check_demand: bool = True,
         # judged in metres of second difference (as speed), reported in m/s^2
         checks['acceleration'] = ConstraintCheck(
             x.acceleration_m <= POSITION_TOL_M, x.acceleration_m / sc.slot_s ** 2, 'm/s^2',
-            'docs/model.md D11, |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2, at rest at the ends')
+            'docs/model.md D11, |q_{n+1} - 2 q_n + q_{n-1}| <= a_max delta_t^2, at rest at '
+            'the ends')
     checks['energy_causality'] = ConstraintCheck(
         beyond <= ENERGY_TOL_J + 1e-9 * x.circuit_energy_j, x.energy_j, 'J',
         'P1:d / P2:c / eq. 8, one per slot')

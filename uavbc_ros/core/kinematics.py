@@ -72,7 +72,7 @@ def reference_at(path: TimedPath, t_s: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def blended_reference_at(path: TimedPath, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Reference of an acceleration-limited follower: the plan with its corners blended.
+    """Return the reference of an acceleration-limited follower: the plan, corners blended.
 
     Around each waypoint time t_n the velocity changes linearly from the leg before, v_{n-1}
     (0 before t_0), to the leg after, v_n (0 after t_N), over [t_n - w_n, t_n + w_n] with

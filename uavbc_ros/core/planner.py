@@ -423,7 +423,7 @@ class Planner:
 
     @staticmethod
     def _infeasible(sc: Scenario, scheme: str, elapsed: float, message: str) -> PlanResult:
-        """The straight line with tau = eta = 0, status infeasible, and ``message``."""
+        """Return the straight line with tau = eta = 0, status infeasible, and ``message``."""
         q = straight_line(sc)
         n1 = sc.num_slots + 1
         tau = np.zeros(n1)

@@ -47,8 +47,8 @@ from typing import Any, Iterable
 import casadi as ca
 import numpy as np
 
-from .config import Config
 from .acceleration import project_path, rest_pairs
+from .config import Config
 from .evaluate import evaluate_plan, PlanEvaluation
 from .model import (energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line,
                     via_point)
