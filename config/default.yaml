@@ -11,6 +11,7 @@ scenario:  # geometry and flight
   duration_s: 100.0  # flight time T = N * slot_s [s]
   slot_s: 0.5  # slot length delta_t [s]
   max_speed_mps: 20.0  # maximum UB speed V_max (eq. 1) [m/s]
+  max_accel_mps2: 0.0  # maximum UB acceleration a_max: |q_{n+1} - 2 q_n + q_{n-1}| <= a_max slot_s^2, at rest at q_I and q_F (docs/model.md D11); 0 = unlimited, as in the paper [m/s^2]
 
 radio:  # radio link (eqs. 4-6, 14-18, Lemma 1)
   source_power_w: 5.0  # source transmit power P_s [W]

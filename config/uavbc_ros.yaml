@@ -15,6 +15,7 @@
     scenario.duration_s: 100.0  # flight time T = N * slot_s [s]
     scenario.slot_s: 0.5  # slot length delta_t [s]
     scenario.max_speed_mps: 20.0  # maximum UB speed V_max (eq. 1) [m/s]
+    scenario.max_accel_mps2: 0.0  # maximum UB acceleration a_max: |q_{n+1} - 2 q_n + q_{n-1}| <= a_max slot_s^2, at rest at q_I and q_F (docs/model.md D11); 0 = unlimited, as in the paper [m/s^2]
     # --- radio ---
     radio.source_power_w: 5.0  # source transmit power P_s [W]
     radio.ref_gain_db: -30.0  # channel power gain omega_0 at 1 m [dB]
@@ -102,6 +103,7 @@
     vehicle.gust_std_mps: 0.0  # standard deviation of each gust component (0: no gusts) [m/s]
     vehicle.gust_time_constant_s: 2.0  # correlation time of the gusts [s]
     vehicle.position_gain_per_s: 1.0  # position-error feedback gain [1/s]
+    vehicle.max_accel_mps2: 5.0  # largest acceleration of the simulated vehicle (0: unlimited); its follower blends the corners of the plan within it [m/s^2]
     vehicle.seed: 0  # seed of the gusts
     max_gap_s: 30.0  # ROS time gaps longer than this (clock jumps) are skipped instead of integrated [s]
     lockstep: false  # tick once per /clock step and report the processed ROS time on lockstep/ack (set by uavbc mission)
