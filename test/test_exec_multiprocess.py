@@ -176,7 +176,8 @@ def test_lockstep_execution_delivers_the_as_flown_bits(tmp_path):
     result = plan_mission(cfg)
     assert result.feasible, result.message
     params = {'scenario.duration_s': CONFIG['scenario.duration_s'], 'use_sim_time': True,
-              'lockstep': True, 'pose_qos': 'reliable'}
+              'lockstep': True, 'pose_qos': 'reliable',
+              'vehicle.max_accel_mps2': 0.0}     # the (unlimited) plan flown as planned
     nodes = [NodeProcess(name, tmp_path, params).start()
              for name in ('vehicle_sim', 'channel_sim', 'backscatter_controller')]
     probe = Probe('mp_lockstep')

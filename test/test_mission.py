@@ -21,6 +21,11 @@ import pytest
 BIN = Path(sys.executable).parent
 SHORT = ['--set', 'scenario.duration_s=20', '--speed', 'max', '--quiet']
 NO_FADING = ['--set', 'channel.fading=none']
+#: The plan and vehicle_sim share an acceleration limit (docs/model.md D11): an unlimited
+#: plan jumps by 20 m/s between slots, which vehicle_sim's 5 m/s^2 default lags behind by
+#: metres, and the replans that follow depend on the planner's wall time (it is not in
+#: lockstep); the limited plan is tracked within a dt^2 / 8 and never replanned.
+LIMITED = ['--set', 'scenario.max_accel_mps2=2', '--param', 'vehicle.max_accel_mps2=2']
 
 
 def mission(tmp_path: Path, *args: str, timeout_s: float = 180.0):
@@ -52,11 +57,7 @@ def test_mission_without_fading_or_wind_delivers_the_planned_bits(tmp_path):
     # Lockstep: no latency becomes ROS time.  What is left between plan and delivery is
     # the model's discretisation (slot n is evaluated at q_n, the vehicle moves within the
     # slot: about -0.9 %), and as_flown_bits (the model on the flown poses) takes it out.
-    # The plan and vehicle_sim share an acceleration limit (docs/model.md D11): an
-    # unlimited plan jumps by 20 m/s between slots, which vehicle_sim's 5 m/s^2 default
-    # lags behind by metres (and replans); the limited plan is tracked within a dt^2 / 8.
-    done, data = mission(tmp_path, *NO_FADING, '--set', 'scenario.max_accel_mps2=2',
-                         '--param', 'vehicle.max_accel_mps2=2')
+    done, data = mission(tmp_path, *NO_FADING, *LIMITED)
     check_common(done, data)
     assert data['lockstep'] and data['lockstep_steps'] > 400
     assert data['planned_bits'] > 1e6
@@ -80,9 +81,9 @@ def test_lockstep_missions_deliver_the_same_bits_at_any_speed(tmp_path):
     first_dir, second_dir = tmp_path / 'a', tmp_path / 'b'
     first_dir.mkdir()
     second_dir.mkdir()
-    done, first = mission(first_dir, *NO_FADING)
+    done, first = mission(first_dir, *NO_FADING, *LIMITED)
     check_common(done, first)
-    done, second = mission(second_dir, *NO_FADING, '--speed', '10')
+    done, second = mission(second_dir, *NO_FADING, *LIMITED, '--speed', '10')
     check_common(done, second)
     assert first['speed'] == 'max' and second['speed'] == 10.0
     assert second['delivered_bits'] == pytest.approx(first['delivered_bits'], rel=1e-9)

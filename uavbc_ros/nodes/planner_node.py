@@ -83,7 +83,8 @@ POSE_QOS = {
                            history=HistoryPolicy.KEEP_LAST),
 }
 #: True constraints that make a plan flyable (the demand P1:c may fail and still be flown).
-FLYABLE_CONSTRAINTS = ('speed', 'endpoints', 'energy_causality', 'tau_bounds', 'eta_bounds')
+FLYABLE_CONSTRAINTS = ('speed', 'endpoints', 'energy_causality', 'tau_bounds', 'eta_bounds',
+                       'acceleration')     # only evaluated with scenario.max_accel_mps2 > 0
 SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
 LOG_THROTTLE_S = 5.0
 #: Reason of the solve requested by the ``start`` service.
@@ -175,7 +176,7 @@ class SolveOutcome:
 
 
 def is_flyable(result: PlanResult) -> bool:
-    """Speed, end points, energy causality and bounds hold (the demand may fail)."""
+    """Speed, end points, energy causality, bounds (and acceleration) hold; demand may fail."""
     cons = result.evaluation.constraints
     return all(cons[name].holds for name in FLYABLE_CONSTRAINTS if name in cons)
 
