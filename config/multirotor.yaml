@@ -19,8 +19,9 @@ scenario:
   # (libraries/AC_WPNav/AC_WPNav.h, WPNAV_ACCELERATION_MS 2.5); PX4 MPC_ACC_HOR default
   # 3 m/s^2 (src/modules/mc_pos_control/multicopter_autonomous_params.c; the absolute
   # MPC_ACC_HOR_MAX is 5 m/s^2).  The jerk limits (PX4 MPC_JERK_AUTO 4 m/s^3, ArduPilot
-  # POSCONTROL_JERK_NE_MSSS 5 m/s^3) are not modelled: the plan's acceleration changes
-  # within a slot of 0.5 s, which needs 2.5 / 0.5 = 5 m/s^3 at most.
+  # POSCONTROL_JERK_NE_MSSS 5 m/s^3) are not modelled: vehicle_sim switches its
+  # acceleration at once, a real vehicle ramps it (0 to 2.5 m/s^2 in about 0.6 s) and
+  # rounds each corner a little more.
   max_accel_mps2: 2.5
   # Slot length delta_t [s]: 0.5 s as in config/default.yaml (the acceleration limit is
   # enforced on this grid: |q_{n+1} - 2 q_n + q_{n-1}| <= a_max slot_s^2, docs/model.md D11).
