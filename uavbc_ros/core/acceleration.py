@@ -33,7 +33,7 @@ import numpy as np
 import scipy.sparse
 
 from .model import Scenario
-from .tau_step import SubproblemError
+from .errors import SubproblemError
 
 #: Relative tightening of the speed and acceleration bounds in :func:`project_path`, so
 #: that the interior-point answer meets them in :func:`.evaluate.evaluate_plan` too.

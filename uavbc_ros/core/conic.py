@@ -26,8 +26,8 @@ import numpy as np
 import scipy.sparse
 
 from .acceleration import add_acceleration
+from .errors import SubproblemError
 from .model import Scenario
-from .tau_step import SubproblemError
 
 
 class ConeProgram:
