@@ -32,8 +32,8 @@ import math
 import numpy as np
 import scipy.sparse
 
-from .model import Scenario
 from .errors import SubproblemError
+from .model import Scenario
 
 #: Relative tightening of the speed and acceleration bounds in :func:`project_path`, so
 #: that the interior-point answer meets them in :func:`.evaluate.evaluate_plan` too.
