@@ -14,9 +14,9 @@ import cvxpy as cp
 import numpy as np
 
 from .acceleration import mode as accel_mode
+from .errors import SubproblemError
 from .joint_step import joint_data
 from .model import Scenario
-from .errors import SubproblemError
 from .trajectory_step import enforce_speed, trajectory_data
 
 SOLVERS = {'cvxpy_clarabel': cp.CLARABEL, 'cvxpy_ecos': cp.ECOS}
