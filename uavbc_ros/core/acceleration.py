@@ -62,32 +62,31 @@ def difference_operator(sc: Scenario, n1: int) -> tuple[scipy.sparse.csr_matrix,
     q_1 - 2 q_0 + q_{-1} with q_{-1} = before_xy_m (the constant in c).  Shapes (m, n1) and
     (m, 2).
     """
-    rows, cols, vals, consts = [], [], [], []
-    r = 0
-    if sc.before_xy_m is not None and n1 >= 2:
-        rows += [r, r]
-        cols += [0, 1]
-        vals += [-2.0, 1.0]
-        consts.append(np.asarray(sc.before_xy_m, dtype=float))
-        r += 1
-    for n in range(1, n1 - 1):
-        rows += [r, r, r]
-        cols += [n - 1, n, n + 1]
-        vals += [1.0, -2.0, 1.0]
-        consts.append(np.zeros(2))
-        r += 1
-    d = scipy.sparse.csr_matrix((vals, (rows, cols)), shape=(r, n1))
-    const = np.array(consts).reshape(r, 2)
+    interior = np.arange(1, max(n1 - 1, 1))          # n = 1..N-1
+    first = sc.before_xy_m is not None and n1 >= 2
+    off = 1 if first else 0
+    m = interior.size + off
+    r = off + np.arange(interior.size)
+    rows = [np.repeat(r, 3)]
+    cols = [np.column_stack([interior - 1, interior, interior + 1]).ravel()]
+    vals = [np.tile([1.0, -2.0, 1.0], interior.size)]
+    const = np.zeros((m, 2))
+    if first:
+        rows.insert(0, np.array([0, 0]))
+        cols.insert(0, np.array([0, 1]))
+        vals.insert(0, np.array([-2.0, 1.0]))
+        const[0] = np.asarray(sc.before_xy_m, dtype=float)
+    d = scipy.sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                        np.concatenate(cols))), shape=(m, n1))
     return d, const
 
 
 def second_differences_m(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
     """Return |D q + c| of :func:`difference_operator`, the bounded second differences [m]."""
     q = np.asarray(q_xy_m, dtype=float)
-    d, const = difference_operator(sc, q.shape[0])
-    if d.shape[0] == 0:
-        return np.zeros(0)
-    d2 = d @ q + const
+    d2 = q[2:] - 2.0 * q[1:-1] + q[:-2]
+    if sc.before_xy_m is not None and q.shape[0] >= 2:
+        d2 = np.vstack([q[1] - 2.0 * q[0] + np.asarray(sc.before_xy_m, dtype=float), d2])
     return np.sqrt(np.add.reduce(d2 * d2, axis=1))
 
 
