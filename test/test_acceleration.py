@@ -97,10 +97,9 @@ def test_default_mission_plan_is_limited_and_costs_a_little(planner):
 @pytest.mark.parametrize('name', json.loads(FIXTURE.read_text())['plans'])
 def test_zero_acceleration_gives_the_plans_of_before_bit_for_bit(planner, name):
     case = json.loads(FIXTURE.read_text())['plans'][name]
-    if case['overrides'].get('solver.backend', 'slot_ipm') == 'slot_ipm':
-        from uavbc_ros.core import slot_ipm
-        if not slot_ipm.available():
-            pytest.skip('the fixture was computed with the compiled slot solver')
+    from uavbc_ros.core import slot_ipm
+    if not slot_ipm.available():     # (its candidate kernel serves every backend)
+        pytest.skip('the fixture was computed with the compiled library built')
     cfg = Config.from_flat({**case['overrides'], 'scenario.max_accel_mps2': 0.0})
     result = plan_mission(cfg, planner=planner)
     assert result.evaluation.objective_bits == case['objective_bits']
