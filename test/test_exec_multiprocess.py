@@ -58,7 +58,8 @@ def _spawn(name, params, log_dir):
 def processes(tmp_path):
     durations = {'scenario.duration_s': CONFIG['scenario.duration_s']}
     started = [
-        _spawn('vehicle_sim', durations, tmp_path),
+        # unlimited acceleration: the (unlimited) plan is flown as planned
+        _spawn('vehicle_sim', {**durations, 'vehicle.max_accel_mps2': 0.0}, tmp_path),
         _spawn('channel_sim', durations, tmp_path),
         _spawn('backscatter_controller', {'rate_hz': 50.0}, tmp_path),
     ]
@@ -180,7 +181,8 @@ def test_lockstep_execution_delivers_the_as_flown_bits(tmp_path):
     result = plan_mission(cfg)
     assert result.feasible, result.message
     params = {'scenario.duration_s': CONFIG['scenario.duration_s'], 'use_sim_time': True,
-              'lockstep': True, 'pose_qos': 'reliable'}
+              'lockstep': True, 'pose_qos': 'reliable',
+              'vehicle.max_accel_mps2': 0.0}     # the (unlimited) plan flown as planned
     nodes = [NodeProcess(name, tmp_path, params).start()
              for name in ('vehicle_sim', 'channel_sim', 'backscatter_controller')]
     probe = Probe('mp_lockstep')
