@@ -65,6 +65,8 @@ EXIT_USAGE = 2
 SIM_START_S = 1.0
 #: Wall time between freezing /clock and sending SIGINT to the nodes [s].
 QUIET_BEFORE_STOP_S = 0.5
+#: Longest wait of one turn of the runner's executor [s] (how soon it sees the stop).
+SPIN_TURN_S = 0.1
 #: Node executables the mission needs: name -> module (``python -m`` fallback).
 MISSION_NODES = {
     'planner': 'uavbc_ros.nodes.planner_node',
@@ -414,7 +416,6 @@ class MissionRunner:
         """Run the mission; returns the summary dictionary (``ok`` says if it succeeded)."""
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from uavbc_ros.nodes.mission_observer import MissionObserver
 
@@ -430,9 +431,11 @@ class MissionRunner:
         previous = {sig: signal.signal(sig, _raise_interrupt)
                     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
         observer = MissionObserver(self.cfg, context, lockstep=self.options.lockstep)
-        executor = SingleThreadedExecutor(context=context)
+        executor = _observer_executor(context, self.options.lockstep)
         executor.add_node(observer)
-        spin = threading.Thread(target=_spin, args=(executor,), daemon=True,
+        spinning = threading.Event()
+        spinning.set()
+        spin = threading.Thread(target=_spin, args=(executor, spinning), daemon=True,
                                 name='mission-spin')
         spin.start()
         if self.options.lockstep:
@@ -466,10 +469,11 @@ class MissionRunner:
             # before SIGINT avoids rclpy's race between shutdown and taking a message.
             time.sleep(QUIET_BEFORE_STOP_S)
             self._stop_all()
+            spinning.clear()
+            spin.join(timeout=5.0)
             executor.shutdown()
             observer.destroy_node()
             rclpy.try_shutdown(context=context)
-            spin.join(timeout=5.0)
         summary = observer.summary()
         summary.update(self._node_report(failure))
         summary['wall_time_s'] = time.monotonic() - wall0
@@ -864,9 +868,29 @@ def _wait_all(nodes: list[NodeProcess], timeout_s: float) -> None:
             pass
 
 
-def _spin(executor) -> None:
+def _observer_executor(context, lockstep: bool):
+    """Create the runner's executor: in lockstep rclpy's EventsExecutor (as the nodes).
+
+    The acks of every step arrive here; the C++ EventsExecutor dispatches them without a
+    Python wait set per message (``UAVBC_LOCKSTEP_EXECUTOR=single``: SingleThreadedExecutor).
+    """
+    from rclpy.executors import SingleThreadedExecutor
+    from uavbc_ros.nodes.node_main import LOCKSTEP_EXECUTOR_ENV
+    if lockstep and os.environ.get(LOCKSTEP_EXECUTOR_ENV, 'events').strip().lower() != 'single':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
+def _spin(executor, running: threading.Event) -> None:
+    """Spin ``executor`` in short turns while ``running`` is set."""
     from rclpy.executors import ExternalShutdownException
     try:
-        executor.spin()
+        while running.is_set():
+            executor.spin_once(timeout_sec=SPIN_TURN_S)
     except ExternalShutdownException:
         pass

@@ -6,7 +6,9 @@ are there, then reports on ``lockstep/ack`` (std_msgs/Header, stamp = t, frame_i
 node name; reliable, volatile, depth 100) that it has fully processed t.  The runner
 advances ``/clock`` only when every simulated node has reported the current time, as
 Gazebo / PX4 SITL lockstep does.  A clock time the node has already processed (the runner
-re-sends a step while it waits) is answered with the ack again.
+re-sends a step while it waits) is answered with the ack again.  The stepper's ``/clock``
+subscription also sets the node's ROS time (it replaces the second, best-effort
+subscription that ``use_sim_time`` creates).
 
 With ``lockstep: false`` (the default, and on a real vehicle) nothing here is created: the
 node runs on its ``rate_hz`` timer exactly as without lockstep.
@@ -62,9 +64,12 @@ class LockstepStepper:
         self.processed_s: float | None = None
         self.steps = 0
         self._pub = node.create_publisher(Header, ACK_TOPIC, ack_qos())
+        self._time_source = _take_over_time_source(node)
         node.create_subscription(Clock, '/clock', self._on_clock, clock_qos())
 
     def _on_clock(self, msg: Clock) -> None:
+        if self._time_source is not None:
+            self._time_source.clock_callback(msg)
         t_s = cv.time_from_msg(msg.clock)
         if self.processed_s is not None and t_s <= self.processed_s + STAMP_EPS_S:
             for publisher, message in self._sent:
@@ -100,3 +105,22 @@ class LockstepStepper:
         self.processed_s = t_s
         self.steps += 1
         self._pub.publish(cv.lockstep_ack(self._name, t_s))
+
+
+def _take_over_time_source(node: Node):
+    """Drop the node's own ``/clock`` subscription (use_sim_time); return its TimeSource.
+
+    With ``use_sim_time`` rclpy's TimeSource subscribes to ``/clock`` a second time (best
+    effort): every step would be taken, deserialized and dispatched twice.  Instead the
+    stepper's reliable subscription sets the node's ROS time (``clock_callback``) right
+    before the tick, so ``now`` is the step's time in every callback of the step.  Returns
+    None (and changes nothing) when the node does not use sim time or rclpy has no such
+    TimeSource.
+    """
+    source = getattr(node, '_time_source', None)
+    sub = getattr(source, '_clock_sub', None)
+    if sub is None or not callable(getattr(source, 'clock_callback', None)):
+        return None
+    node.destroy_subscription(sub)
+    source._clock_sub = None
+    return source

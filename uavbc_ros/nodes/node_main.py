@@ -45,6 +45,8 @@ SPIN_TURN_S = 0.1
 FORCED_EXIT_STATUS = 130
 #: Environment variable with the pid of a parent whose death must stop the node.
 PARENT_PID_ENV = 'UAVBC_STOP_WITH_PARENT_PID'
+#: Environment variable: ``single`` spins lockstep nodes with the SingleThreadedExecutor.
+LOCKSTEP_EXECUTOR_ENV = 'UAVBC_LOCKSTEP_EXECUTOR'
 #: prctl option of Linux: the signal sent to this process when its parent thread exits.
 PR_SET_PDEATHSIG = 1
 
@@ -88,6 +90,35 @@ def stop_executor(executor: Executor) -> None:
     executor.shutdown(timeout_sec=5.0)
 
 
+def events_executor_wanted(node: Node, threads: int, environ=os.environ) -> bool:
+    """Return True when ``node`` is spun by rclpy's EventsExecutor (see :func:`make_executor`)."""
+    if threads > 1 or getattr(node, 'lockstep', None) is None:
+        return False
+    return environ.get(LOCKSTEP_EXECUTOR_ENV, 'events').strip().lower() != 'single'
+
+
+def make_executor(node: Node, threads: int) -> Executor:
+    """Create the executor of ``node``: multi-threaded, events (lockstep) or single-threaded.
+
+    A node taking part in lockstep (its ``lockstep`` attribute is set: one tick per
+    ``/clock`` step, on the critical path of every step) is spun by the C++
+    ``rclpy.experimental.EventsExecutor`` of the Jazzy wheels: it dispatches callbacks
+    without rebuilding a Python wait set for every message, which halves the CPU time of
+    a lockstep step (docs/execution.md).  ``UAVBC_LOCKSTEP_EXECUTOR=single`` keeps the
+    SingleThreadedExecutor (for comparison); so does an rclpy without the EventsExecutor.
+    """
+    if threads > 1:
+        return MultiThreadedExecutor(num_threads=threads)
+    if events_executor_wanted(node, threads):
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run_node(program: str, factory: Callable[[], Node], args: list[str] | None = None, *,
              threads: int = 1, startup_errors: tuple[type[BaseException], ...] = (ConfigError,),
              on_exit: Callable[[Node], int | None] | None = None) -> int:
@@ -120,8 +151,7 @@ def run_node(program: str, factory: Callable[[], Node], args: list[str] | None =
         except startup_errors as err:
             print('{}: {}'.format(program, err), file=sys.stderr)
             return 2
-        executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 \
-            else SingleThreadedExecutor()
+        executor = make_executor(node, threads)
         executor.add_node(node)
         while not stop.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=SPIN_TURN_S)
