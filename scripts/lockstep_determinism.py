@@ -4,7 +4,8 @@
 Runs the default mission (``channel.fading=none``; ``--duration`` overrides
 ``scenario.duration_s``, default the config's 100 s = 200 slots) several times with
 ``uavbc mission --summary-json`` and prints, per case, the delivered bits, their spread
-(max - min, relative to the mean), delivered - as_flown and the wall time.  Cases:
+(max - min, relative to the mean), delivered - as_flown, the wall time (and its maximum),
+the start-up wall time and the load average when each mission ended.  Cases:
 
 * ``reruns``: ``--runs`` missions at the first of ``--speeds`` (lockstep);
 * ``speeds``: one lockstep mission per entry of ``--speeds`` (``max`` allowed);
@@ -13,7 +14,9 @@ Runs the default mission (``channel.fading=none``; ``--duration`` overrides
 * ``free``: with ``--free``, ``--runs`` missions with ``--no-lockstep`` at ``--free-speed``,
   the free-running clock, for the before/after comparison.
 
-Each case runs in the order given by ``--cases``.  ``--json FILE`` writes every summary.
+Each case runs in the order given by ``--cases``.  The last lines give the range of the
+``--speed max`` wall times over all cases and the spread of the lockstep missions of all
+cases together.  ``--json FILE`` writes every summary.
 Missions are run one at a time on the domain of ``--domain-id`` (default $ROS_DOMAIN_ID).
 
     python scripts/lockstep_determinism.py --cases reruns speeds busy free --runs 5
@@ -51,6 +54,7 @@ def mission(args, extra: list[str]) -> dict:
         data = json.loads(out.read_text()) if out.exists() else {}
         data['exit_code'] = done.returncode
         data['runner_wall_s'] = time.monotonic() - wall0
+        data['load_average'] = os.getloadavg()[0] if hasattr(os, 'getloadavg') else None
         data['options'] = extra
         if done.returncode != 0:
             text = done.stderr.strip()[-300:]
@@ -73,7 +77,11 @@ def describe(name: str, runs: list[dict]) -> dict:
             'gap_to_planned_percent': [100.0 * (b - planned) / planned for b in bits],
             'delivered_minus_as_flown_percent': [r.get('as_flown_gap_percent') for r in ok],
             'wall_s': [round(r['wall_time_s'], 2) for r in ok],
+            'wall_max_s': round(max(r['wall_time_s'] for r in ok), 2),
+            'startup_wall_s': [r.get('startup_wall_s') for r in ok],
             'step_wall_ms': [r.get('lockstep_step_wall_ms') for r in ok],
+            'steps': [r.get('lockstep_steps') for r in ok],
+            'load_average': [r.get('load_average') for r in ok],
             'options': [' '.join(r['options']) for r in ok],
         })
     return out
@@ -91,10 +99,16 @@ def print_case(result: dict) -> None:
     print('  delivered - as flown  ' + ', '.join(
         'n/a' if g is None else '{:+.2g} %'.format(g)
         for g in result['delivered_minus_as_flown_percent']))
-    print('  wall             ' + ', '.join('{:.1f} s'.format(w) for w in result['wall_s']))
+    print('  wall             ' + ', '.join('{:.1f} s'.format(w) for w in result['wall_s'])
+          + '  (max {:.1f} s)'.format(result['wall_max_s']))
+    startup = [s for s in result['startup_wall_s'] if s is not None]
+    if startup:
+        print('  start-up wall    ' + ', '.join('{:.1f} s'.format(s) for s in startup))
     steps = [s for s in result['step_wall_ms'] if s is not None]
     if steps:
         print('  step wall time   ' + ', '.join('{:.2f} ms'.format(s) for s in steps))
+    print('  load average     ' + ', '.join('n/a' if a is None else '{:.1f}'.format(a)
+                                            for a in result['load_average']))
     print('  options          ' + ' | '.join(result['options']), flush=True)
 
 
@@ -141,6 +155,19 @@ def main(argv=None) -> int:
         print_case(result)
         results.append(result)
         summaries[case] = runs
+    fastest = [r for runs in summaries.values() for r in runs
+               if r.get('exit_code') == 0 and r.get('speed') == 'max']
+    if fastest:
+        walls = [r['wall_time_s'] for r in fastest]
+        print('--speed max wall time: {:.1f} .. {:.1f} s over {} missions (max {:.1f} s)'.format(
+            min(walls), max(walls), len(walls), max(walls)))
+    every = [r['delivered_bits'] for runs in summaries.values() for r in runs
+             if r.get('exit_code') == 0 and r.get('delivered_bits') is not None
+             and r.get('lockstep')]
+    if every:
+        mean = sum(every) / len(every)
+        print('lockstep, all cases: {} missions, delivered spread {:.3g} (relative)'.format(
+            len(every), (max(every) - min(every)) / mean))
     if args.json is not None:
         args.json.write_text(json.dumps({'results': results, 'summaries': summaries},
                                         indent=2, sort_keys=True) + '\n')

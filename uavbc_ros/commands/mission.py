@@ -65,6 +65,8 @@ EXIT_USAGE = 2
 SIM_START_S = 1.0
 #: Wall time between freezing /clock and sending SIGINT to the nodes [s].
 QUIET_BEFORE_STOP_S = 0.5
+#: The same in lockstep (every step reported, the final bit count received) [s].
+LOCKSTEP_QUIET_S = 0.1
 #: Longest wait of one turn of the runner's executor [s] (how soon it sees the stop).
 SPIN_TURN_S = 0.1
 #: Node executables the mission needs: name -> module (``python -m`` fallback).
@@ -92,6 +94,9 @@ READY_SUBSCRIPTIONS = {
 SETTLE_S = 0.5
 #: The simulated nodes that take part in lockstep (they report on lockstep/ack).
 LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller')
+#: Lockstep nodes whose tick at t needs the other nodes' outputs of t (the channel: the
+#: pose and the command of t): the runner publishes the next step before they report t.
+LOCKSTEP_TRAILING = ('channel_sim',)
 #: Default lockstep step of ROS time [s] (vehicle_sim's 20 Hz pose rate); every step is
 #: also cut at the phase boundaries of the schedule, so the mode is constant within a step.
 LOCKSTEP_STEP_S = 0.05
@@ -443,7 +448,7 @@ class MissionRunner:
             sys.setswitchinterval(5e-4)
             clock = LockstepClock(observer, set(LOCKSTEP_NODES), self.options.speed,
                                   self.options.lockstep_timeout_s, self._dead,
-                                  self._death_text)
+                                  self._death_text, trailing=LOCKSTEP_TRAILING)
         else:
             clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
         failure = ''
@@ -466,8 +471,10 @@ class MissionRunner:
             clock.stop()
             observer.freeze()
             # Sim time is frozen now, so the nodes' timers stop publishing; a quiet moment
-            # before SIGINT avoids rclpy's race between shutdown and taking a message.
-            time.sleep(QUIET_BEFORE_STOP_S)
+            # before SIGINT avoids rclpy's race between shutdown and taking a message.  In
+            # lockstep nothing of the simulated nodes is in flight once the last step is
+            # reported and its bit count is in.
+            time.sleep(LOCKSTEP_QUIET_S if self.options.lockstep else QUIET_BEFORE_STOP_S)
             self._stop_all()
             spinning.clear()
             spin.join(timeout=5.0)
@@ -480,7 +487,7 @@ class MissionRunner:
         summary['speed'] = 'max' if math.isinf(self.options.speed) else self.options.speed
         summary['lockstep'] = bool(self.options.lockstep)
         if self.options.lockstep:
-            summary.update(clock.flight_stats())
+            summary.update(clock.flight_stats(wall0))
         summary['domain_id'] = self.options.domain_id
         summary['bag_dir'] = str(self.options.bag_dir) if self.options.bag_dir else None
         summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed'])
@@ -583,9 +590,27 @@ class MissionRunner:
             if time.monotonic() - last_print > 0.5:
                 last_print = time.monotonic()
                 progress.show(clock.now_s() - observer.mission_start_s())
+        failure = clock.finish()
+        if not failure:
+            failure = self._wait_final_count(observer, clock.now_s())
         progress.show(end_s - observer.mission_start_s())
         progress.done()
+        if failure:
+            return failure
         observer.mark_completed()
+        return ''
+
+    def _wait_final_count(self, observer, t_s: float) -> str:
+        """Lockstep: wait until the observer has the bit count stamped at the last step."""
+        deadline = time.monotonic() + self.options.lockstep_timeout_s
+        while observer.delivered_stamp_s() < t_s - 1e-9:
+            dead = self._dead()
+            if dead:
+                return self._death_text(dead)
+            if time.monotonic() > deadline:
+                return ('lockstep: no delivered_bits stamped {:.3f} s within {:g} s '
+                        '(--lockstep-timeout)'.format(t_s, self.options.lockstep_timeout_s))
+            time.sleep(0.002)
         return ''
 
     def _fly(self, observer, clock: 'ClockDriver') -> str:
@@ -699,9 +724,10 @@ class LockstepClock:
     """
 
     def __init__(self, observer, nodes: set[str], speed: float, timeout_s: float, dead,
-                 death_text):
+                 death_text, trailing: tuple[str, ...] = ()):
         self._observer = observer
         self._nodes = set(nodes)
+        self._trailing = tuple(name for name in trailing if name in self._nodes)
         self._speed = speed
         self._timeout_s = timeout_s
         self._dead = dead
@@ -710,6 +736,7 @@ class LockstepClock:
         self._published = False
         self._base: tuple[float, float] | None = None
         self._last_send = 0.0
+        self._finished_wall: float | None = None
         self.steps = 0
         self._steps_at_run = 0
 
@@ -734,48 +761,79 @@ class LockstepClock:
 
     def start_at(self, t_s: float, deadline: float) -> str:
         """Publish the first step and wait for its reports until ``deadline``."""
-        return self._step(t_s, max(deadline - time.monotonic(), 0.0))
+        return self._step(t_s, None, max(deadline - time.monotonic(), 0.0))
 
     def run(self) -> None:
         """Pace the following steps at ``speed`` from now on."""
         self._base = (time.monotonic(), self._now_s)
         self._steps_at_run = self.steps
 
-    def flight_stats(self) -> dict[str, Any]:
-        """Return the steps since :meth:`run` and their mean wall time (for the summary)."""
+    def flight_stats(self, wall0: float) -> dict[str, Any]:
+        """Return the steps since :meth:`run` and their wall times (for the summary).
+
+        ``startup_wall_s``: from ``wall0`` (the runner's start) to :meth:`run`;
+        ``flight_wall_s``: from :meth:`run` to the end of :meth:`finish` (or now).
+        """
         if self._base is None:
-            return {'lockstep_steps': self.steps, 'lockstep_step_wall_ms': None}
+            return {'lockstep_steps': self.steps, 'lockstep_step_wall_ms': None,
+                    'startup_wall_s': None, 'flight_wall_s': None}
         steps = self.steps - self._steps_at_run
-        wall = time.monotonic() - self._base[0]
+        end = self._finished_wall if self._finished_wall is not None else time.monotonic()
+        wall = end - self._base[0]
         return {'lockstep_steps': steps,
-                'lockstep_step_wall_ms': 1e3 * wall / steps if steps else None}
+                'lockstep_step_wall_ms': 1e3 * wall / steps if steps else None,
+                'startup_wall_s': self._base[0] - wall0, 'flight_wall_s': wall}
 
     def advance(self, t_s: float) -> str:
-        """Publish step ``t_s`` and wait for every report; '' or the failure."""
+        """Publish step ``t_s`` and wait for its reports (pipelined); '' or the failure.
+
+        The nodes of ``trailing`` need only have reported the previous step: their tick at
+        t_s waits for the other nodes' outputs of t_s, and the next step is published while
+        they work (:meth:`finish` waits for everybody).
+        """
         if self._base is not None and math.isfinite(self._speed):
             due = self._base[0] + (t_s - self._base[1]) / self._speed
             pause = due - time.monotonic()
             if pause > 0.0:
                 time.sleep(pause)
-        return self._step(t_s, self._timeout_s)
+        prev_s = self._now_s if self._published else None
+        required = {name: t_s for name in self._nodes}
+        if prev_s is not None:
+            required.update({name: prev_s for name in self._trailing})
+        return self._step(t_s, required, self._timeout_s)
 
-    def _step(self, t_s: float, timeout_s: float) -> str:
+    def finish(self) -> str:
+        """Wait until every node has reported the current step; '' or the failure."""
+        failure = self._wait({name: self._now_s for name in self._nodes}, self._timeout_s)
+        self._finished_wall = time.monotonic()
+        return failure
+
+    def _step(self, t_s: float, required: dict[str, float] | None, timeout_s: float) -> str:
         self._now_s = t_s
         self._published = True
         self._send()
         self.steps += 1
+        return self._wait(required or {name: t_s for name in self._nodes}, timeout_s)
+
+    def _wait(self, required: dict[str, float], timeout_s: float) -> str:
         waited_from = time.monotonic()
         while True:
-            missing = self._observer.wait_acks(self._nodes, t_s, LOCKSTEP_RESEND_S)
+            missing = self._observer.wait_acks_until(required, LOCKSTEP_RESEND_S)
             if not missing:
                 return ''
             dead = self._dead()
             if dead:
                 return self._death_text(dead)
             if time.monotonic() - waited_from > timeout_s:
+                # the node furthest behind (the others may be waiting for its output)
+                acks = self._observer.acks()
+                behind = min(acks.get(name, -math.inf) for name in missing)
+                names = sorted(name for name in missing
+                               if acks.get(name, -math.inf) <= behind + 1e-9)
                 return ('lockstep: node {} did not report ROS time {:.3f} s within {:g} s '
                         '(--lockstep-timeout); the mission was stopped'.format(
-                            ', '.join(sorted(missing)), t_s, timeout_s))
+                            ', '.join(names), min(required[name] for name in names),
+                            timeout_s))
             self._send()
 
 

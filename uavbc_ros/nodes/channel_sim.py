@@ -26,6 +26,7 @@ nothing); a new ``channel.seed`` restarts the generator.
 
 from __future__ import annotations
 
+import collections
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -45,6 +46,7 @@ from .ros_params import config_from_node, declare_config_parameters, install_con
 from ..core.channel import ChannelSample, sample_channel
 from ..core.config import Config, Field
 from ..core.model import Scenario
+from ..core.stamped import STAMP_EPS_S
 
 NODE_NAME = 'channel_sim'
 NODE_PARAMETERS = {
@@ -82,6 +84,9 @@ class ChannelSim(PoseRejections, Node):
         self._non_finite = 0
         self._pose_stamp_s: float | None = None
         self._command_stamp_s: float | None = None
+        # lockstep: poses (stamp, xyz) and commands (stamp, mode, eta) not yet stepped past
+        self._step_poses: collections.deque = collections.deque()
+        self._step_commands: collections.deque = collections.deque()
         self._pub_harvest = self.create_publisher(Float64Stamped, 'harvested_power_w',
                                                   stream_qos())
         self._pub_rate = self.create_publisher(Float64Stamped, 'rate_bps', stream_qos())
@@ -119,9 +124,11 @@ class ChannelSim(PoseRejections, Node):
     def _on_pose(self, msg: PoseStamped) -> None:
         accepted = self._pose_input.accept(msg, now_s(self))
         if accepted is not None:
-            self._pose_stamp_s, self._xyz = accepted
             if self.lockstep is not None:
+                self._step_poses.append(accepted)
                 self.lockstep.poll()
+            else:
+                self._pose_stamp_s, self._xyz = accepted
 
     def _on_command(self, msg: BackscatterCommand) -> None:
         try:
@@ -136,19 +143,30 @@ class ChannelSim(PoseRejections, Node):
                                                           self._command_stamp_s),
                                       throttle_duration_sec=5.0)
             return
+        if self.lockstep is not None:
+            self._command_stamp_s = command.stamp_s
+            self._step_commands.append((command.stamp_s, command.mode, command.eta))
+            self.lockstep.poll()
+            return
         changed = command.mode != self._mode or command.eta != self._eta
         self._mode, self._eta = command.mode, command.eta
         self._command_stamp_s = command.stamp_s
-        if self.lockstep is not None:
-            self.lockstep.poll()
-        elif changed:
+        if changed:
             self._update()
 
     def _lockstep_step(self, t_s: float) -> bool:
-        """One lockstep tick at t_s: needs the pose and the controller's command of t_s."""
-        for stamp in (self._pose_stamp_s, self._command_stamp_s):
-            if stamp is None or stamp < t_s - 1e-9:
-                return False
+        """One lockstep tick at t_s: needs the pose and the controller's command of t_s.
+
+        The inputs are kept by stamp: the vehicle and the controller may already have sent
+        those of the next step (the runner publishes it before this node reports t_s), and
+        the tick uses the latest pose and command stamped at or before t_s.
+        """
+        pose = _take_until(self._step_poses, t_s)
+        command = _take_until(self._step_commands, t_s)
+        if pose is None or command is None:
+            return False
+        self._pose_stamp_s, self._xyz = pose
+        _, self._mode, self._eta = command
         self._update(t_s)
         return True
 
@@ -222,3 +240,17 @@ def main(args=None) -> int:
 
 if __name__ == '__main__':
     raise SystemExit(main())
+
+
+def _take_until(queue: collections.deque, t_s: float):
+    """Latest entry of ``queue`` (stamp first, in stamp order) stamped at or before t_s.
+
+    Returns None while no entry is stamped at t_s or later (the input of t_s has not
+    arrived yet); otherwise drops the entries before the one returned, which stays first
+    (the earliest entry if all are later than t_s).
+    """
+    if not queue or queue[-1][0] < t_s - STAMP_EPS_S:
+        return None
+    while len(queue) > 1 and queue[1][0] <= t_s + STAMP_EPS_S:
+        queue.popleft()
+    return queue[0]

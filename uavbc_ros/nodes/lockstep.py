@@ -16,6 +16,7 @@ node runs on its ``rate_hz`` timer exactly as without lockstep.
 
 from __future__ import annotations
 
+import collections
 from typing import Callable
 
 from rclpy.node import Node
@@ -52,7 +53,9 @@ class LockstepStepper:
     """Runs ``step(t)`` once per new ``/clock`` time and reports it on ``lockstep/ack``.
 
     ``step(t)`` returns True when it has done the tick at t, False when an input for t is
-    still missing; the node then calls :meth:`poll` whenever an input arrives.
+    still missing; the node then calls :meth:`poll` whenever an input arrives.  Clock times
+    are processed in order, each one: the runner may publish the next step before a node
+    that waits for the outputs of the current one (``channel_sim``) has reported it.
     """
 
     def __init__(self, node: Node, name: str, step: Callable[[float], bool]):
@@ -60,33 +63,37 @@ class LockstepStepper:
         self._name = name
         self._step = step
         self._sent: list[tuple] = []   # (publisher, message) of the last processed step
-        self.target_s: float | None = None
+        self._pending: collections.deque[float] = collections.deque()
         self.processed_s: float | None = None
         self.steps = 0
         self._pub = node.create_publisher(Header, ACK_TOPIC, ack_qos())
         self._time_source = _take_over_time_source(node)
         node.create_subscription(Clock, '/clock', self._on_clock, clock_qos())
 
+    @property
+    def target_s(self) -> float | None:
+        """Return the latest clock time received (None before the first)."""
+        if self._pending:
+            return self._pending[-1]
+        return self.processed_s
+
     def _on_clock(self, msg: Clock) -> None:
         if self._time_source is not None:
             self._time_source.clock_callback(msg)
         t_s = cv.time_from_msg(msg.clock)
         if self.processed_s is not None and t_s <= self.processed_s + STAMP_EPS_S:
-            for publisher, message in self._sent:
-                publisher.publish(message)
-            self._pub.publish(cv.lockstep_ack(self._name, self.processed_s))
+            if not self._pending:
+                for publisher, message in self._sent:
+                    publisher.publish(message)
+                self._pub.publish(cv.lockstep_ack(self._name, self.processed_s))
             return
-        if self.target_s is None or t_s > self.target_s:
-            self.target_s = t_s
+        if not self._pending or t_s > self._pending[-1] + STAMP_EPS_S:
+            self._pending.append(t_s)
         self.poll()
 
     def waiting_for_s(self) -> float | None:
         """Return the clock time not yet processed (None when up to date)."""
-        if self.target_s is None:
-            return None
-        if self.processed_s is not None and self.target_s <= self.processed_s + STAMP_EPS_S:
-            return None
-        return self.target_s
+        return self._pending[0] if self._pending else None
 
     def publish(self, publisher, message) -> None:
         """Publish ``message`` for the step being processed (re-sent with a repeated step)."""
@@ -94,17 +101,17 @@ class LockstepStepper:
         publisher.publish(message)
 
     def poll(self) -> None:
-        """Run the pending tick if its inputs are there, then report it."""
-        t_s = self.waiting_for_s()
-        if t_s is None:
-            return
-        sent, self._sent = self._sent, []
-        if not self._step(t_s):
-            self._sent = sent
-            return
-        self.processed_s = t_s
-        self.steps += 1
-        self._pub.publish(cv.lockstep_ack(self._name, t_s))
+        """Run the pending ticks, in order, while their inputs are there; report each."""
+        while self._pending:
+            t_s = self._pending[0]
+            sent, self._sent = self._sent, []
+            if not self._step(t_s):
+                self._sent = sent
+                return
+            self._pending.popleft()
+            self.processed_s = t_s
+            self.steps += 1
+            self._pub.publish(cv.lockstep_ack(self._name, t_s))
 
 
 def _take_over_time_source(node: Node):

@@ -7,7 +7,8 @@ context.  It uses wall-clock ROS time itself (it is the clock source) and record
   (evaluated with the core model) and the number of replans (plan_id increments);
 * ``pose``: distance from the plan in force (linear between q_n and q_{n+1}, as the
   vehicle's reference) and the speed between consecutive poses;
-* ``energy_j`` (minimum, negative samples), ``delivered_bits`` (last value);
+* ``energy_j`` (minimum, negative samples), ``delivered_bits`` (the value of the latest
+  stamp);
 * the planner's ``diagnostics`` (failed replans, status);
 * in lockstep, ``lockstep/ack`` (the ROS time each simulated node has fully processed),
   which the runner waits for before the next ``/clock`` step.
@@ -81,6 +82,8 @@ class MissionObserver(Node):
         self._energy_last = math.nan
         self._energy_negative = 0
         self._delivered = math.nan
+        self._delivered_stamp_s = -math.inf
+        self._energy_stamp_s = -math.inf
         self._planner_diag: dict[str, str] = {}
         self._rejected: dict[str, int] = {}
         # lockstep: every step must reach every node (reliable; a reliable writer serves the
@@ -113,11 +116,24 @@ class MissionObserver(Node):
 
         Returns the nodes still missing (empty when all reported).
         """
+        return self.wait_acks_until({name: t_s for name in names}, timeout_s)
+
+    def wait_acks_until(self, required: dict[str, float], timeout_s: float) -> set[str]:
+        """Wait up to ``timeout_s`` (wall) until each node has processed its time.
+
+        ``required`` maps node name -> ROS time; returns the nodes still missing.
+        """
         def missing() -> set[str]:
-            return {n for n in names if self._acks.get(n, -math.inf) < t_s - 1e-9}
+            return {n for n, t_s in required.items()
+                    if self._acks.get(n, -math.inf) < t_s - 1e-9}
         with self._ack_cond:
             self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
             return missing()
+
+    def delivered_stamp_s(self) -> float:
+        """Stamp of the latest ``delivered_bits`` received (-inf before the first)."""
+        with self._lock:
+            return self._delivered_stamp_s
 
     def _on_ack(self, msg: Header) -> None:
         name, t_s = cv.lockstep_ack_from_msg(msg)
@@ -233,6 +249,7 @@ class MissionObserver(Node):
 
     def _on_energy(self, msg: Float64Stamped) -> None:
         value = float(msg.data)
+        stamp = cv.time_from_msg(msg.header.stamp)
         with self._lock:
             if self._frozen:
                 return
@@ -240,15 +257,19 @@ class MissionObserver(Node):
                 self._reject('energy_j')
                 return
             self._energy_min = min(self._energy_min, value)
-            self._energy_last = value
+            if stamp >= self._energy_stamp_s:
+                # the latest by stamp (messages of different topics may overtake each other)
+                self._energy_last, self._energy_stamp_s = value, stamp
             if value < 0.0:
                 self._energy_negative += 1
 
     def _on_delivered(self, msg: Float64Stamped) -> None:
         value = float(msg.data)
+        stamp = cv.time_from_msg(msg.header.stamp)
         with self._lock:
-            if not self._frozen and math.isfinite(value):
-                self._delivered = value
+            if (not self._frozen and math.isfinite(value)
+                    and stamp >= self._delivered_stamp_s):
+                self._delivered, self._delivered_stamp_s = value, stamp
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         with self._lock:
