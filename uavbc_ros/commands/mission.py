@@ -65,6 +65,9 @@ EXIT_USAGE = 2
 SIM_START_S = 1.0
 #: Wall time between freezing /clock and sending SIGINT to the nodes [s].
 QUIET_BEFORE_STOP_S = 0.5
+#: The planner's diagnostics period in a mission [s] (default 1 s): the runner starts the
+#: clock only after the planner's diagnostics report its plan and schedule matched.
+PLANNER_DIAGNOSTICS_PERIOD_S = 0.2
 #: The same in lockstep (every step reported, the final bit count received) [s].
 LOCKSTEP_QUIET_S = 0.1
 #: Longest wait of one turn of the runner's executor [s] (how soon it sees the stop).
@@ -362,6 +365,10 @@ class MissionRunner:
         extra['use_sim_time'] = True
         extra['lockstep'] = bool(self.options.lockstep)
         data = config_to_ros_yaml_dict(self.cfg, '/**', extra)
+        if 'diagnostics_period_s' not in self.options.node_params:
+            # the start waits for the planner's diagnostics (its match counts): sooner
+            data['/planner'] = {'ros__parameters': {
+                'diagnostics_period_s': PLANNER_DIAGNOSTICS_PERIOD_S}}
         path = self.log_dir / 'mission_params.yaml'
         path.write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
         return path
