@@ -95,6 +95,11 @@ READY_SUBSCRIPTIONS = {
 }
 #: Wall time the nodes get after everything is matched, before /clock runs [s].
 SETTLE_S = 0.5
+#: The same for the lockstep topics before the first step [s]: shorter, because a message of
+#: a step that finds a reader not yet matched is sent again (the runner re-sends the step
+#: every LOCKSTEP_RESEND_S until every node has reported it, and a node answers a repeated
+#: step with its messages of that step).
+LOCKSTEP_SETTLE_S = 0.1
 #: The simulated nodes that take part in lockstep (they report on lockstep/ack).
 LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller')
 #: Lockstep nodes whose tick at t needs the other nodes' outputs of t (the channel: the
@@ -566,11 +571,11 @@ class MissionRunner:
                   and observer.count_publishers(ACK_TOPIC) >= len(LOCKSTEP_NODES))
             if up:
                 ready_since = ready_since or time.monotonic()
-                if time.monotonic() - ready_since >= SETTLE_S:
+                if time.monotonic() - ready_since >= LOCKSTEP_SETTLE_S:
                     return ''
             else:
                 ready_since = None
-            time.sleep(0.05)
+            time.sleep(0.02)
         missing = sorted(required - observer.node_names())
         return 'nodes not ready within {:g} s (missing: {}; lockstep topics matched: no)'.format(
             self.options.startup_timeout_s, ', '.join(missing) or 'none')
