@@ -26,7 +26,7 @@ from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.backscatter_controller import BackscatterController
 from uavbc_ros.nodes.channel_sim import ChannelSim
 from uavbc_ros.nodes.lockstep import ack_qos
-from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
+from uavbc_ros.nodes.qos import latched_qos, reliable_pose_qos, sensor_qos, stream_qos
 from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
 
@@ -413,6 +413,50 @@ def test_channel_none_gives_lemma1_rates(harness, model):
     assert values['simulated'] == 'true' and 'SIMULATED' in rec.last(
         'diagnostics').status[0].message
     assert chan.last_sample.gain_su == 1.0
+
+
+def test_channel_lockstep_uses_the_inputs_of_each_step_when_the_next_is_out(harness):
+    # Pipelined lockstep: the runner publishes step t2 before the channel has reported t1,
+    # so the vehicle's pose of t2 can arrive before the controller's command of t1.  The
+    # samples of t1 must still be those at the pose of t1, then t2 at the pose of t2.
+    h = harness
+    _channel(h, lockstep=True, pose_qos='reliable')
+    rec, _, cmd_pub = _channel_io(h)
+    pose_pub = h.node.create_publisher(PoseStamped, 'pose', reliable_pose_qos())
+    acks = []
+    h.node.create_subscription(Header, 'lockstep/ack',
+                               lambda m: acks.append(cv.lockstep_ack_from_msg(m)), ack_qos())
+    h.settle()
+    t0 = h.now_s
+    t1, t2 = t0 + 0.05, t0 + 0.1
+    eta = 0.3
+    xyz = {t0: (1.0, 2.0, 10.0), t1: (40.0, -5.0, 10.0), t2: (90.0, 20.0, 10.0)}
+
+    def command(t_s):
+        cmd_pub.publish(cv.command_to_msg(cv.Command(cv.Mode.BACKSCATTER, eta, 0),
+                                          stamp_s=t_s))
+    pose_pub.publish(cv.pose_to_msg(xyz[t0], t0))
+    command(t0)
+    assert h.wait_for(lambda: ('channel_sim', t0) in acks)
+    h.publish_clock(t1)
+    h.publish_clock(t2)
+    pose_pub.publish(cv.pose_to_msg(xyz[t1], t1))
+    pose_pub.publish(cv.pose_to_msg(xyz[t2], t2))
+    h.spin_wall(0.3)
+    assert max(t for _, t in acks) == pytest.approx(t0)   # no command of t1 yet
+    command(t1)
+    assert h.wait_for(lambda: any(t == pytest.approx(t1) for _, t in acks))
+    command(t2)
+    assert h.wait_for(lambda: any(t == pytest.approx(t2) for _, t in acks))
+    times = [t for _, t in acks]    # t0 more than once: settle() repeats its clock
+    assert times == sorted(times) and sorted(set(times)) == pytest.approx([t0, t1, t2])
+    sc = Scenario.from_config(load_config())
+    rates = {cv.time_from_msg(m.header.stamp): m.data for m in rec.msgs['rate_bps']}
+    for t_s in (t0, t1, t2):
+        stamp = min(rates, key=lambda s: abs(s - t_s))
+        assert stamp == pytest.approx(t_s)
+        assert rates[stamp] == pytest.approx(
+            float(downlink_rate_bps(sc, np.array(xyz[t_s][:2]), eta)), rel=1e-12)
 
 
 def test_channel_rician_is_seeded_and_fluctuates(harness):
