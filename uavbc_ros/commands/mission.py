@@ -65,11 +65,11 @@ EXIT_USAGE = 2
 SIM_START_S = 1.0
 #: Wall time between freezing /clock and sending SIGINT to the nodes [s].
 QUIET_BEFORE_STOP_S = 0.5
+#: The same in lockstep (every step reported, the final bit count received) [s].
+LOCKSTEP_QUIET_S = 0.1
 #: The planner's diagnostics period in a mission [s] (default 1 s): the runner starts the
 #: clock only after the planner's diagnostics report its plan and schedule matched.
 PLANNER_DIAGNOSTICS_PERIOD_S = 0.2
-#: The same in lockstep (every step reported, the final bit count received) [s].
-LOCKSTEP_QUIET_S = 0.1
 #: Longest wait of one turn of the runner's executor [s] (how soon it sees the stop).
 SPIN_TURN_S = 0.1
 #: Node executables the mission needs: name -> module (``python -m`` fallback).

@@ -233,15 +233,6 @@ class ChannelSim(PoseRejections, Node):
         self._pub_diag.publish(cv.diagnostic_array(now_s(self), [status]))
 
 
-def main(args=None) -> int:
-    """Run the node (console script ``channel_sim``); status 2 on an invalid configuration."""
-    return run_node('channel_sim', ChannelSim, args)
-
-
-if __name__ == '__main__':
-    raise SystemExit(main())
-
-
 def _take_until(queue: collections.deque, t_s: float):
     """Latest entry of ``queue`` (stamp first, in stamp order) stamped at or before t_s.
 
@@ -254,3 +245,13 @@ def _take_until(queue: collections.deque, t_s: float):
     while len(queue) > 1 and queue[1][0] <= t_s + STAMP_EPS_S:
         queue.popleft()
     return queue[0]
+
+
+def main(args=None) -> int:
+    """Run the node (console script ``channel_sim``); status 2 on an invalid configuration."""
+    return run_node('channel_sim', ChannelSim, args)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
+
