@@ -10,9 +10,10 @@ in a plan callback, that stalled the controller's 50 Hz loop for seconds and sil
 serialized bytes: O(1) Python work), and a worker thread of its own converts the newest
 one; the result is handed back to the executor as a task (``node.executor.create_task``,
 thread-safe in rclpy's Python executors and in the C++ EventsExecutor, which does not
-support guard conditions), where ``on_plan(result, raw)`` only swaps references.  A plan superseded before its conversion
-started is skipped (the topic is latched: only the newest counts).  The raw bytes are kept
-so that a node can re-publish the plan (``plan/active``) without serializing it again.
+support guard conditions), where ``on_plan(result, raw)`` only swaps references.  A plan
+superseded before its conversion started is skipped (the topic is latched: only the newest
+counts).  The raw bytes are kept so that a node can re-publish the plan (``plan/active``)
+without serializing it again.
 
 The conversion (:func:`plan_from_cdr`) reads the positions and stamps straight from the
 CDR bytes with numpy when the poses have the uniform layout our planner writes
