@@ -87,11 +87,17 @@ class Io:
                                    convert=lambda m: m.data)
         self.bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
                                  convert=lambda m: m.data)
+        # (stamp = the controller's ROS time, bits): judged on stamps, not on receipt times
+        self.stamped_bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
+                                         key='delivered_bits/stamped',
+                                         convert=lambda m: (cv.time_from_msg(m.header.stamp),
+                                                            m.data))
         self.diag = probe.record('diagnostics', DiagnosticArray, stream_qos(),
                                  convert=controller_diag)
         self.plans = probe.record('plan', cv.Path, latched_qos())
         self.schedules = probe.record('schedule', Float64MultiArray, latched_qos())
         self.poses_on = True
+        self.last_pose_s = None     # ROS (wall) time stamp of the last pose published
         self._next = 0.0
 
     def controller(self, since=0.0):
@@ -112,6 +118,7 @@ class Io:
             xy = cv.planned_xy_at(plan.q_xy_m, plan.slot_s, now - plan.start_time_s)
         if self.poses_on:
             self.pose_pub.publish(cv.pose_to_msg((xy[0], xy[1], 10.0), now))
+            self.last_pose_s = now
         self.harvest_pub.publish(cv.stamped_msg(HARVEST_W, now))
         self.rate_pub.publish(cv.stamped_msg(RATE_BPS, now))
 
@@ -138,28 +145,48 @@ def test_pose_stream_stops_controller_falls_back_and_resumes(tmp_path, procs, pr
                     20.0), ctrl.log()
     io.run(1.0)
     io.poses_on = False
+    last_pose_s = io.last_pose_s
     stopped = time.monotonic()
-    assert io.until(lambda: io.commands[-1][1].mode == cv.Mode.HARVEST, 10.0)
-    fell_back = io.commands[-1][0]
-    # not before pose_timeout_s (0.5 s); how much later depends on machine load, so the
-    # upper bound is only the wait above
-    assert fell_back - stopped > 0.3, fell_back - stopped
+    # Judged on the stamps of the commands (the controller's ROS time = the wall clock the
+    # poses were stamped with), not on when the probe received them or when it stopped the
+    # poses: a probe descheduled between its last pose and `stopped` (or a backlog of
+    # commands in flight) made the receipt times say nothing about the controller.  All
+    # slots have tau = 1: the controller backscatters whenever its pose is fresh, so the
+    # harvest commands stamped after the last pose are the fallback.
+
+    def fallback():
+        return [c for _, c in io.commands
+                if c.stamp_s > last_pose_s and c.mode == cv.Mode.HARVEST]
+    assert io.until(lambda: fallback(), 60.0), ctrl.log()
+    fell_back_s = fallback()[0].stamp_s
+    # not before pose_timeout_s (0.5 s) after the last pose (0.3: the last pose is best
+    # effort, the one before it was sent 50 ms earlier); how much later depends on machine
+    # load, so the upper bound is only the wait above
+    assert fell_back_s - last_pose_s > 0.3, fell_back_s - last_pose_s
     assert io.until(lambda: any('fallback' in d['_message']
-                                for d in io.controller(stopped + 0.6)), 5.0)
+                                for d in io.controller(stopped + 0.6)), 30.0)
     warn = [d for d in io.controller(stopped + 0.6) if 'fallback' in d['_message']][-1]
     assert warn['_level'] == b'\x01' and warn['pose_fresh'] == 'false'
-    io.run(0.3)   # bits sent before the fallback (another topic than the diagnostics)
-    bits_held = io.bits[-1][1]
-    io.run(1.0)
-    assert all(c.mode == cv.Mode.HARVEST for t, c in io.commands if t >= fell_back)
-    assert io.bits[-1][1] == pytest.approx(bits_held)
+    # bits are frozen from the fallback on: every count stamped from 0.1 s after it (the
+    # count of the step that switched may still grow) to over a second later is the same
+    # (keep-last depth 10 at 50 Hz may lose samples to a stalled probe: not all are seen)
+    assert io.until(lambda: io.stamped_bits and io.stamped_bits[-1][1][0] > fell_back_s + 1.1,
+                    60.0)
+    held = [b for _, (t, b) in io.stamped_bits if t >= fell_back_s + 0.1]
+    assert len(held) >= 2, io.stamped_bits[-20:]
+    bits_held = held[0]
+    assert held == pytest.approx([bits_held] * len(held)), held
+    assert all(c.mode == cv.Mode.HARVEST for _, c in io.commands if c.stamp_s >= fell_back_s)
     assert 'harvest-only fallback' in ctrl.log()
     io.poses_on = True
     back = time.monotonic()
-    assert io.until(lambda: io.commands[-1][1].mode == cv.Mode.BACKSCATTER, 10.0)
-    io.run(1.0)
-    assert io.bits[-1][1] > bits_held + 100.0
-    assert io.controller(back + 0.5)[-1]['_message'] == 'executing schedule'
+    assert io.until(lambda: io.commands[-1][1].mode == cv.Mode.BACKSCATTER, 60.0)
+    assert io.until(lambda: io.bits[-1][1] > bits_held + 100.0, 60.0), io.bits[-5:]
+    # recovered: an 'executing schedule' report after the poses came back (not 'the last
+    # report', which a probe stalled for more than pose_timeout_s, i.e. no poses, makes a
+    # legitimate fallback again)
+    assert io.until(lambda: any(d['_message'] == 'executing schedule'
+                                for d in io.controller(back + 0.5)), 60.0)
     assert 'poses are back' in ctrl.log()
     assert min(e for _, e in io.energy) >= 0.0
     assert ctrl.alive()
@@ -195,12 +222,13 @@ def received_since(io, since):
     return out
 
 
-def check_follows(io, schedule, since, log=None, wait_s=10.0):
+def check_follows(io, schedule, since, log=None, wait_s=60.0):
     """Commands after ``since`` are those of ``schedule`` (eta, backscatter only if tau > 0).
 
     Spins up to ``wait_s`` for more than 20 commands with a backscatter one among them: a
     fixed window was once too short in a CI run on 2 shared cores (the probe had received
-    1 command in 3 s); if it happens again, the assertion prints what every topic delivered.
+    1 command in 3 s, and 10 s was short too: the spin ends as soon as the commands are in,
+    so the deadline is generous); if it fails, the assertion prints what every topic delivered.
     """
     def commands():
         return [c for t, c in io.commands if t > since]
@@ -232,6 +260,7 @@ def test_planner_killed_and_restarted_mission_goes_on(tmp_path, procs, probe):
     # nothing but the controller holds the mission now: it re-offers the pair it executes
     # latched on schedule/active and plan/active, from which the restarted planner resumes
     planner.params['resume.wait_s'] = 3.0
+    restart_s = probe.now_s()
     planner.start()
     planner.wait_log('resuming the mission started at {:.3f} s'.format(before.start_time_s),
                      60.0, probe, every=io.tick)
@@ -242,9 +271,12 @@ def test_planner_killed_and_restarted_mission_goes_on(tmp_path, procs, probe):
     assert after.num_slots == before.num_slots and after.slot_s == before.slot_s
     assert io.until(lambda: io.controller() and
                     io.controller()[-1]['plan_id'] == str(after.plan_id), 20.0), ctrl.log()
-    # past slots were kept as planned; the restarted plan starts from the current state
-    now_slot = int((probe.now_s() - after.start_time_s) / after.slot_s)
-    past = slice(0, max(0, now_slot - 8))
+    # past slots were kept as planned; the restarted plan starts from the current state.
+    # The slots before the restart were past when the planner replanned, however late that
+    # was (the time of this check, taken before, depended on how long the waits above took)
+    restart_slot = int((restart_s - after.start_time_s) / after.slot_s)
+    past = slice(0, max(0, restart_slot - 2))
+    assert past.stop > 0, (restart_s, after.start_time_s)
     np.testing.assert_allclose(after.tau[past], before.tau[past])
     assert 'plan {} published (resume'.format(after.plan_id) in planner.log()
     assert min(e for _, e in io.energy) >= 0.0
@@ -261,22 +293,25 @@ def test_controller_restart_starts_safe_and_rejoins(tmp_path, procs, probe):
     io.run(0.5)
     restarted = time.monotonic()
     ctrl.start()
-    assert io.until(lambda: len([t for t, _ in io.commands if t > restarted]) > 20, 30.0), \
+    # a process start under load takes 10+ s
+    assert io.until(lambda: len([t for t, _ in io.commands if t > restarted]) > 20, 120.0), \
         ctrl.log()
     first = [c for t, c in io.commands if t > restarted]
     assert all(c.mode == cv.Mode.HARVEST and c.eta == 0.0 for c in first)
     assert io.until(lambda: any(d['plan_id'] == str(sched.plan_id)
-                                for d in io.controller(restarted)), 20.0), ctrl.log()
+                                for d in io.controller(restarted)), 60.0), ctrl.log()
     adopted_text = 'executing schedule plan_id {}'.format(sched.plan_id)
-    ctrl.wait_log(adopted_text, 10.0, probe, every=io.tick)
+    ctrl.wait_log(adopted_text, 60.0, probe, every=io.tick)
     log = ctrl.log()
     assert log.index('harvest-only until a valid schedule arrives') < log.index(adopted_text)
     io.poses_on = True
     adopted = time.monotonic()
     io.run(2.0)
     cmds = check_follows(io, io.last_schedule(), adopted, ctrl.log)
-    slot_now = int(math.floor((probe.now_s() - sched.start_time_s) / sched.slot_s))
-    assert abs(cmds[-1].slot_index - slot_now) <= 1
+    # the slot of the command's own stamp, not of the probe's clock when it is read: the
+    # command may have been in flight for a while on a loaded machine
+    slot_then = int(math.floor((cmds[-1].stamp_s - sched.start_time_s) / sched.slot_s))
+    assert abs(cmds[-1].slot_index - slot_then) <= 1
     assert planner.alive() and ctrl.alive()
 
 
@@ -376,12 +411,12 @@ def test_clock_jumping_back_crashes_no_node(tmp_path, procs, probe):
     clock['t'] -= 30.0
     probe.publish_clock(clock['t'])
     probe.spin_until(lambda: False, 3.0, every=tick)
-    # what follows comes over three processes (clock -> vehicle -> controller): up to 15 s
-    # more on a loaded machine
+    # what follows comes over three processes (clock -> vehicle -> controller): 15 s and
+    # more on a loaded machine; the spin ends as soon as it is all in
     probe.spin_until(lambda: 'ROS time jumped by -' in ctrl.log() and
                      len(energy) > energy_count + 50 and
                      any(d and d['pose_fresh'] == 'true' for t, d in diags if t > jumped + 1.5),
-                     15.0, every=tick)
+                     60.0, every=tick)
     assert all(p.alive() for p in nodes), [p.name + ':\n' + p.log() for p in nodes
                                            if not p.alive()]
     assert 'ROS time jumped by -' in ctrl.log()

@@ -28,19 +28,24 @@ def test_stop_executor_waits_for_a_running_callback():
         executor = MultiThreadedExecutor(num_threads=2, context=context)
         executor.add_node(node)
         started, finished = threading.Event(), threading.Event()
+        release = threading.Event()
 
         def slow():
             if started.is_set():
                 return
             started.set()
-            time.sleep(0.5)
+            # held by the test, not by a sleep: a main thread descheduled for longer than
+            # a fixed sleep (a loaded machine) found the callback already finished
+            release.wait(timeout=60.0)
             finished.set()
         node.create_timer(0.01, slow)
-        end = time.monotonic() + 10.0
+        end = time.monotonic() + 60.0
         while not started.is_set() and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
         assert started.is_set()
         assert not finished.is_set()
+        # the callback finishes 0.5 s into stop_executor, which must wait for it
+        threading.Timer(0.5, release.set).start()
         stop_executor(executor)
         # the callback has finished before stop_executor returned: destroying is safe now
         assert finished.is_set()
