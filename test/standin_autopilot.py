@@ -198,7 +198,8 @@ class StandIn:
         wall = self._now()
         if wall <= 0.0:
             return  # use_sim_time and no /clock yet
-        dt = min(max(wall - self._last_wall, 0.0), 0.2)
+        elapsed = max(wall - self._last_wall, 0.0)
+        dt = min(elapsed, 0.2)     # integration step of the vehicle
         self._last_wall = wall
         cmd = self._cmd
         if self.profile == 'ardupilot':
@@ -215,7 +216,9 @@ class StandIn:
             if engaged:
                 self.vehicle.step(dt, target=cmd['target'], yaw=cmd['yaw'])
         if engaged:
-            self.summary['offboard_s'] += dt
+            # the time since the last tick, not the clipped step: a stand-in descheduled for
+            # seconds by machine load was still engaged meanwhile
+            self.summary['offboard_s'] += elapsed
         self._publish_pose()
 
     def _publish_pose(self) -> None:

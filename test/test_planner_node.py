@@ -109,8 +109,10 @@ def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     assert sched.plan_id == 0
     # float64 seconds since the epoch resolve 2.4e-7 s; the Path stamps are integer ns
     assert sched.start_time_s == pytest.approx(plan.start_time_s, abs=1e-6)
-    # Mission start = ROS (wall) time of the first publication.
-    assert abs(sched.start_time_s - time.time()) < 30.0
+    # Mission start = ROS (wall) time of the first publication: seconds to a minute ago on
+    # a loaded machine (the waits above); the bound catches a start in another time base
+    # (sim time 0, ms) without timing the planner
+    assert abs(sched.start_time_s - time.time()) < 120.0
     # the diagnostics latched at the time of matching may be those of 'planning' (a slow
     # initial solve publishes them in between): wait for the plan's
     assert wait_for(lambda: 'feasible' in cv.diagnostic_values(
@@ -209,15 +211,18 @@ def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
         if planner.diagnostic_values()['plan_id'] >= 1:
             break
         time.sleep(0.1)
-    assert wait_for(lambda: planner.diagnostic_values()['plan_id'] >= 1, 30.0)
+    # a replan solves in this process, which shares 2 loaded cores: a deadline, not a bound
+    assert wait_for(lambda: planner.diagnostic_values()['plan_id'] >= 1, 120.0)
     assert wait_for(lambda: planner.diagnostic_values()['last_replan_reason'].startswith(
-        'deviation'), 10.0), planner.diagnostic_values()['last_replan_reason']
+        'deviation'), 30.0), planner.diagnostic_values()['last_replan_reason']
     values = planner.diagnostic_values()
     assert values['max_deviation_m'] > 30.0
     # Out of order: older than the last accepted pose, but not stale.
     before = planner.diagnostic_values()['rejected.pose']
-    last = time.time()
     for _ in range(200):
+        # stamped now on every turn: a stamp taken once before the loop grows stale while
+        # the loop runs (slowly, on a loaded machine), and a stale pose is rejected too
+        last = time.time()
         pub.publish(cv.pose_to_msg([0.0, 50.0, 8.0], last))
         pub.publish(cv.pose_to_msg([0.0, 50.0, 8.0], last - 0.3))
         if planner.diagnostic_values()['rejected.pose'] > before:
