@@ -5,10 +5,16 @@ Usage: ``python replay_listener.py OUT_JSON TIMEOUT_S TOPIC=TYPE=QOS ...`` with 
 may be listed too.  Prints ``ready`` once the subscriptions exist, records (topic, wall
 receive time, payload summary) for every message, and at the end (timeout, or SIGINT /
 SIGTERM) writes them with each topic's offered publisher QoS (from the graph) to OUT_JSON.
+
+With ``REPLAY_LISTENER_UNTIL=TOPIC:COUNT,...`` in the environment it also ends (and writes)
+once it received at least COUNT messages of every TOPIC listed, so that a test waits for
+what it expects instead of sleeping a fixed time before SIGINT (a listener stalled by
+machine load had not taken the last samples yet).
 """
 
 import importlib
 import json
+import os
 import sys
 import time
 
@@ -51,11 +57,19 @@ def main():
         node.create_subscription(
             cls, topic, lambda m, t=topic: received.append([t, time.monotonic(), summary(m)]),
             QOS[qos])
+    until = {}
+    for item in filter(None, os.environ.get('REPLAY_LISTENER_UNTIL', '').split(',')):
+        topic, count = item.rsplit(':', 1)
+        until[topic] = int(count)
+
+    def complete():
+        return until and all(sum(1 for r in received if r[0] == topic) >= count
+                             for topic, count in until.items())
     print('ready', flush=True)
     deadline = time.monotonic() + timeout_s
     offered = {}
     try:
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not complete():
             rclpy.spin_once(node, timeout_sec=0.05)
             for spec in specs:
                 topic = spec.split('=')[0]

@@ -85,7 +85,7 @@ def test_vehicle_channel_controller_execute_plan(processes):
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     got = {'energy_j': [], 'delivered_bits': [], 'pose': [], 'command': [], 'adopted': [],
-           'rate_bps': []}
+           'rate_bps': [], 'stamped_bits': []}
 
     def now():
         return node.get_clock().now().nanoseconds * 1e-9
@@ -97,15 +97,21 @@ def test_vehicle_channel_controller_execute_plan(processes):
     node.create_subscription(PoseStamped, 'pose', lambda m: got['pose'].append(m), sensor_qos())
     node.create_subscription(Float64Stamped, 'rate_bps', lambda m: got['rate_bps'].append(m.data),
                              stream_qos())
+    # commands and diagnostics are judged on their stamps (the controller's ROS time), not
+    # on when this probe received them: a sample repaired by DDS or a stalled probe delays
+    # one topic against another by seconds
     node.create_subscription(BackscatterCommand, 'backscatter/command',
                              lambda m: got['command'].append((now(), cv.command_from_msg(m))),
                              stream_qos())
+    node.create_subscription(Float64Stamped, 'delivered_bits',
+                             lambda m: got['stamped_bits'].append(
+                                 (cv.time_from_msg(m.header.stamp), m.data)), stream_qos())
 
     def on_diagnostics(msg):
         for status in msg.status:
             values = cv.diagnostic_values(status)
             if status.name.endswith('backscatter_controller') and values['plan_id'] == '0':
-                got['adopted'].append(now())
+                got['adopted'].append(cv.time_from_msg(msg.header.stamp))
     node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, stream_qos())
     plan_pub = node.create_publisher(cv.Path, 'plan', latched_qos())
     sched_pub = node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
@@ -117,13 +123,17 @@ def test_vehicle_channel_controller_execute_plan(processes):
         return predicate()
     try:
         # all three nodes up (the channel's rate too: a late channel would leave the
-        # controller integrating a rate of 0 in the first slots)
+        # controller integrating a rate of 0 in the first slots); three process starts on
+        # a loaded machine take 10+ s: a deadline, the spin ends when they are up
         ready = spin_until(lambda: got['pose'] and got['energy_j'] and got['command'] and
-                           got['rate_bps'], 30.0)
+                           got['rate_bps'], 120.0)
         assert ready, 'nodes did not come up: ' + ', '.join(
             (log_dir / '{}.log'.format(n)).read_text() for n in
             ('vehicle_sim', 'channel_sim', 'backscatter_controller'))
-        start = now() + 2.0
+        # 5 s for the latched pair to reach the controller and be adopted (its stamp), which
+        # is not timed but must come before the start: 2 s were short for a process
+        # descheduled for seconds
+        start = now() + 5.0
         slot_s = cfg.scenario.slot_s
         plan_pub.publish(cv.plan_to_path(result.q_xy_m, cfg.scenario.altitude_m, start, slot_s))
         sched_pub.publish(cv.schedule_to_msg(cv.Schedule(start, slot_s, 0, result.tau,
@@ -142,12 +152,13 @@ def test_vehicle_channel_controller_execute_plan(processes):
     bits = np.array(got['delivered_bits'])
     assert np.all(np.diff(bits[:, 1]) >= 0.0)
     # bits grow while backscattering: compare the counter across backscatter periods
-    back_times = [t for t, c in got['command'] if c.mode == cv.Mode.BACKSCATTER]
-    assert back_times and back_times[0] >= start - 0.1
-    # (received 0.1 s before the first backscatter command: the two topics' samples of one
-    # controller tick may arrive in either order)
-    before = bits[bits[:, 0] <= back_times[0] - 0.1, 1]
-    assert (before[-1] if before.size else 0.0) == 0.0
+    back_stamps = [c.stamp_s for _, c in got['command'] if c.mode == cv.Mode.BACKSCATTER]
+    # on the controller's clock: no backscatter before the schedule's start, and no bits
+    # counted before the first backscatter command (the count of that tick may be either)
+    assert back_stamps and back_stamps[0] >= start - 1e-6, (back_stamps[:1], start)
+    stamped = np.array(got['stamped_bits'])
+    before = stamped[stamped[:, 0] < back_stamps[0] - 1e-6, 1]
+    assert before.size and before[-1] == 0.0, (before[-3:], back_stamps[0])
     # With ROS time = wall time the delivered bits depend on message latency, hence on
     # machine load (98.6 % of the plan without lag; +4 % seen under load): only a coarse
     # band here.  The exact comparison is the lockstep test below.

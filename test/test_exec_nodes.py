@@ -292,6 +292,10 @@ def test_controller_lockstep_waits_for_the_channel_and_reports(harness):
     assert h.wait_for(lambda: ctrl.pose_fresh or ctrl._pose_xy is not None)
     # the next step is not processed before the channel's samples of the last one
     h.publish_clock(START_S + 0.1)
+    # the step is seen (waited for: on a loaded machine 0.5 s of spinning was not always
+    # enough to take the clock sample), then given time in which it must not be processed
+    assert h.wait_for(lambda: ctrl.lockstep.waiting_for_s() == pytest.approx(START_S + 0.1),
+                      60.0)
     h.spin_wall(0.5)
     assert ctrl.lockstep.waiting_for_s() == pytest.approx(START_S + 0.1)
     assert max(t for _, t in acks) == pytest.approx(START_S)

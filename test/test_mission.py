@@ -211,13 +211,15 @@ def test_lockstep_node_that_dies_stops_the_mission_naming_it(tmp_path):
 
 
 def test_lockstep_node_that_never_reports_stops_the_mission_naming_it(tmp_path):
+    # 10 s, not 3: a healthy node descheduled for ~3 s by machine load must not be the one
+    # that times out before the stopped one does
     code, out, err, data = _mission_with_fault(
-        tmp_path, lambda pid: os.kill(pid, signal.SIGSTOP), '--lockstep-timeout', '3')
+        tmp_path, lambda pid: os.kill(pid, signal.SIGSTOP), '--lockstep-timeout', '10')
     assert code == 1, out + err
     failure = [line for line in err.splitlines() if line.startswith('uavbc mission:')]
     assert len(failure) == 1, err
     assert 'lockstep: node channel_sim did not report ROS time' in failure[0]
-    assert 'within 3 s' in failure[0]
+    assert 'within 10 s' in failure[0]
     assert not data['ok'] and not data['mission_completed']
     # the stopped node was continued and stopped like the others
     assert data['nodes']['channel_sim']['exit_code'] is not None

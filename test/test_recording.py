@@ -293,13 +293,17 @@ def topic_count(bag, topic):
 def test_replay_over_dds_to_another_process(recording, tmp_path):
     bag = recording['bag']
     out = tmp_path / 'listener.json'
+    # the listener ends by itself once every energy sample and both plans are in (it is
+    # not stopped after a fixed sleep); 120 s is only its deadline
+    env = dict(os.environ, REPLAY_LISTENER_UNTIL='/ub1/energy_j:{},/ub1/plan:2'.format(
+        len(ENERGY)))
     listener = subprocess.Popen(
-        [sys.executable, str(HERE / 'replay_listener.py'), str(out), '40',
+        [sys.executable, str(HERE / 'replay_listener.py'), str(out), '120',
          '/ub1/energy_j=uavbc_interfaces/msg/Float64Stamped=reliable',
          '/ub1/plan=nav_msgs/msg/Path=latched',
          '/ub1/pose=geometry_msgs/msg/PoseStamped=best_effort',
          '/clock=rosgraph_msgs/msg/Clock=best_effort'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert listener.stdout.readline().strip() == 'ready'
         rate = 2.0
@@ -311,9 +315,7 @@ def test_replay_over_dds_to_another_process(recording, tmp_path):
         assert replay.returncode == 0, replay.stderr
         assert 'Traceback' not in replay.stderr
         assert 'replay: done' in replay.stderr
-        time.sleep(0.5)
-        listener.send_signal(signal.SIGINT)
-        listener.communicate(timeout=30)
+        listener.communicate(timeout=150)
     finally:
         if listener.poll() is None:
             listener.kill()
@@ -451,7 +453,11 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
         for k in range(1, 200):
             energy.publish(cv.stamped_msg(float(k), 0.0))
             time.sleep(0.005)
-        assert energy.wait_for_all_acked(Duration(seconds=10.0))
+            if k % 5 == 0:
+                # back-pressure: never more than 5 unacknowledged samples in the depth-10
+                # writer history, which a recorder stalled by machine load would lose
+                assert energy.wait_for_all_acked(Duration(seconds=30.0))
+        assert energy.wait_for_all_acked(Duration(seconds=30.0))
         scratch = tmp_path / 'scratch'
         _wait_for(lambda: len(_committed_energy(bag, scratch)) >= 200, 30.0,
                   'the recorder to commit 200 messages while recording')

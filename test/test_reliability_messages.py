@@ -55,14 +55,15 @@ def bad_poses(now_s):
 
 def send_and_wait(h, pub, msg, counter, before):
     pub.publish(msg)
-    assert h.wait_for(lambda: counter() > before, 5.0), 'message was not rejected'
+    # a deadline (the wait ends when the count grows), generous for a loaded machine
+    assert h.wait_for(lambda: counter() > before, 30.0), 'message was not rejected'
 
 
 def set_parameter(h, node_name, name, value):
     client = AsyncParameterClient(h.node, node_name)
-    assert h.wait_for(client.services_are_ready, 10.0)
+    assert h.wait_for(client.services_are_ready, 30.0)
     future = client.set_parameters([Parameter(name, value=value)])
-    assert h.wait_for(future.done, 10.0)
+    assert h.wait_for(future.done, 30.0)
     return future.result().results[0]
 
 

@@ -14,6 +14,8 @@ trivial busy-refusing service: 30 of 200 default-QoS clients got their answer, 2
 KEEP_ALL clients).  That is on the client side; docs/reliability.md says so.
 """
 
+import time
+
 from process_harness import NodeProcess, Probe
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -32,8 +34,13 @@ def _served_ok(answer):
 
 @pytest.fixture
 def planner(tmp_path):
+    # the mission starts in an hour (pinned start, wall ROS time): a replan is always
+    # possible, whatever the machine load makes the start-up and the burst take (with the
+    # start at the first plan, a 30 s mission could be over before the burst was served,
+    # and then no call succeeds)
     proc = NodeProcess('planner', tmp_path, {'scenario.duration_s': 30.0,
-                                             'replan.deviation_m': 1e4})
+                                             'replan.deviation_m': 1e4,
+                                             'mission.start_time_s': time.time() + 3600.0})
     proc.start()
     yield proc
     assert proc.stop() == 0, proc.log()
@@ -56,7 +63,8 @@ def test_a_burst_of_replan_calls_is_answered_or_refused_as_busy(planner):
         busy = [a for a in answers if not a.success and a.message.startswith('busy')]
         served = [a for a in answers if a not in busy]
         assert served, 'every call was refused'
-        # a served call replanned, or was told that the (30 s, wall-clock) mission is over
+        # a served call replanned, or was told that the mission is over (not expected here
+        # with the pinned start; kept as an answer the service may give)
         assert all(_served_ok(a) for a in served), [a.message for a in served
                                                     if not _served_ok(a)]
         assert any(a.success for a in served)
