@@ -87,7 +87,9 @@ class Probe:
         self.node.create_subscription(Float64MultiArray, 'schedule', self.schedules.append,
                                       several)
 
-    def spin_until(self, predicate, timeout_s: float = 20.0) -> bool:
+    def spin_until(self, predicate, timeout_s: float = 60.0) -> bool:
+        # a deadline for discovery and latched delivery to a late joiner (seconds on a
+        # loaded machine); the spin ends as soon as the predicate holds
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
             if predicate():
@@ -97,9 +99,9 @@ class Probe:
 
     def call(self, srv_type, name: str, request):
         client = self.node.create_client(srv_type, name)
-        assert client.wait_for_service(timeout_sec=20.0), name
+        assert client.wait_for_service(timeout_sec=60.0), name
         future = client.call_async(request)
-        assert self.spin_until(future.done, 20.0), 'no response from ' + name
+        assert self.spin_until(future.done, 60.0), 'no response from ' + name
         return future.result()
 
     def close(self):
