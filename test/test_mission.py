@@ -89,19 +89,33 @@ def test_lockstep_missions_deliver_the_same_bits_at_any_speed(tmp_path):
 
 
 def test_mission_with_rician_fading_reports_the_gap_and_records_a_bag(tmp_path):
-    # the free-running clock of --no-lockstep, end to end
+    # In lockstep: the gap is then the channel's alone, the same on every run (+48.3 % on
+    # 2026-12-23).  With the free clock (as this test ran before, at --speed 10) message
+    # latency moved the delivered bits by percents either way with machine load (+4 %
+    # seen), so the 1 % bound below judged the load as much as the fading.
     bag = tmp_path / 'bag'
     done, data = mission(tmp_path, '--set', 'channel.fading=rician', '--set',
-                         'channel.rician_k_db=3', '--bag', str(bag), '--no-lockstep',
-                         '--speed', '10')
+                         'channel.rician_k_db=3', '--bag', str(bag))
     check_common(done, data)
-    assert not data['lockstep']
+    assert data['lockstep']
     assert data['fading'] == 'rician'
     assert data['nodes']['recorder']['ok']
     assert data['gap_bits'] == pytest.approx(data['delivered_bits'] - data['planned_bits'])
     assert abs(data['gap_percent']) > 1.0  # Lemma 1 is not what Rician fading delivers
     assert 'gap' in done.stdout
     assert (bag / 'metadata.yaml').exists()
+
+
+def test_mission_with_the_free_clock_completes(tmp_path):
+    # the free-running clock of --no-lockstep, end to end; the bits depend on machine load
+    # there (latency becomes ROS time), so only their bookkeeping is checked.  --speed 2,
+    # not 10: a node descheduled for 3 s loses 6 s of ROS time, not 30 of the 20 s mission.
+    done, data = mission(tmp_path, '--set', 'channel.fading=rician', '--set',
+                         'channel.rician_k_db=3', '--no-lockstep', '--speed', '2')
+    check_common(done, data)
+    assert not data['lockstep']
+    assert data['gap_bits'] == pytest.approx(data['delivered_bits'] - data['planned_bits'])
+    assert data['delivered_bits'] > 0.0
 
 
 def test_mission_fails_when_a_node_fails(tmp_path):

@@ -105,7 +105,7 @@ def test_start_plans_from_the_held_vehicle_and_meets_every_true_constraint(ros):
     np.testing.assert_allclose(preview.q_xy_m[0], Q_I, atol=1e-9)
     assert planner.mission_state() == 'waiting for start'
     assert wait_for(lambda: any(cv.diagnostic_values(d.status[0]).get('mission_state') ==
-                                'waiting for start' for d in ros.got['diagnostics']), 10.0)
+                                'waiting for start' for d in ros.got['diagnostics']), 60.0)
     assert not ros.got['plan'] and planner.diagnostic_values()['plan_id'] == -1
 
     # no pose yet: refused with the reason
@@ -125,7 +125,7 @@ def test_start_plans_from_the_held_vehicle_and_meets_every_true_constraint(ros):
     called_s = time.time()
     response = call(ros)
     assert response.success, response.message
-    assert wait_for(lambda: ros.got['plan'] and ros.got['schedule'], 20.0)
+    assert wait_for(lambda: ros.got['plan'] and ros.got['schedule'], 60.0)
     plan = cv.path_to_plan(ros.got['plan'][-1])
     schedule = cv.schedule_from_msg(ros.got['schedule'][-1])
     # the plan begins at the vehicle's position, t0 = call time + lead (or later)
@@ -172,6 +172,6 @@ def test_auto_start_default_has_no_start_service(ros):
     names = [n for n, _ in ros.probe.get_service_names_and_types()]
     assert ros.namespace + '/replan' in names or wait_for(
         lambda: ros.namespace + '/replan' in
-        [n for n, _ in ros.probe.get_service_names_and_types()], 10.0)
+        [n for n, _ in ros.probe.get_service_names_and_types()], 60.0)
     assert ros.namespace + '/start' not in [
         n for n, _ in ros.probe.get_service_names_and_types()]

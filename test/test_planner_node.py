@@ -69,7 +69,7 @@ class Ros:
         self._thread.join(timeout=5.0)
 
 
-def wait_for(predicate, timeout_s=30.0):
+def wait_for(predicate, timeout_s=60.0):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if predicate():
@@ -96,7 +96,7 @@ def planner(ros):
 
 def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     ros.subscribe()
-    assert wait_for(lambda: all(ros.received.values()), 15.0), 'latched data not received'
+    assert wait_for(lambda: all(ros.received.values()), 60.0), 'latched data not received'
     n1 = int(DURATION_S / SLOT_S) + 1
     plan = cv.path_to_plan(ros.received['plan'][-1])
     assert plan.q_xy_m.shape == (n1, 2)
@@ -110,13 +110,13 @@ def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     # float64 seconds since the epoch resolve 2.4e-7 s; the Path stamps are integer ns
     assert sched.start_time_s == pytest.approx(plan.start_time_s, abs=1e-6)
     # Mission start = ROS (wall) time of the first publication: seconds to a minute ago on
-    # a loaded machine (the waits above); the bound catches a start in another time base
+    # a loaded machine (the waits above, up to 2 min); the bound catches another time base
     # (sim time 0, ms) without timing the planner
-    assert abs(sched.start_time_s - time.time()) < 120.0
+    assert abs(sched.start_time_s - time.time()) < 600.0
     # the diagnostics latched at the time of matching may be those of 'planning' (a slow
     # initial solve publishes them in between): wait for the plan's
     assert wait_for(lambda: 'feasible' in cv.diagnostic_values(
-        ros.received['diagnostics'][-1].status[0]), 15.0)
+        ros.received['diagnostics'][-1].status[0]), 60.0)
     status = ros.received['diagnostics'][-1].status[0]
     assert status.name == ros.namespace + '/planner'
     assert cv.diagnostic_level(status) == DiagnosticStatus.OK[0]
@@ -160,14 +160,14 @@ def test_accepted_parameter_change_replans(ros, planner):
     assert planner.get_parameter('scenario.altitude_m').value == 9.0
     assert wait_for(lambda: planner.diagnostic_values()['plan_id'] == 1)
     # the plan id is set before the replan count and reason: wait for those too
-    assert wait_for(lambda: planner.diagnostic_values()['replans'] == 1, 10.0)
+    assert wait_for(lambda: planner.diagnostic_values()['replans'] == 1, 60.0)
     values = planner.diagnostic_values()
     assert values['last_replan_reason'].startswith('parameter change: scenario.altitude_m')
     assert wait_for(lambda: ros.received['plan'] and cv.path_to_plan(
-        ros.received['plan'][-1]).altitude_m == 9.0, 10.0)
+        ros.received['plan'][-1]).altitude_m == 9.0, 60.0)
     # The path and the schedule are two topics: neither's delivery waits for the other's.
     assert wait_for(lambda: ros.received['schedule'] and cv.schedule_from_msg(
-        ros.received['schedule'][-1]).plan_id == 1, 10.0), 'the schedule of plan 1 did not arrive'
+        ros.received['schedule'][-1]).plan_id == 1, 60.0), 'the schedule of plan 1 did not arrive'
 
 
 def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):
@@ -192,7 +192,7 @@ def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):
 
 def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
     pub = ros.probe.create_publisher(PoseStamped, 'pose', POSE_QOS['sensor_data'])
-    assert wait_for(lambda: pub.get_subscription_count() >= 1, 10.0)
+    assert wait_for(lambda: pub.get_subscription_count() >= 1, 60.0)
     now = time.time()
     bad = [cv.pose_to_msg([math.nan, 0.0, 8.0], now),
            cv.pose_to_msg([0.0, 10.0, 8.0], now, frame_id='odom'),
