@@ -363,6 +363,8 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
     assert probe.spin_until(lambda: bits and bits[-1][1][0] >= clock.now_s - 1e-6, 30.0)
     assert all(p.alive() for p in procs), [p.log() for p in procs if not p.alive()]
     assert counts['in'] > 100
+    # seeded: the drop share of every prefix of more than 100 draws of this generator is in
+    # (0.15, 0.25) (checked up to 5000), so how many poses arrive does not change the verdict
     assert 0.15 < 1.0 - counts['out'] / counts['in'] < 0.25
     sched = cv.schedule_from_msg(schedules[-1][1])
     plan = cv.path_to_plan(plans[-1][1])

@@ -55,6 +55,10 @@ ENERGY = [0.0, 2e-6, 5e-6, 4e-6, 7e-6, 6e-6, 9e-6, 8e-6, 1.1e-5, 1.0e-5]
 DELIVERED = [0.0, 800.0, 2500.0, 4000.0, 9000.0]
 POSE_DY_M = 0.2
 N_POSES = 20
+#: Reliable messages the recording fixture publishes, per topic (under /ub1).
+EXPECTED_COUNTS = {'plan': 2, 'schedule': 2, 'energy_j': len(ENERGY),
+                   'delivered_bits': len(DELIVERED), 'backscatter/command': len(DELIVERED),
+                   'diagnostics': 1}
 TYPES = {'plan': PathMsg, 'schedule': Float64MultiArray, 'pose': PoseStamped,
          'energy_j': Float64Stamped, 'delivered_bits': Float64Stamped,
          'backscatter/command': BackscatterCommand,
@@ -139,11 +143,21 @@ def recording(tmp_path_factory):
                 pubs['schedule'].publish(cv.schedule_to_msg(cv.Schedule(
                     START_S, SLOT_S, 1, TAU[1], ETA[1])))
             tick()
-        # every reliable sample acknowledged by the recorder, then time to write it
+        # every reliable sample acknowledged by the recorder, then written: an acknowledged
+        # sample is in the recorder's reader, not yet in the bag, and the recorder does not
+        # drain its readers on SIGINT, so a fixed 1 s sleep lost samples of a recorder
+        # stalled by machine load; the committed chunks (every <= 1 s) are waited for
         for name, pub in pubs.items():
             if name != 'pose':     # best effort: never acknowledged
-                assert pub.wait_for_all_acked(Duration(seconds=10.0)), name
-        time.sleep(1.0)
+                assert pub.wait_for_all_acked(Duration(seconds=30.0)), name
+        expected = {'/ub1/' + name: count for name, count in EXPECTED_COUNTS.items()}
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            committed = _committed_counts(bag, root / 'scratch')
+            if all(committed.get(topic, 0) >= n for topic, n in expected.items()):
+                break
+            time.sleep(0.5)
+        time.sleep(0.5)     # the best-effort poses sent before the last reliable sample
         proc.send_signal(signal.SIGINT)
         _out, err = proc.communicate(timeout=30)
     finally:
@@ -170,10 +184,7 @@ def test_recorder_closes_bag_on_sigint_with_jazzy_metadata(recording):
     assert (recording['bag'] / 'mission_bag.mcap').is_file()
     assert meta['compression_mode'] == '' and meta['compression_format'] == ''
     topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
-    expected_counts = {'plan': 2, 'schedule': 2, 'energy_j': len(ENERGY),
-                       'delivered_bits': len(DELIVERED), 'backscatter/command': len(DELIVERED),
-                       'diagnostics': 1}
-    for name, count in expected_counts.items():
+    for name, count in EXPECTED_COUNTS.items():
         assert topics['/ub1/' + name]['message_count'] == count, name
     # Best effort over localhost: allow a few drops, but not many.
     assert N_POSES - 3 <= topics['/ub1/pose']['message_count'] <= N_POSES
@@ -417,6 +428,21 @@ def _recorder(namespace, bag, *params):
         cmd += ['-p', param]
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             env=dict(os.environ))
+
+
+def _committed_counts(bag, scratch):
+    """Messages per topic recoverable from ``bag`` right now (repaired in a copy of it)."""
+    from uavbc_ros.analysis.bag_repair import repair_bag
+    shutil.rmtree(scratch, ignore_errors=True)
+    try:
+        shutil.copytree(bag, scratch)
+        repair_bag(scratch)
+        counts = {}
+        for topic, _m, _s, _raw in iter_raw(scratch):
+            counts[topic] = counts.get(topic, 0) + 1
+        return counts
+    except Exception:   # noqa: BLE001 - not written yet (empty file, no channel)
+        return {}
 
 
 def _committed_energy(bag, scratch):
