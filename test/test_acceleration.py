@@ -29,6 +29,8 @@ from uavbc_ros.core.planner import plan_mission, Planner, replan
 from uavbc_ros.core.reference_ipopt import best_reference
 from uavbc_ros.core.result import PlanStatus
 
+pytestmark = pytest.mark.ros
+
 FIXTURE = Path(__file__).parent / 'fixtures' / 'accel_zero_plans.json'
 BIN = Path(sys.executable).parent
 SHORT = {'scenario.duration_s': 15.0}          # N = 30

@@ -46,6 +46,8 @@ from uavbc_ros.nodes.recorder_node import Recorder
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
 import yaml
 
+pytestmark = pytest.mark.ros
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 START_TIMEOUT_S = 120.0
 

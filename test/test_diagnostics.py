@@ -25,6 +25,8 @@ from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
 import yaml
 
+pytestmark = pytest.mark.ros
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 AGGREGATOR_YAML = REPO_ROOT / 'config' / 'diagnostics_aggregator.yaml'
 NODE_NAMES = ('planner', 'backscatter_controller', 'channel_sim', 'vehicle_sim',

@@ -17,6 +17,7 @@ import time
 
 from exec_harness import SimHarness
 import numpy as np
+import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Float64MultiArray
@@ -26,6 +27,8 @@ from uavbc_ros.core.config import load_config
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.mission_observer import MissionObserver
 from uavbc_ros.nodes.qos import latched_qos, stream_qos
+
+pytestmark = pytest.mark.ros
 
 BIN = Path(sys.executable).parent
 SHORT = ['--set', 'scenario.duration_s=20', '--quiet']

@@ -21,6 +21,8 @@ from uavbc_interfaces.msg import Float64Stamped
 
 from uavbc_ros.nodes.qos import stream_qos
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 SHORT = ['--set', 'scenario.duration_s=20', '--speed', 'max', '--quiet']
 

@@ -77,6 +77,21 @@ def test_node_exits_0_on_sigterm(tmp_path, exe):
     assert 'Traceback' not in proc.log()
 
 
+def test_sigusr1_prints_every_thread_stack_and_the_node_keeps_running(tmp_path):
+    """What `uavbc mission` sends a node that ignored SIGINT and SIGTERM, before SIGKILL."""
+    proc = NodeProcess('channel_sim', tmp_path, {})
+    proc.start()
+    try:
+        proc.wait_log(STARTED['channel_sim'], timeout_s=60.0)
+        proc.proc.send_signal(signal.SIGUSR1)
+        proc.wait_log('most recent call first', timeout_s=30.0)
+        assert proc.alive(), proc.log()
+        assert 'run_node' in proc.log()          # the main thread's frames, by function
+    finally:
+        code = proc.kill(signal.SIGTERM)
+    assert code == 0, proc.log()
+
+
 def test_planner_interrupted_while_planning_exits_at_once_and_quietly(tmp_path):
     """SIGINT during a long initial plan (N = 8000, seconds): the solve is cancelled.
 

@@ -73,10 +73,10 @@ def test_primary_backend_failure_uses_the_fallback_backend(reference):
     cfg = load_config(overrides={**SHORT, 'solver.initial_trajectory': 'straight'})
     assert cfg.solver.backend == 'slot_ipm'         # the default
 
-    def get(num_slots, backend, trust, capped=False):
+    def get(num_slots, backend, trust, capped=False, accel=0):
         backends.append(backend)
         return failing if backend == cfg.solver.backend else real_get(num_slots, backend,
-                                                                      trust, capped)
+                                                                      trust, capped, accel)
     planner._cache.get = get
     planner._cache.joint = lambda *args, **kwargs: failing
     result = plan_mission(cfg, planner=planner)

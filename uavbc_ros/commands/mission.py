@@ -505,6 +505,11 @@ class MissionRunner:
             node.killed = True
             _signal(node.proc, signal.SIGTERM)
         _wait_all(alive, term_timeout_s)
+        alive = [n for n in alive if n.proc.poll() is None]
+        for node in alive:
+            # the node prints the stack of every thread (node_main) into its log first
+            _signal(node.proc, signal.SIGUSR1)
+        _wait_all(alive, 1.0 if alive else 0.0)
         for node in alive:
             if node.proc.poll() is None:
                 _signal(node.proc, signal.SIGKILL)
@@ -814,7 +819,8 @@ class MissionRunner:
             if not info['ok'] and not failure:
                 proc = next(n for n in self.nodes if n.name == name)
                 print('uavbc mission: node {} did not stop cleanly (status {}); log tail:\n{}'
-                      .format(name, info['exit_code'], proc.tail()), file=sys.stderr)
+                      .format(name, info['exit_code'], proc.tail(40 if proc.killed else 15)),
+                      file=sys.stderr)
         return {'nodes_ok': bool(ok), 'nodes': nodes, 'failure': failure}
 
 

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import faulthandler
 import os
 import signal
 import sys
@@ -182,6 +183,9 @@ def run_node(program: str, factory: Callable[[], Node], args: list[str] | None =
         stop.set()
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    # SIGUSR1 prints every thread's stack on stderr: `uavbc mission` sends it to a node
+    # that ignored SIGINT and SIGTERM, before SIGKILL, so the log shows where it hung
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     stop_with_parent(stop.set)
     node: Node | None = None
     executor: Executor | None = None
