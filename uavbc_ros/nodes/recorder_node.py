@@ -460,6 +460,27 @@ class Recorder(Node):
         """Why recording stopped ('' while it runs)."""
         return self._failure
 
+    def drain(self, limit: int = 1_000_000) -> int:
+        """Record the messages delivered to the readers but not dispatched yet; their count.
+
+        Called at exit after the executor has stopped: a sample the publisher saw
+        acknowledged may still wait in the reader's queue, and would be lost with the node.
+        """
+        drained = 0
+        for state in self._topics.values():
+            sub = state.subscription
+            while sub is not None and drained < limit and self._writer is not None:
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except Exception:   # noqa: BLE001 - a reader torn down under us: stop there
+                    break
+                if taken is None:
+                    break
+                self._on_message(state, taken[0])
+                drained += 1
+        return drained
+
     def close(self) -> tuple[Path, int] | None:
         """Close the bag (MCAP summary and metadata.yaml); (path, messages) or None.
 
@@ -484,6 +505,9 @@ class Recorder(Node):
 
 def _close_bag(node: Recorder) -> None:
     """Close the bag at exit and log it (rclpy logger: ``[INFO] [...] [recorder]: ...``)."""
+    drained = node.drain()
+    if drained:
+        node.get_logger().info('recorded {} messages still queued at exit'.format(drained))
     closed = node.close()
     if closed is not None:
         node.get_logger().info('closed bag {} ({} messages)'.format(*closed))
