@@ -1,7 +1,7 @@
 """The compiled evaluation of line-search candidates (uavbc_ros/core/candidate.py).
 
 ``_plan_candidate.c`` replaces, for each candidate path of the planner, the exact tau step,
-the exact eta step (one or two rounds of Planner._polish) and evaluate_plan.  It must agree
+the exact eta step (one or two rounds of Planner.polish) and evaluate_plan.  It must agree
 with that numpy code, the single Python definition, within 1e-9 relative: on random
 perturbations of converged plans, for LEH and NLEH, path-loss exponents with and without
 numpy's power fast paths, an energy-limited buffer (the greedy's round-off repair runs), a
@@ -73,7 +73,7 @@ VARIANTS = {
 
 def _numpy_candidate(planner, sc, opts, q, tau, eta):
     d2 = squared_distances(sc, q)
-    tau, eta = planner._polish(sc, q, tau, eta, opts, False, d2)
+    tau, eta = planner.polish(sc, q, tau, eta, opts, False, d2)
     return tau, eta, evaluate_plan(sc, q, tau, eta, check_demand=False, d2=d2)
 
 
@@ -119,7 +119,7 @@ def _compare(sc, cfg, plan, rng, count):
 
 @pytest.mark.parametrize('name', list(VARIANTS))
 def test_compiled_candidate_matches_numpy(name, converged, build):
-    """Tau, eta, objective and verdicts (values included) of _polish + evaluate_plan."""
+    """Tau, eta, objective and verdicts (values included) of polish + evaluate_plan."""
     cfg, plan = converged[name]
     sc = Scenario.from_config(cfg)
     scaled, declined = _compare(sc, cfg, plan, np.random.default_rng(7), 48)
@@ -133,7 +133,7 @@ def test_compiled_eta_bisection_matches_numpy(name, converged, build):
     Each candidate starts from eta = eta_max / 2, with a cache credit halfway between the
     bits its greedy tau delivers at that eta and at eta_max (minus the uplink bits): that tau
     meets (P1t:b), and the eta step at eta_max breaks (P1e:b), so it must scale eta.  The
-    second round of Planner._polish (eta was below eta_max) may then decline (None).
+    second round of Planner.polish (eta was below eta_max) may then decline (None).
     """
     cfg, plan = converged[name]
     base = Scenario.from_config(cfg)
@@ -212,10 +212,10 @@ def test_plans_are_the_same_without_the_compiled_candidates(sets, monkeypatch):
     def counting(*args):
         calls.append(1)
         return real(*args)
-    monkeypatch.setattr('uavbc_ros.core.planner.evaluate_candidate', counting)
+    monkeypatch.setattr('uavbc_ros.core.bcd_run.evaluate_candidate', counting)
     again = plan_mission(cfg)
     assert calls                                 # the planner does use it
-    monkeypatch.setattr('uavbc_ros.core.planner.scenario_parameters', lambda *a: None)
+    monkeypatch.setattr('uavbc_ros.core.bcd_run.scenario_parameters', lambda *a: None)
     plain = plan_mission(cfg)
     assert np.array_equal(compiled.q_xy_m, again.q_xy_m)
     assert dataclasses.astuple(compiled.evaluation) == dataclasses.astuple(again.evaluation)

@@ -29,8 +29,8 @@ def start_plan(sc):
     """Via-midpoint path with the exact tau and eta on it."""
     q = via_point(sc, midpoint(sc))
     n1 = sc.num_slots + 1
-    tau, eta = Planner()._polish(sc, q, np.zeros(n1), np.full(n1, sc.eta_max),
-                                 SolverOptions(), False)
+    tau, eta = Planner().polish(sc, q, np.zeros(n1), np.full(n1, sc.eta_max),
+                                SolverOptions(), False)
     return q, tau, eta
 
 
@@ -45,7 +45,7 @@ def model_value(sc, data, q, capped):
 
 def polished_bits(sc, q, tau, eta):
     """Return the true objective after the exact tau/eta steps on trajectory q."""
-    tau, eta = Planner()._polish(sc, q, tau, eta, SolverOptions(), False)
+    tau, eta = Planner().polish(sc, q, tau, eta, SolverOptions(), False)
     ev = evaluate_plan(sc, q, tau, eta, check_demand=False)
     assert ev.feasible, ev.failed()
     return ev.objective_bits

@@ -18,7 +18,7 @@ import sys
 import numpy as np
 import pytest
 
-from uavbc_ros.core import planner as planner_module
+from uavbc_ros.core.bcd_run import BcdRun
 from uavbc_ros.core.config import ConfigError, load_config
 from uavbc_ros.core.planner import check_time_limit, plan_mission, Planner
 from uavbc_ros.core.result import PlanStatus
@@ -47,7 +47,7 @@ def work_counter(monkeypatch):
     """Count the BCD steps and line-search candidates, and those after the clock jumped."""
     counts = {'steps': 0, 'tries': 0, 'steps_after': 0, 'tries_after': 0}
     clock_box = {}
-    step_taken, try_ = planner_module._BcdRun._step_taken, planner_module._BcdRun._try
+    step_taken, try_ = BcdRun._step_taken, BcdRun._try
 
     def after():
         clock = clock_box.get('clock')
@@ -63,8 +63,8 @@ def work_counter(monkeypatch):
         counts['tries_after'] += after()
         return try_(self, *args)
 
-    monkeypatch.setattr(planner_module._BcdRun, '_step_taken', counted_step)
-    monkeypatch.setattr(planner_module._BcdRun, '_try', counted_try)
+    monkeypatch.setattr(BcdRun, '_step_taken', counted_step)
+    monkeypatch.setattr(BcdRun, '_try', counted_try)
     return counts, clock_box
 
 

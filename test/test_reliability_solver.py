@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from uavbc_ros.cli import main
+from uavbc_ros.core import bcd_run
 from uavbc_ros.core import planner as planner_module
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.planner import plan_mission, Planner
@@ -109,7 +110,7 @@ def test_tau_lp_failure_falls_back_to_theorem_1(monkeypatch):
         raise SubproblemError('tau LP (HiGHS) failed: forced')
     monkeypatch.setattr(planner_module, 'tau_exact', failing_tau)
     monkeypatch.setattr(planner_module, 'tau_lp_capped', failing_tau)
-    monkeypatch.setattr(planner_module, 'scenario_parameters', lambda *args: None)   # numpy
+    monkeypatch.setattr(bcd_run, 'scenario_parameters', lambda *args: None)   # numpy
     result = planner_module.plan_mission(load_config(overrides={
         'scenario.duration_s': 20.0, 'cache.demand_bits': 1e5}))
     assert result.feasible, result.evaluation.failed()
@@ -125,7 +126,7 @@ def test_tau_solver_failure_is_a_one_line_solver_failure(monkeypatch, capsys):
     monkeypatch.setattr(planner_module, 'tau_closed_form', failing_tau)
     # the compiled candidates (candidate.py) run the greedy themselves: here the numpy path
     # must run, as where the compiled library is not built
-    monkeypatch.setattr(planner_module, 'scenario_parameters', lambda *args: None)
+    monkeypatch.setattr(bcd_run, 'scenario_parameters', lambda *args: None)
     code = main(['plan', '--set', 'scenario.duration_s=20'])
     err = capsys.readouterr().err
     assert code == 1

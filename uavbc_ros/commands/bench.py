@@ -128,7 +128,7 @@ def measure_replan(cfg: Config, planner, previous, repeats: int, slots_left: int
     The UB is at its planned position of slot k = N + 1 - slots_left, moved by
     ``deviation_m`` across its direction of travel, with the energy the plan stored by then.
     """
-    from uavbc_ros.core.planner import replan
+    from uavbc_ros.core.replanning import replan
     sc = Scenario.from_config(cfg)
     n = sc.num_slots
     k = max(1, min(n - 1, n + 1 - slots_left))

@@ -3,7 +3,7 @@
  * (uavbc_ros/core/candidate.py loads it with ctypes; linked into the _slot_ipm library).
  *
  * The planner's line search and transit-slot snapping evaluate about 130 candidate paths
- * per default plan, each with Planner._polish (tau step P1^tau by the polymatroid greedy,
+ * per default plan, each with Planner.polish (tau step P1^tau by the polymatroid greedy,
  * eta step P1^eta) and evaluate.evaluate_plan.  In numpy each candidate costs about 50
  * small array operations; here it is one call (plan_candidate.h is the API).  The
  * arithmetic follows the Python code operation by operation (pairwise summation as numpy's
@@ -172,7 +172,7 @@ int plan_candidate_slot_terms(int n1, int nparams, const double *p, const double
 
 /*
  * Evaluate one candidate path q (n1 x 2, row-major) from the run's current eta_in: the
- * rounds of Planner._polish (one when eta_in is eta_max everywhere, else two; each the
+ * rounds of Planner.polish (one when eta_in is eta_max everywhere, else two; each the
  * exact tau step, then the exact eta step), then the numbers of evaluate_plan.  Writes
  * tau, eta (n1) and out[R_COUNT]; returns 0, or 1 when the caller must evaluate the
  * candidate in Python (the greedy tau breaks (P1:b)), or 2 when memory ran out.
@@ -199,7 +199,7 @@ int plan_candidate(int n1, int nparams, const double *p, const double *q,
 
     slot_terms(n1, p, q, ru, ph, path);
 
-    /* Planner._polish: one round when eta is eta_max everywhere, else two */
+    /* Planner.polish: one round when eta is eta_max everywhere, else two */
     int rounds = 1;
     for (int n = 0; n < n1; n++)
         if (eta_in[n] != p[P_ETA_MAX])

@@ -3,7 +3,7 @@
 The planner's line search (and its transit-slot snapping) evaluates every candidate
 trajectory q the same way: the exact tau step (P1^tau / P2^tau, eqs. 19-22, by the
 polymatroid greedy of :func:`.tau_step.tau_greedy`), the exact eta step (P1^eta, eqs.
-33-35, :func:`.eta_step.eta_exact`), one or two rounds as :meth:`.planner.Planner._polish`
+33-35, :func:`.eta_step.eta_exact`), one or two rounds as :meth:`.planner.Planner.polish`
 decides, then :func:`.evaluate.evaluate_plan`.  ``_plan_candidate.c`` does all of it in one
 call with the operations of that Python code (test_candidate.py holds it against them with
 tolerances), about 60 instead of 250 microseconds per candidate at N = 200.  Its API is
@@ -132,7 +132,7 @@ def evaluate_candidate(sc: Scenario, params: np.ndarray, q: np.ndarray, eta: np.
                        ) -> tuple[np.ndarray, np.ndarray, PlanEvaluation] | None:
     """Exact (tau, eta) on path ``q`` from the run's coefficients ``eta``, and their verdicts.
 
-    Equal to ``Planner._polish`` followed by ``evaluate_plan(..., check_demand=False)``;
+    Equal to ``Planner.polish`` followed by ``evaluate_plan(..., check_demand=False)``;
     None when the Python code must decide (see the module docstring).  ``params`` from
     :func:`scenario_parameters`; ``q`` shape (N + 1, 2), ``eta`` shape (N + 1,).
     """

@@ -23,33 +23,29 @@ from __future__ import annotations
 import collections
 import concurrent.futures
 import dataclasses
-import math
 import threading
 import time
 
 import numpy as np
 
-from . import slot_ipm
 from .acceleration import max_reach_m, min_accel_mps2, mode as accel_mode, project_path
+from .bcd_run import BcdRun, FIXED_TAU  # noqa: F401  (FIXED_TAU re-exported)
 from .cancel import CancelToken
-from .candidate import evaluate_candidate, scenario_parameters
 from .config import Config, ConfigError, SCHEMA
 from .errors import SubproblemError
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import (downlink_snr, downlink_snr_at, harvest_power_at,
-                    midpoint, Scenario, squared_distances, straight_line, uplink_rate_at,
-                    uplink_rate_bps, via_point)
+from .model import downlink_snr_at, harvest_power_at, Scenario, straight_line, uplink_rate_at
 from .result import PlanResult, PlanStatus
 from .schemes import get_scheme, SCHEMES  # noqa: F401  (SCHEMES: the registry, re-exported)
+from .starts import best_rate_point, distinct_paths, initial_paths  # noqa: F401
 from .tau_step import tau_closed_form, tau_exact, tau_lp_capped, TauProblem
-from .trajectory_step import caching_implied, DirectTrajectoryStep, enforce_speed
+from .trajectory_step import caching_implied, DirectTrajectoryStep
 
 #: Backends that assemble the steps directly (thread-safe, GIL released while solving):
 #: the slot-structured solver (with Clarabel as its fallback) and Clarabel alone.
 DIRECT_BACKENDS = ('slot_ipm', 'clarabel')
-FIXED_TAU = 0.5
 
 
 def _from_schema(key: str):
@@ -155,6 +151,15 @@ class Planner:
         self._shutdown.set()
         self.cancel()
 
+    @property
+    def steps(self) -> '_StepCache':
+        """Return the compiled subproblems of this planner, per slot count and backend."""
+        return self._cache
+
+    def now_s(self) -> float:
+        """Read the clock that ``solver.time_limit_s`` is measured by [s]."""
+        return self._clock()
+
     def stopping(self, token: CancelToken) -> bool:
         """Tell whether a plan holding ``token`` must stop (cancelled or shut down)."""
         return token.cancelled or self._shutdown.is_set()
@@ -202,10 +207,10 @@ class Planner:
                                    eta_prev)
         return eta_exact(weights, phi1, uplink, sc.cache_budget_bits, sc.eta_max)
 
-    def _polish(self, sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
-                opts: SolverOptions, fixed_tau: bool,
-                d2: tuple[np.ndarray, np.ndarray] | None = None
-                ) -> tuple[np.ndarray, np.ndarray]:
+    def polish(self, sc: Scenario, q: np.ndarray, tau: np.ndarray, eta: np.ndarray,
+               opts: SolverOptions, fixed_tau: bool,
+               d2: tuple[np.ndarray, np.ndarray] | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
         """Run the tau and eta steps at a fixed trajectory.
 
         Two alternations; one suffices when (P1:b) is implied, since eta = eta_max then
@@ -287,7 +292,7 @@ class Planner:
 
     def _portfolio(self, sc: Scenario, scheme: str, opts: SolverOptions,
                    initial_q: np.ndarray | None, t0: float, token: CancelToken
-                   ) -> tuple['_BcdRun', list['_BcdRun']]:
+                   ) -> tuple['BcdRun', list['BcdRun']]:
         """Run the BCD from every start of :meth:`plan`; the best run and all of them."""
         spec = get_scheme(scheme)
         fixed_tau = spec.fixed_tau
@@ -310,13 +315,13 @@ class Planner:
             starts = [q for q in (project_path(sc, q) for q in starts) if q is not None]
             if not starts:
                 raise _NoFlyablePath()
-        runs = [_BcdRun(self, sc, q, opts, fixed_tau, t0, token) for q in starts]
+        runs = [BcdRun(self, sc, q, opts, fixed_tau, t0, token) for q in starts]
         if opts.initial_trajectory == 'multi_start' and initial_q is None \
                 and opts.method == 'joint' and not fixed_path \
                 and sc.num_slots <= MULTI_START_MAX_SLOTS:
             # the paper's BCD from the same starts reaches other local optima: keep both
             bcd = dataclasses.replace(opts, method='bcd')
-            runs += [_BcdRun(self, sc, q, bcd, fixed_tau, t0, token) for q in starts]
+            runs += [BcdRun(self, sc, q, bcd, fixed_tau, t0, token) for q in starts]
         all_runs = list(runs)
         if fixed_path:
             best = runs[0]
@@ -342,7 +347,7 @@ class Planner:
         return best, all_runs
 
     @staticmethod
-    def _iterate_all(runs: list['_BcdRun'], opts: SolverOptions,
+    def _iterate_all(runs: list['BcdRun'], opts: SolverOptions,
                      budgets: list[int] | None = None) -> None:
         """Run ``run.iterate(budget)`` for every run, on ``opts.threads`` threads.
 
@@ -418,7 +423,7 @@ class Planner:
                                                 np.interp(t_f, t_c, r.q[:, 1])])
                                for r in picked])
 
-    def _fallback_step(self, sc, q, tau, eta, radius, opts, err):
+    def fallback_step(self, sc, q, tau, eta, radius, opts, err):
         """Retry a failed trajectory step with the other conic backend."""
         other = 'cvxpy_ecos' if opts.backend != 'cvxpy_ecos' else 'clarabel'
         try:
@@ -482,266 +487,10 @@ MULTI_START_MAX_SLOTS = 200
 #: Rounds of transit-slot snapping (then SCA again) after the best run converged, and the
 #: most slots tried per round.
 SNAP_PASSES = 2
-SNAP_MAX_SLOTS = 40
 #: Number of best runs of a multi-start that get the snapping rounds (snapping every run
 #: on its own thread, without the barrier, made the default plan 12 % slower: the other
 #: runs' snaps start more SCA iterations).
 SNAP_RUNS = 3
-
-
-class _BcdRun:
-    """State of one BCD run (Algorithm 1 / 2) that can be advanced a few iterations."""
-
-    def __init__(self, planner: Planner, sc: Scenario, q: np.ndarray, opts: SolverOptions,
-                 fixed_tau: bool, t0: float, token: CancelToken):
-        self.planner, self.sc, self.opts = planner, sc, opts
-        self.fixed_tau, self.t0, self.token = fixed_tau, t0, token
-        self.q = self.start = q
-        self.tau_eta_s = self.trajectory_s = 0.0
-        self.tau = self.eta = self.ev = None
-        self.history: list[float] = []
-        self.iterations = 0
-        self.status = PlanStatus.MAX_ITERATIONS
-        self.message = ''
-        self.done = False
-        self.step = planner._cache.get(sc.num_slots, opts.backend, opts.trust_region_m > 0.0,
-                                       not caching_implied(sc), accel_mode(sc))
-        # solver.method = joint widens the trajectory block to (q, tau) (joint_step.py);
-        # it needs (P1:b) implied and tau free, else the paper's q-only step is used
-        self.small_steps = 0
-        self.phase = 'joint' if (opts.method == 'joint' and not fixed_tau
-                                 and caching_implied(sc)) else 'bcd'
-        # the compiled evaluation of candidate paths, where it applies (candidate.py)
-        self.compiled = scenario_parameters(sc, opts.tau_method, opts.eta_method, fixed_tau)
-        # the slot solver's multipliers, kept from each joint step for the run's next one
-        # (the paper's q step is not warm-started: its optimum is not unique in slots
-        # without weight, and from warm starts the BCD runs took up to 2.5x as many
-        # iterations on some of the 33 reference scenarios, CHANGELOG.md performance item 29)
-        self.warm = ({'joint': slot_ipm.WarmStart(), 'bcd': None}
-                     if opts.backend == 'slot_ipm' and opts.warm_start else None)
-
-    def begin(self) -> None:
-        """Compute the exact tau and eta on the start path (once; by the first iterate)."""
-        if self.ev is not None:
-            return
-        sc, q = self.sc, self.q
-        n1 = sc.num_slots + 1
-        tau = np.full(n1, FIXED_TAU) if self.fixed_tau else np.zeros(n1)
-        ts = time.perf_counter()
-        self.tau, self.eta, self.ev = self._exact_blocks(q, tau, np.full(n1, sc.eta_max))
-        self.tau_eta_s += time.perf_counter() - ts
-        self.history.append(self.ev.objective_bits)
-
-    def _exact_blocks(self, q: np.ndarray, tau: np.ndarray, eta: np.ndarray):
-        """Exact tau and eta on path q from the run's (tau, eta), with their verdicts.
-
-        As Planner._polish followed by evaluate_plan without the demand: compiled
-        (candidate.py, the same bits) where that applies, else in numpy.
-        """
-        if self.compiled is not None:
-            found = evaluate_candidate(self.sc, self.compiled, q, eta)
-            if found is not None:
-                return found
-        d2 = squared_distances(self.sc, q)       # once for the steps and the check
-        tau, eta = self.planner._polish(self.sc, q, tau, eta, self.opts, self.fixed_tau, d2)
-        return tau, eta, evaluate_plan(self.sc, q, tau, eta, check_demand=False, d2=d2)
-
-    def _converged(self, message: str = '') -> None:
-        """Stop: converged, or no improving step."""
-        self.status = PlanStatus.OPTIMAL
-        self.message = message
-        self.done = True
-
-    def iterate(self, budget: int) -> None:
-        """Advance by at most ``budget`` iterations (stops early on convergence)."""
-        for _ in range(max(budget, 0)):
-            if not self._iterate_once():
-                return
-
-    def _iterate_once(self) -> bool:
-        """One BCD iteration; False when the run has stopped (done, cancelled, timed out)."""
-        sc, opts = self.sc, self.opts
-        self.begin()
-        if self.done:
-            return False
-        if self.planner.stopping(self.token):
-            self.status = PlanStatus.CANCELLED
-            self.message = 'cancelled'
-            self.done = True
-            return False
-        if self.out_of_time():
-            self._time_up()
-            return False
-        self.iterations += 1
-        ts = time.perf_counter()
-        if self.phase == 'joint':
-            step = self.planner._cache.joint(sc.num_slots, opts.backend, accel_mode(sc))
-            try:
-                q_new = step.solve(sc, self.q, self.tau, self.eta,
-                                   **self._warm_start('joint'))[0]
-            except SubproblemError as err:
-                # fall back to the paper's trajectory step for the rest of the run
-                self.iterations -= 1
-                self.phase = 'bcd'
-                self.message = 'joint step failed ({}); continued with BCD'.format(err)
-                return True
-            self._step_taken(q_new, time.perf_counter() - ts, '')
-            return True
-        try:
-            q_new = self.step.solve(sc, self.q, self.tau, self.eta, opts.trust_region_m,
-                                    **self._warm_start('bcd'))
-        except SubproblemError as err:
-            q_new = self.planner._fallback_step(sc, self.q, self.tau, self.eta,
-                                                opts.trust_region_m, opts, err)
-            if q_new is None:
-                self.message = ('trajectory step failed on {} and on the fallback backend '
-                                '({}); kept the best plan found'.format(opts.backend, err))
-                if self.iterations == 1 and not self.ev.feasible:
-                    self.status = PlanStatus.SOLVER_ERROR
-                self.done = True
-                return False
-        self._step_taken(q_new, time.perf_counter() - ts,
-                         'no improving trajectory step (local optimum)')
-        return True
-
-    def out_of_time(self) -> bool:
-        """Tell whether the plan's ``time_limit_s`` (from its start ``t0``) has passed."""
-        return self.planner._clock() - self.t0 > self.opts.time_limit_s
-
-    def _time_up(self) -> None:
-        self.status = PlanStatus.TIME_LIMIT
-        self.message = 'time limit of {:g} s reached'.format(self.opts.time_limit_s)
-        self.done = True
-
-    def _warm_start(self, phase: str) -> dict:
-        """Keyword of the direct steps' solve: the run's warm start of that step kind."""
-        return {'warm': self.warm[phase]} if self.warm is not None and self.warm[phase] \
-            else {}
-
-    def _step_taken(self, q_new: np.ndarray, step_s: float, no_step_message: str) -> None:
-        """Line search towards the step's trajectory ``q_new``, then the stopping rule.
-
-        ``step_s`` is the step's time (for the timings); ``no_step_message`` the run's
-        message when no candidate improves (it has then converged).
-        """
-        self.trajectory_s += step_s
-        ts = time.perf_counter()
-        accepted = self._line_search(q_new)
-        self.tau_eta_s += time.perf_counter() - ts
-        if self.done:                # the time limit passed during the line search
-            if accepted is not None:
-                self._accept(accepted)
-            return
-        if accepted is None:
-            self.history.append(self.ev.objective_bits)
-            self._converged(no_step_message)
-            return
-        if self._small_change(self._accept(accepted)):
-            self._converged()
-
-    def _small_change(self, change: float) -> bool:
-        """Count small relative changes; True (stop) after ``patience`` in a row.
-
-        A change below ``converged_tolerance`` stops at once.
-        """
-        if change < self.opts.converged_tolerance:
-            return True
-        self.small_steps = self.small_steps + 1 if change < self.opts.tolerance else 0
-        return self.small_steps >= self.opts.patience
-
-    def _accept(self, accepted) -> float:
-        """Take an accepted candidate; return the relative objective change."""
-        q, tau, eta, ev_new = accepted
-        change = (ev_new.objective_bits - self.ev.objective_bits) / max(
-            abs(ev_new.objective_bits), 1e-300)
-        self.q, self.tau, self.eta, self.ev = q, tau, eta, ev_new
-        self.history.append(ev_new.objective_bits)
-        return change
-
-    def snap_transit_slots(self) -> bool:
-        """Move single 'transit' slots onto a neighbour's position when that pays.
-
-        SCA moves continuously, so a slot flown between two hover points (a harvesting point
-        and a backscattering point, say) stays a compromise even when the hop fits in one
-        step and the slot would be worth more at either end.  Each slot that hovers with
-        neither neighbour is tried at q_{n-1} and at q_{n+1} (when the speed limit allows),
-        with tau and eta re-optimised exactly; improvements are kept.  Returns True if the
-        plan changed.
-        """
-        if self.fixed_tau:
-            return False
-        sc, q = self.sc, self.q
-        n1 = q.shape[0]
-        if n1 < 3:
-            return False
-        gap_prev = np.linalg.norm(q[1:-1] - q[:-2], axis=1)
-        gap_next = np.linalg.norm(q[1:-1] - q[2:], axis=1)
-        hop = np.linalg.norm(q[2:] - q[:-2], axis=1)
-        transit = np.nonzero((gap_prev > 1e-3) & (gap_next > 1e-3)
-                             & (hop <= sc.step_m * (1.0 - 1e-9)))[0] + 1
-        changed = False
-        ts = time.perf_counter()
-        for n in transit[:SNAP_MAX_SLOTS]:
-            if self.out_of_time():
-                break
-            best = None
-            for neighbour in (n - 1, n + 1):
-                q_try = self.q.copy()
-                q_try[n] = q_try[neighbour]
-                tau, eta, ev = self._exact_blocks(q_try, self.tau, self.eta)
-                if ev.feasible and ev.objective_bits > (best[3].objective_bits if best
-                                                        else self.ev.objective_bits):
-                    best = (q_try, tau, eta, ev)
-            if best is not None:
-                self._accept(best)
-                changed = True
-        self.tau_eta_s += time.perf_counter() - ts
-        return changed
-
-    def _line_search(self, q_new: np.ndarray):
-        """Accept q_new, or a convex combination with the current path, if it improves.
-
-        When the full step improves, longer steps along the same direction (x2, x4) are tried
-        too: SCA steps shrink near the optimum because the minorants are conservative, and
-        extrapolation recovers much of that (every candidate is checked against the true
-        constraints, including the speed limit, before it is kept).  Not once the last step
-        changed the objective by less than ``tolerance``: the run is then stopping and the
-        longer steps rarely pay (CHANGELOG.md, performance item 25).
-        Once the time limit has passed, no further candidate is tried (the run stops with
-        the best candidate so far, or with its current plan).
-        """
-        lam = 1.0
-        for _ in range(12):
-            found = self._try(self.q + lam * (q_new - self.q) if lam != 1.0 else q_new)
-            if found is not None:
-                break
-            lam *= 0.5
-            if self.out_of_time():
-                self._time_up()
-                return None
-        else:
-            return None
-        if lam == 1.0 and self.small_steps == 0:
-            for factor in EXTRAPOLATION:
-                if self.out_of_time():
-                    self._time_up()
-                    break
-                longer = self._try(self.q + factor * (q_new - self.q))
-                if longer is None or longer[3].objective_bits <= found[3].objective_bits:
-                    break
-                found = longer
-        return found
-
-    def _try(self, q_try: np.ndarray):
-        """Exact tau/eta on q_try; the candidate if feasible and no worse, else None."""
-        tau, eta, ev = self._exact_blocks(q_try, self.tau, self.eta)
-        if ev.feasible and ev.objective_bits >= self.ev.objective_bits * (1.0 - 1e-12):
-            return q_try, tau, eta, ev
-        return None
-
-
-#: Step multipliers tried after an improving full SCA step (see _BcdRun._line_search).
-EXTRAPOLATION = (2.0, 4.0)
 
 #: Lower bound of the wall time of the work before the first time-limit check, per slot:
 #: the exact tau and eta of a start path (Planner.plan cannot return a plan without it).
@@ -793,72 +542,6 @@ def check_time_limit(num_slots: int, time_limit_s: float) -> None:
                                              largest_n))
 
 
-def best_rate_point(sc: Scenario) -> np.ndarray:
-    """Horizontal point maximising the backscatter rate R_d (min of d_su^2 d_ud^2).
-
-    Found by golden-section search on the source-destination segment, which contains the
-    minimiser of the product of the squared distances (moving off the segment
-    increases both factors).
-    """
-    a, b = sc.source_xy_m, sc.destination_xy_m
-    h2 = sc.altitude_m ** 2
-
-    def cost(s: float) -> float:
-        p = a + s * (b - a)
-        return (h2 + float(np.sum((p - a) ** 2))) * (h2 + float(np.sum((p - b) ** 2)))
-
-    ratio = (math.sqrt(5.0) - 1.0) / 2.0
-    # the product is symmetric about s = 1/2 and unimodal on each half: search the half
-    # nearer the source (which also harvests more)
-    lo, hi = 0.0, 0.5
-    for _ in range(60):
-        m1 = hi - ratio * (hi - lo)
-        m2 = lo + ratio * (hi - lo)
-        if cost(m1) <= cost(m2):
-            hi = m2
-        else:
-            lo = m1
-    s_best = 0.5 * (lo + hi)
-    return a + s_best * (b - a)
-
-
-def initial_paths(sc: Scenario, choice: str) -> list[np.ndarray]:
-    """Build the initial trajectories of ``solver.initial_trajectory`` (each (N + 1, 2)).
-
-    ``straight``: q_I -> q_F at constant speed; ``via_midpoint``: to the source-destination
-    midpoint and back; ``via_source``: to the source (best harvesting) and back;
-    ``via_best_rate``: to the point of highest backscatter rate; ``multi_start``: all four.
-    """
-    table = {
-        'straight': lambda: straight_line(sc),
-        'via_midpoint': lambda: via_point(sc, midpoint(sc)),
-        'via_source': lambda: via_point(sc, sc.source_xy_m),
-        'via_best_rate': lambda: via_point(sc, best_rate_point(sc)),
-    }
-    if choice == 'multi_start':
-        return [make() for make in table.values()]
-    return [table[choice]()]
-
-
-#: Initial paths whose waypoints all lie within this of an earlier one are the same start.
-SAME_START_M = 1e-4
-
-
-def distinct_paths(paths: list[np.ndarray]) -> list[np.ndarray]:
-    """Drop paths that repeat an earlier one to within SAME_START_M at every waypoint.
-
-    A BCD run is a deterministic function of its start, so a repeated start repeats the
-    run.  This happens when the point of highest backscatter rate is the source-destination
-    midpoint (for d_sd <= 2 H, e.g. the default scenario): via_best_rate is then
-    via_midpoint.
-    """
-    kept: list[np.ndarray] = []
-    for q in paths:
-        if not any(np.max(np.linalg.norm(q - k, axis=1)) <= SAME_START_M for k in kept):
-            kept.append(q)
-    return kept
-
-
 def plan_mission(cfg: Config, scheme: str = 'proposed', planner: Planner | None = None
                  ) -> PlanResult:
     """Plan the whole mission described by ``cfg`` (Algorithm 1 or 2 by harvest.model)."""
@@ -866,86 +549,12 @@ def plan_mission(cfg: Config, scheme: str = 'proposed', planner: Planner | None 
                                        SolverOptions.from_config(cfg))
 
 
-def remaining_scenario(sc: Scenario, previous: PlanResult, slot_index: int,
-                       position_xy_m, energy_j: float) -> Scenario:
-    """Scenario of the rest of the mission from slot ``slot_index`` at ``position_xy_m``.
+def __getattr__(name: str):
+    """Load ``replan`` and ``remaining_scenario`` from :mod:`.replanning` on first use.
 
-    The demand still to deliver and the cache credit of (P1:b) are reduced by what the
-    previous plan delivered (and received) in the slots already flown.  With an
-    acceleration limit the UB is taken to move at the previous plan's velocity of slot
-    k - 1 (``before_xy_m``, docs/model.md D11), not at rest.
+    That module builds on this one, so it cannot be imported at the top of this module.
     """
-    k = int(slot_index)
-    past = slice(0, k)
-    q_past = previous.q_xy_m[past]
-    delivered = float(np.sum(previous.tau[past] * sc.slot_s * sc.bandwidth_hz
-                             * np.log2(1.0 + downlink_snr(sc, q_past, previous.eta[past]))))
-    uplink = float(np.sum(previous.tau[past] * sc.slot_s * uplink_rate_bps(sc, q_past)))
-    credit = sc.cache_budget_bits + uplink - delivered
-    position = np.asarray(position_xy_m, dtype=float)
-    before = None
-    if sc.accel_step_m > 0.0 and k >= 1:
-        # the UB flies on at the previous plan's velocity of slot k - 1 (D11): q_{-1}
-        before = position - (previous.q_xy_m[k] - previous.q_xy_m[k - 1])
-    return sc.replace(start_xy_m=position, before_xy_m=before,
-                      num_slots=sc.num_slots - k,
-                      initial_energy_j=max(float(energy_j), 0.0),
-                      demand_bits=max(sc.demand_bits - delivered, 0.0),
-                      cache_credit_bits=max(credit, 0.0))
-
-
-def replan(cfg: Config, previous: PlanResult, slot_index: int, position_xy_m,
-           energy_j: float, planner: Planner | None = None) -> PlanResult:
-    """Re-optimise slots ``slot_index``..N from the current position and stored energy.
-
-    Returns a FULL-horizon plan (slots 0..N, same mission start): slots before
-    ``slot_index`` are copied from ``previous``, the rest are re-planned, warm-started from
-    the remaining part of ``previous``, with ``solver.replan_patience`` and
-    ``solver.replan_method`` instead of ``solver.patience`` and ``solver.method``.
-    ``evaluation``, ``status`` and ``objective_bits`` refer to the re-planned part;
-    ``first_slot`` says where it starts.
-    """
-    sc = Scenario.from_config(cfg)
-    k = int(slot_index)
-    if not 0 <= k < sc.num_slots:
-        raise ValueError('slot_index must be in [0, {}), got {}'.format(sc.num_slots, k))
-    if previous.q_xy_m.shape != (sc.num_slots + 1, 2):
-        raise ValueError('previous plan has {} positions, the configuration needs {}'.format(
-            previous.q_xy_m.shape[0], sc.num_slots + 1))
-    sub = remaining_scenario(sc, previous, k, position_xy_m, energy_j)
-    warm = _feasible_warm_start(sub, previous.q_xy_m[k:])
-    opts = dataclasses.replace(SolverOptions.from_config(cfg),
-                               patience=cfg.solver.replan_patience,
-                               method=cfg.solver.replan_method)
-    part = (planner or Planner()).plan(sub, 'proposed', opts, initial_q=warm)
-    part.q_xy_m = np.concatenate([previous.q_xy_m[:k], part.q_xy_m])
-    part.tau = np.concatenate([previous.tau[:k], part.tau])
-    part.eta = np.concatenate([previous.eta[:k], part.eta])
-    part.first_slot = k
-    part.history_bits = list(part.history_bits)
-    return part
-
-
-def _feasible_warm_start(sc: Scenario, planned: np.ndarray) -> np.ndarray:
-    """Make the rest of the previous plan a flyable warm start from the new position.
-
-    The previous plan's remaining waypoints start where the UB should have been; the offset
-    to where it is fades out linearly over the next slots.  Where that (or the solver
-    round-off a plan may carry, within the tolerance of the true-constraint check) makes a
-    step longer than V_max delta_t, the path is blended with the straight line to q_F just
-    enough to fly (:func:`enforce_speed`); the straight line itself only when nothing else
-    is flyable.
-    """
-    offset = sc.start_xy_m - planned[0]
-    dist = float(np.linalg.norm(offset))
-    n1 = planned.shape[0]
-    m = min(int(math.ceil(dist / max(0.5 * sc.step_m, 1e-9))) + 1, n1 - 1)
-    fade = np.clip(1.0 - np.arange(n1) / max(m, 1), 0.0, 1.0)[:, None]
-    warm = planned + fade * offset[None, :]
-    warm[0] = sc.start_xy_m
-    warm[-1] = sc.end_xy_m
-    warm = enforce_speed(warm, sc.step_m)
-    steps = np.linalg.norm(np.diff(warm, axis=0), axis=1)
-    if steps.size and np.max(steps) <= sc.step_m:
-        return warm
-    return straight_line(sc)
+    if name in ('replan', 'remaining_scenario'):
+        from . import replanning
+        return getattr(replanning, name)
+    raise AttributeError('module {!r} has no attribute {!r}'.format(__name__, name))

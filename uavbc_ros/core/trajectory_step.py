@@ -274,7 +274,7 @@ def enforce_speed(q: np.ndarray, step_m: float) -> np.ndarray:
     """Meet ||q_{n+1} - q_n|| <= V delta_t (eq. 1) by blending with the straight line.
 
     Interior-point solutions can exceed the bound by ~1e-9 m; a warm start built from an
-    earlier plan (planner._feasible_warm_start) can exceed it by more.  The path
+    earlier plan (replanning._feasible_warm_start) can exceed it by more.  The path
     (1 - lam) q + lam line, with line the straight line between the same end points (which is
     feasible whenever the problem is), has steps of at most (1 - lam) max_step + lam
     line_step, so the smallest such lam (with a margin) restores the bound exactly; for

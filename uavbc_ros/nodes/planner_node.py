@@ -66,7 +66,8 @@ from .ros_params import (config_from_node, declare_config_parameters,
 from ..core.config import Config, ConfigError, load_config
 from ..core.evaluate import delivered_bits_per_slot, evaluate_plan
 from ..core.model import energy_margin_j, Scenario
-from ..core.planner import plan_mission, Planner, replan
+from ..core.planner import plan_mission, Planner
+from ..core.replanning import replan
 from ..core.result import PlanResult, PlanStatus
 from ..core.slot_ipm import describe_backend
 
