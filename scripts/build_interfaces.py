@@ -38,7 +38,8 @@ REPO_ROOT = Path(__file__).resolve().parents[1]
 INTERFACES_DIR = REPO_ROOT / 'interfaces'
 #: Package name -> import check run after its install (in build order).
 PACKAGES = {
-    'uavbc_interfaces': 'from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped',
+    'uavbc_interfaces': 'from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped, '
+                        'Schedule',
     'px4_msgs': 'from px4_msgs.msg import OffboardControlMode, TrajectorySetpoint, '
                 'VehicleLocalPosition',
 }

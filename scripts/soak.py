@@ -100,8 +100,8 @@ def run(args) -> dict:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rosgraph_msgs.msg import Clock
-    from std_msgs.msg import Float64MultiArray
     from uavbc_interfaces.msg import Float64Stamped
+    from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
     from uavbc_ros.nodes import conversions as cv
     from uavbc_ros.nodes.qos import latched_qos, stream_qos
@@ -156,7 +156,7 @@ def run(args) -> dict:
     counted = [node.create_subscription(Float64Stamped, 'energy_j', on_energy, stream_qos()),
                node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, stream_qos())]
     node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, stream_qos())
-    node.create_subscription(Float64MultiArray, 'schedule', on_schedule, latched_qos())
+    node.create_subscription(ScheduleMsg, 'schedule', on_schedule, latched_qos())
     node.create_subscription(cv.Path, 'plan', on_plan, latched_qos())
     clock_pub = node.create_publisher(Clock, '/clock', 10)
     sim = {'t': SIM_START_S}

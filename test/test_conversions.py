@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.stamped import StampedSample
 from uavbc_ros.nodes import conversions as cv
@@ -71,9 +72,49 @@ def test_path_validation():
         cv.plan_to_path(q, 10.0, 0.0, 0.0)
 
 
-def test_schedule_layout_matches_contract():
+def test_schedule_message_is_labelled_and_pairs_with_its_path():
+    q, tau, eta = _plan(n_slots=3)
+    stamp_ns = 1_700_000_000_123_456_789      # beyond float seconds' ns resolution
+    msg = cv.schedule_to_msg(cv.Schedule(50.0, 0.5, 7, tau, eta, stamp_ns=stamp_ns,
+                                         frame_id='map'))
+    assert isinstance(msg, ScheduleMsg)
+    assert (msg.plan_id, msg.slot_s, msg.header.frame_id) == (7, 0.5, 'map')
+    assert cv.time_ns_from_msg(msg.header.stamp) == stamp_ns
+    assert cv.time_from_msg(msg.start_time) == 50.0
+    np.testing.assert_array_equal(msg.tau, tau)
+    np.testing.assert_array_equal(msg.eta, eta)
+    back = cv.schedule_from_msg(msg, eta_max=0.5, expected_slots=3)
+    assert (back.start_time_s, back.slot_s, back.plan_id, back.stamp_ns, back.frame_id) == (
+        50.0, 0.5, 7, stamp_ns, 'map')
+    path = cv.plan_to_path(q, 10.0, 50.0, 0.5, stamp_ns=stamp_ns)
+    plan = cv.path_to_plan(path)
+    assert plan.stamp_ns == back.stamp_ns and plan.start_time_s == back.start_time_s
+    # without a plan stamp, both are stamped with the mission start (the legacy stamps)
+    assert cv.path_to_plan(cv.plan_to_path(q, 10.0, 50.0, 0.5)).stamp_ns == 50_000_000_000
+    assert cv.schedule_from_msg(cv.schedule_to_msg(cv.Schedule(50.0, 0.5, 7, tau, eta))
+                                ).stamp_ns == 50_000_000_000
+
+
+@pytest.mark.parametrize('mutate, reason', [
+    (lambda m: m.tau.__setitem__(1, math.nan), 'tau must be finite'),
+    (lambda m: setattr(m, 'eta', list(m.eta)[:-1]), 'same length'),
+    (lambda m: setattr(m, 'tau', []), 'same length'),
+    (lambda m: m.tau.__setitem__(1, 1.5), r'tau\[1\]'),
+    (lambda m: m.eta.__setitem__(1, -0.1), r'eta\[1\]'),
+    (lambda m: setattr(m, 'slot_s', 0.0), 'slot_s'),
+    (lambda m: setattr(m, 'slot_s', math.inf), 'slot_s'),
+])
+def test_labelled_schedule_rejects_bad_messages(mutate, reason):
+    _, tau, eta = _plan(n_slots=3, seed=5)
+    msg = cv.schedule_to_msg(cv.Schedule(10.0, 0.5, 0, tau, eta, stamp_ns=11))
+    mutate(msg)
+    with pytest.raises(ValueError, match=reason):
+        cv.schedule_from_msg(msg)
+
+
+def test_legacy_schedule_layout_still_parses():
     _, tau, eta = _plan(n_slots=3)
-    msg = cv.schedule_to_msg(cv.Schedule(50.0, 0.5, 7, tau, eta))
+    msg = cv.schedule_to_array_msg(cv.Schedule(50.0, 0.5, 7, tau, eta))
     dims = msg.layout.dim
     assert [(d.label, d.size, d.stride) for d in dims] == [('tau_eta', 2, 8), ('slot', 4, 4)]
     assert msg.layout.data_offset == 3
@@ -91,11 +132,12 @@ def test_schedule_layout_matches_contract():
     assert back.slot_index(50.0) == 0
     assert back.slot_index(51.75) == 3
     assert back.slot_index(52.0) is None
+    assert back.stamp_ns is None    # the legacy layout has no plan stamp
 
 
 def _good_schedule_msg():
     _, tau, eta = _plan(n_slots=3, seed=5)
-    return cv.schedule_to_msg(cv.Schedule(10.0, 0.5, 0, tau, eta))
+    return cv.schedule_to_array_msg(cv.Schedule(10.0, 0.5, 0, tau, eta))
 
 
 @pytest.mark.parametrize('mutate, reason', [
@@ -112,7 +154,7 @@ def _good_schedule_msg():
     (lambda m: m.layout.dim.__setitem__(1, MultiArrayDimension(label='slot', size=4, stride=3)),
      'strides'),
 ])
-def test_schedule_rejects_bad_messages(mutate, reason):
+def test_legacy_schedule_rejects_bad_messages(mutate, reason):
     msg = _good_schedule_msg()
     data = list(msg.data)
     msg.data = data

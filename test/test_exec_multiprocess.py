@@ -23,8 +23,8 @@ import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
-from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.model import downlink_rate_bps, Scenario
@@ -106,7 +106,7 @@ def test_vehicle_channel_controller_execute_plan(processes):
                 got['adopted'].append(now())
     node.create_subscription(DiagnosticArray, 'diagnostics', on_diagnostics, stream_qos())
     plan_pub = node.create_publisher(cv.Path, 'plan', latched_qos())
-    sched_pub = node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+    sched_pub = node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
 
     def spin_until(predicate, timeout_s):
         end = time.monotonic() + timeout_s
@@ -185,13 +185,13 @@ def test_lockstep_execution_delivers_the_as_flown_bits(tmp_path):
         energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
         poses = probe.record('pose', PoseStamped, QoSProfile(depth=1000),
                              convert=cv.pose_from_msg)
-        adopted = probe.record('schedule/active', Float64MultiArray, latched_qos())
+        adopted = probe.record('schedule/active', ScheduleMsg, latched_qos())
         clock = LockstepClock(probe, ('vehicle_sim', 'channel_sim', 'backscatter_controller'))
         clock.start()
         start = clock.now_s + 0.5
         slot_s = cfg.scenario.slot_s
         plan_pub = probe.node.create_publisher(cv.Path, 'plan', latched_qos())
-        sched_pub = probe.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+        sched_pub = probe.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
         plan_pub.publish(cv.plan_to_path(result.q_xy_m, cfg.scenario.altitude_m, start, slot_s))
         sched_pub.publish(cv.schedule_to_msg(cv.Schedule(start, slot_s, 0, result.tau,
                                                          result.eta)))

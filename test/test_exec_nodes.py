@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Header
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import ConfigError, load_config
 from uavbc_ros.core.model import (downlink_rate_bps, harvest_power_w, Scenario,
@@ -57,7 +58,7 @@ class Recorder:
 
 def _latched_inputs(h, q, tau, eta, start_s=START_S, slot_s=0.5, plan_id=0, altitude_m=10.0):
     plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
-    sched_pub = h.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+    sched_pub = h.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
     plan_pub.publish(cv.plan_to_path(np.asarray(q, dtype=float), altitude_m, start_s, slot_s))
     sched_pub.publish(cv.schedule_to_msg(cv.Schedule(start_s, slot_s, plan_id,
                                                      np.asarray(tau, dtype=float),
@@ -308,6 +309,44 @@ def test_controller_lockstep_waits_for_the_channel_and_reports(harness):
     assert acks[-1] == ('backscatter_controller', pytest.approx(START_S + 0.1))
 
 
+def test_controller_pairs_plan_and_schedule_by_plan_stamp(harness):
+    """A replan's schedule waits for the Path with its plan stamp, in either order."""
+    h = harness
+    ctrl = _controller(h)
+    n = 4
+    plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
+    sched_pub = h.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
+    start_ns = int(round(START_S * 1e9))
+
+    def pair(plan_id, stamp_ns, tau):
+        return (cv.plan_to_path(np.zeros((n, 2)), 10.0, START_S, 0.5, stamp_ns=stamp_ns),
+                cv.schedule_to_msg(cv.Schedule(START_S, 0.5, plan_id, np.full(n, tau),
+                                               np.full(n, 0.1), stamp_ns=stamp_ns,
+                                               frame_id='map')))
+    plan0, sched0 = pair(0, start_ns, 0.5)
+    plan_pub.publish(plan0)
+    sched_pub.publish(sched0)
+    h.settle()
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None)
+    assert ctrl.slot_executor.schedule.plan_id == 0
+    # plan 1 (same t0, slot_s and N as plan 0: the old pairing could not tell them apart)
+    plan1, sched1 = pair(1, start_ns + 7, 0.25)
+    sched_pub.publish(sched1)           # the schedule first: it waits for its Path
+    h.spin_wall(0.3)
+    assert ctrl.slot_executor.schedule.plan_id == 0 and ctrl.rejections == 0
+    plan_pub.publish(plan1)
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule.plan_id == 1)
+    # plan 2: the Path first, then the schedule
+    plan2, sched2 = pair(2, start_ns + 9, 0.75)
+    plan_pub.publish(plan2)
+    h.spin_wall(0.3)
+    assert ctrl.slot_executor.schedule.plan_id == 1
+    sched_pub.publish(sched2)
+    assert h.wait_for(lambda: ctrl.slot_executor.schedule.plan_id == 2)
+    np.testing.assert_allclose(ctrl.slot_executor.schedule.tau, 0.75)
+    assert ctrl.rejections == 0, ctrl.last_rejection
+
+
 def test_controller_rejects_malformed_schedules_and_keeps_last_good(harness):
     h = harness
     ctrl = _controller(h)
@@ -331,18 +370,14 @@ def test_controller_rejects_malformed_schedules_and_keeps_last_good(harness):
         return ctrl.last_rejection
 
     def set_nan(msg):
-        data = list(msg.data)
-        data[4] = math.nan
-        msg.data = data
+        msg.tau[1] = math.nan
 
     def set_tau(msg):
-        data = list(msg.data)
-        data[3] = 1.5
-        msg.data = data
+        msg.tau[0] = 1.5
     assert 'finite' in send(np.full(n, 0.5), np.full(n, 0.2), mutate=set_nan)
     assert 'tau' in send(np.full(n, 0.5), np.full(n, 0.2), mutate=set_tau)
-    assert 'eta' in send(np.full(n, 0.5), np.full(n, 0.2), mutate=lambda m: m.data.__setitem__(
-        3 + n, 0.6))
+    assert 'eta' in send(np.full(n, 0.5), np.full(n, 0.2), mutate=lambda m: m.eta.__setitem__(
+        0, 0.6))
     assert '5 slots but the plan has 4 poses' in send(np.full(5, 0.5), np.full(5, 0.2))
     plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
     before = ctrl.rejections

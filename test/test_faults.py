@@ -29,8 +29,8 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from process_harness import LockstepClock, NodeProcess, Probe
 import pytest
-from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
@@ -88,7 +88,7 @@ class Io:
         self.diag = probe.record('diagnostics', DiagnosticArray, stream_qos(),
                                  convert=controller_diag)
         self.plans = probe.record('plan', cv.Path, latched_qos())
-        self.schedules = probe.record('schedule', Float64MultiArray, latched_qos())
+        self.schedules = probe.record('schedule', ScheduleMsg, latched_qos())
         self.poses_on = True
         self._next = 0.0
 
@@ -128,7 +128,7 @@ def test_pose_stream_stops_controller_falls_back_and_resumes(tmp_path, procs, pr
     n = 80
     start = probe.now_s()
     plan_pub = probe.node.create_publisher(cv.Path, 'plan', latched_qos())
-    sched_pub = probe.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+    sched_pub = probe.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
     plan_pub.publish(cv.plan_to_path(np.zeros((n, 2)), 10.0, start, 0.5))
     sched_pub.publish(cv.schedule_to_msg(cv.Schedule(start, 0.5, 0, np.ones(n),
                                                      np.full(n, 0.2))))
@@ -307,9 +307,9 @@ def test_twenty_percent_pose_drops_mission_completes(tmp_path, procs, probe):
     bits = probe.record('delivered_bits', Float64Stamped, stream_qos(),
                         convert=lambda m: (cv.time_from_msg(m.header.stamp), m.data))
     plans = probe.record('plan', cv.Path, latched_qos())
-    schedules = probe.record('schedule', Float64MultiArray, latched_qos())
+    schedules = probe.record('schedule', ScheduleMsg, latched_qos())
     diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
-    adopted = probe.record('schedule/active', Float64MultiArray, latched_qos())
+    adopted = probe.record('schedule/active', ScheduleMsg, latched_qos())
     clock = LockstepClock(probe, ('vehicle_sim', 'channel_sim', 'backscatter_controller'), t0)
     clock.start()
     # time stands still until the plan is there and the controller executes it (it
@@ -353,7 +353,7 @@ def test_clock_jumping_back_crashes_no_node(tmp_path, procs, probe):
     energy = probe.record('energy_j', Float64Stamped, stream_qos(), convert=lambda m: m.data)
     bits = probe.record('delivered_bits', Float64Stamped, stream_qos(), convert=lambda m: m.data)
     diags = probe.record('diagnostics', DiagnosticArray, stream_qos(), convert=controller_diag)
-    schedules = probe.record('schedule', Float64MultiArray, latched_qos())
+    schedules = probe.record('schedule', ScheduleMsg, latched_qos())
     clock = {'t': 100.0, 'wall': time.monotonic()}
 
     def tick():

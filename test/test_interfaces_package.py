@@ -18,7 +18,7 @@ import xml.etree.ElementTree as ET
 import rclpy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
-from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped, Schedule
 
 from uavbc_ros.analysis.bag import jazzy_typestore
 from uavbc_ros.analysis.interface_types import MSG_DEFINITIONS
@@ -58,6 +58,10 @@ def test_generated_classes_have_the_defined_fields():
         'header': 'std_msgs/Header', 'mode': 'uint8', 'eta': 'double', 'slot': 'int32',
         'plan_id': 'uint32'}
     assert (BackscatterCommand.MODE_HARVEST, BackscatterCommand.MODE_BACKSCATTER) == (0, 1)
+    assert Schedule.get_fields_and_field_types() == {
+        'header': 'std_msgs/Header', 'plan_id': 'uint32',
+        'start_time': 'builtin_interfaces/Time', 'slot_s': 'double',
+        'tau': 'sequence<double>', 'eta': 'sequence<double>'}
 
 
 def _command() -> BackscatterCommand:
@@ -69,20 +73,35 @@ def _command() -> BackscatterCommand:
     return msg
 
 
+def _schedule() -> Schedule:
+    msg = Schedule(plan_id=4, slot_s=0.5, tau=[0.0, 0.25, 1.0], eta=[0.1, 0.2, 0.0])
+    msg.header.stamp.sec = 1_700_000_000
+    msg.header.stamp.nanosec = 123_456_789
+    msg.header.frame_id = 'map'
+    msg.start_time.sec = 1_699_999_990
+    return msg
+
+
 def test_cdr_round_trip_between_rclpy_and_rosbags():
     """CDR from rclpy decodes with rosbags to the same values, and rosbags' CDR with rclpy."""
     typestore = jazzy_typestore()
     sample = Float64Stamped(data=-1.5e-7)
     sample.header.stamp.sec = 3
     for msg, name in ((_command(), 'uavbc_interfaces/msg/BackscatterCommand'),
-                      (sample, 'uavbc_interfaces/msg/Float64Stamped')):
+                      (sample, 'uavbc_interfaces/msg/Float64Stamped'),
+                      (_schedule(), 'uavbc_interfaces/msg/Schedule')):
         raw = serialize_message(msg)
         decoded = typestore.deserialize_cdr(raw, name)
         assert decoded.header.stamp.sec == msg.header.stamp.sec
         assert decoded.header.stamp.nanosec == msg.header.stamp.nanosec
         assert decoded.header.frame_id == msg.header.frame_id
         for field in msg.get_fields_and_field_types():
-            if field != 'header':
+            if field == 'start_time':
+                assert (decoded.start_time.sec, decoded.start_time.nanosec) == (
+                    msg.start_time.sec, msg.start_time.nanosec)
+            elif isinstance(msg, Schedule) and field in ('tau', 'eta'):
+                assert list(getattr(decoded, field)) == list(getattr(msg, field)), field
+            elif field != 'header':
                 assert getattr(decoded, field) == getattr(msg, field), field
         # padding bytes are unspecified in CDR (rclpy leaves them as they were), so the
         # bytes are compared through rclpy's decoder, not byte for byte

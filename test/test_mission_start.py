@@ -18,9 +18,9 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.evaluate import evaluate_plan
@@ -47,7 +47,7 @@ class Ros:
         self.executor.add_node(self.probe)
         self.nodes = []
         self.got = {'plan': [], 'schedule': [], 'plan/preview': [], 'diagnostics': []}
-        for topic, kind in (('plan', Path), ('schedule', Float64MultiArray),
+        for topic, kind in (('plan', Path), ('schedule', ScheduleMsg),
                             ('plan/preview', Path), ('diagnostics', DiagnosticArray)):
             self.probe.create_subscription(kind, topic, self.got[topic].append, LATCHED_QOS)
         self._thread = threading.Thread(target=self.executor.spin, daemon=True)

@@ -18,8 +18,8 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS
@@ -54,7 +54,7 @@ class Ros:
     def subscribe(self):
         """Late-joining subscriptions to the planner's latched topics."""
         self.probe.create_subscription(Path, 'plan', self.received['plan'].append, LATCHED_QOS)
-        self.probe.create_subscription(Float64MultiArray, 'schedule',
+        self.probe.create_subscription(ScheduleMsg, 'schedule',
                                        self.received['schedule'].append, LATCHED_QOS)
         self.probe.create_subscription(DiagnosticArray, 'diagnostics',
                                        self.received['diagnostics'].append, LATCHED_QOS)

@@ -22,7 +22,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile
-from std_msgs.msg import Float64MultiArray
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS
@@ -82,7 +82,7 @@ class Probe:
                              reliability=LATCHED_QOS.reliability,
                              durability=LATCHED_QOS.durability)
         self.node.create_subscription(PathMsg, 'plan', self.plans.append, several)
-        self.node.create_subscription(Float64MultiArray, 'schedule', self.schedules.append,
+        self.node.create_subscription(ScheduleMsg, 'schedule', self.schedules.append,
                                       several)
 
     def spin_until(self, predicate, timeout_s: float = 20.0) -> bool:

@@ -31,6 +31,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.analysis.bag import iter_raw, read_info
 from uavbc_ros.cli import main as uavbc_main
@@ -52,7 +53,7 @@ ENERGY = [0.0, 2e-6, 5e-6, 4e-6, 7e-6, 6e-6, 9e-6, 8e-6, 1.1e-5, 1.0e-5]
 DELIVERED = [0.0, 800.0, 2500.0, 4000.0, 9000.0]
 POSE_DY_M = 0.2
 N_POSES = 20
-TYPES = {'plan': PathMsg, 'schedule': Float64MultiArray, 'pose': PoseStamped,
+TYPES = {'plan': PathMsg, 'schedule': ScheduleMsg, 'pose': PoseStamped,
          'energy_j': Float64Stamped, 'delivered_bits': Float64Stamped,
          'backscatter/command': BackscatterCommand,
          'diagnostics': DiagnosticArray}

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.pose_gate import PoseGate
 from uavbc_ros.nodes import conversions as cv
@@ -91,7 +91,7 @@ def test_controller_rejects_bad_poses_and_keeps_backscattering_on_good_ones(harn
         diagnostics_period_s=0.1))
     n = 40
     plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
-    sched_pub = h.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+    sched_pub = h.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
     plan_pub.publish(cv.plan_to_path(np.zeros((n, 2)), 10.0, START_S, 0.5))
     sched_pub.publish(cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 0, np.ones(n),
                                                      np.full(n, 0.2))))
@@ -129,7 +129,7 @@ def test_controller_rejects_empty_and_malformed_paths_and_schedules(harness):
         buffer__capacity_j=1.0, buffer__initial_energy_j=1e-6))
     n = 4
     plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
-    sched_pub = h.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+    sched_pub = h.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
     plan_pub.publish(cv.plan_to_path(np.zeros((n, 2)), 10.0, START_S, 0.5))
     sched_pub.publish(cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 7, np.full(n, 0.5),
                                                      np.full(n, 0.2))))
@@ -151,23 +151,25 @@ def test_controller_rejects_empty_and_malformed_paths_and_schedules(harness):
     uneven = cv.plan_to_path(np.zeros((n, 2)), 10.0, START_S, 0.5)
     uneven.poses[2].header.stamp = cv.time_to_msg(START_S + 5.0)
     rejected(plan_pub, uneven, 'equally spaced')
-    rejected(sched_pub, Float64MultiArray(), 'schedule')
+    rejected(sched_pub, ScheduleMsg(), 'schedule')
     short = cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 8, np.full(n, 0.5), np.full(n, 0.2)))
-    short.data = list(short.data)[:-2]
-    rejected(sched_pub, short, 'schedule')
-    bad_layout = cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 8, np.full(n, 0.5),
-                                                np.full(n, 0.2)))
-    bad_layout.layout.dim = [MultiArrayDimension(label='x', size=1, stride=1)]
-    rejected(sched_pub, bad_layout, 'schedule')
+    short.eta = list(short.eta)[:-2]
+    rejected(sched_pub, short, 'same length')
+    nan_tau = cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 8, np.full(n, 0.5),
+                                             np.full(n, 0.2)))
+    nan_tau.tau = [0.5, math.nan, 0.5, 0.5]
+    rejected(sched_pub, nan_tau, 'tau must be finite')
     longer = cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 8, np.full(n + 3, 0.5),
                                             np.full(n + 3, 0.2)))
     rejected(sched_pub, longer, '7 slots but the plan has 4 poses')
+    # stamped as the plan's (same plan stamp) but with another start: inconsistent pair
     shifted = cv.schedule_to_msg(cv.Schedule(START_S + 0.3, 0.5, 8, np.full(n, 0.5),
-                                             np.full(n, 0.2)))
+                                             np.full(n, 0.2),
+                                             stamp_ns=int(round(START_S * 1e9))))
     rejected(sched_pub, shifted, 'differ from the plan stamps')
     negative_slot = cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 8, np.full(n, 0.5),
                                                    np.full(n, 0.2)))
-    negative_slot.data = [START_S, -0.5] + list(negative_slot.data)[2:]
+    negative_slot.slot_s = -0.5
     rejected(sched_pub, negative_slot, 'slot')
     # the node still runs on the last good schedule and accepts a good one
     sched_pub.publish(cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 9, np.full(n, 0.1),

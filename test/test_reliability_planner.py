@@ -17,9 +17,9 @@ from process_harness import NodeProcess, Probe
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import latched_qos, sensor_qos, stream_qos
@@ -61,7 +61,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
     probe = Probe('planner_probe')
     try:
         plans = probe.record('plan', cv.Path, latched_qos())
-        got = probe.record('schedule', Float64MultiArray, latched_qos(),
+        got = probe.record('schedule', ScheduleMsg, latched_qos(),
                            convert=schedule_or_none)
 
         class Good:
@@ -78,7 +78,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
         pose_pub = probe.node.create_publisher(PoseStamped, 'pose', sensor_qos())
         energy_pub = probe.node.create_publisher(Float64Stamped, 'energy_j', stream_qos())
         plan_pub = probe.node.create_publisher(cv.Path, 'plan', latched_qos())
-        sched_pub = probe.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+        sched_pub = probe.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
         probe.spin_until(lambda: pose_pub.get_subscription_count() > 0
                          and energy_pub.get_subscription_count() > 0, 20.0)
 
@@ -95,7 +95,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
         empty = cv.Path()
         empty.header.frame_id = 'map'
         plan_pub.publish(empty)
-        sched_pub.publish(Float64MultiArray(data=[1.0, 2.0]))
+        sched_pub.publish(ScheduleMsg(tau=[1.0, 2.0]))
 
         def rejected(topic):
             values = [d for _, d in diags if d is not None]
@@ -118,7 +118,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
         # the latched plan is unchanged: a late subscriber gets plan 0
         late = Probe('late_probe')
         try:
-            late_sched = late.record('schedule', Float64MultiArray, latched_qos(),
+            late_sched = late.record('schedule', ScheduleMsg, latched_qos(),
                                      convert=schedule_or_none)
             assert late.spin_until(lambda: any(s is not None and s.plan_id == first.plan_id
                                                for _, s in late_sched), 20.0)

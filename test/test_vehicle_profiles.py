@@ -25,8 +25,8 @@ import numpy as np
 from process_harness import Probe
 import pytest
 from rclpy.qos import qos_profile_sensor_data
-from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.frames import SetpointYaw, YAW_MODES
 from uavbc_ros.core.vehicle_profiles import get_profile, PROFILES, VEHICLES
@@ -175,7 +175,7 @@ def test_profile_flies_the_plan_and_backscatters(tmp_path, probe, name):
                                                   pose_args.ros_arguments()[:2]), tmp_path))
         plans = probe.record('plan', PathMsg, latched_qos(),
                              convert=lambda m: cv.path_to_plan(m))
-        schedules = probe.record('schedule', Float64MultiArray, latched_qos(),
+        schedules = probe.record('schedule', ScheduleMsg, latched_qos(),
                                  convert=cv.schedule_from_msg)
         poses = probe.record(profile.pose_topic, PoseStamped, qos_profile_sensor_data,
                              convert=lambda m: (cv.time_from_msg(m.header.stamp),

@@ -34,7 +34,8 @@ uavbc_drop_missing_include_dirs(std_msgs builtin_interfaces)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Float64Stamped.msg"
   "msg/BackscatterCommand.msg"
-  DEPENDENCIES std_msgs
+  "msg/Schedule.msg"
+  DEPENDENCIES std_msgs builtin_interfaces
 )
 
 ament_export_dependencies(rosidl_default_runtime)

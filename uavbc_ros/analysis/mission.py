@@ -7,7 +7,10 @@ path from the plan, and the number of replans.
 
 Time bases: every ``*_t_s`` array of :class:`MissionData` is the bag timestamp (the
 recorder's receive time, ROS time) in seconds; pose and plan stamps are the header stamps
-(ROS time).  Mission time is ROS time minus the mission start of the schedule (data[0]).
+(ROS time).  Mission time is ROS time minus the mission start of the schedule
+(``start_time``; ``data[0]`` in the legacy Float64MultiArray layout).  The final plan is
+the plan whose ``header.stamp`` is the final schedule's plan stamp (bags of the legacy
+layout, without plan stamps: the last plan received).
 
 The planned bits use the core model: sum_n tau_n delta_t R_d(q_n, eta_n) (P1:a, Lemma 1) on
 the final plan and schedule, which are full-horizon (past slots as flown/planned).
@@ -44,16 +47,24 @@ _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?')
 
 @dataclasses.dataclass
 class PlanRecord:
-    """One ``plan`` message: receive time, pose stamps (N + 1,) and positions (N + 1, 3)."""
+    """One ``plan`` message: receive time, pose stamps (N + 1,) and positions (N + 1, 3).
+
+    ``stamp_ns`` is the Path's ``header.stamp`` [ns] (the plan stamp; the mission start in
+    bags of the legacy layout).
+    """
 
     t_s: float
     stamps_s: np.ndarray
     xyz_m: np.ndarray
+    stamp_ns: int | None = None
 
 
 @dataclasses.dataclass
 class ScheduleRecord:
-    """One ``schedule`` message (layout of the topic contract)."""
+    """One ``schedule`` message (uavbc_interfaces/Schedule or the legacy array layout).
+
+    ``stamp_ns`` is the plan stamp [ns] (``header.stamp``), None in the legacy layout.
+    """
 
     t_s: float
     start_s: float
@@ -61,6 +72,7 @@ class ScheduleRecord:
     plan_id: int
     tau: np.ndarray
     eta: np.ndarray
+    stamp_ns: int | None = None
 
 
 @dataclasses.dataclass
@@ -95,7 +107,12 @@ class MissionData:
 
     @property
     def final_plan(self) -> PlanRecord | None:
-        """Last plan received."""
+        """Plan of the final schedule (same plan stamp), else the last plan received."""
+        sched = self.final_schedule
+        if sched is not None and sched.stamp_ns is not None:
+            for plan in reversed(self.plans):
+                if plan.stamp_ns == sched.stamp_ns:
+                    return plan
         return self.plans[-1] if self.plans else None
 
     @property
@@ -153,16 +170,35 @@ ALTITUDE_LIMIT_M = SCHEMA['scenario.altitude_m'].high
 SLOT_LIMIT_S = SCHEMA['scenario.slot_s'].high
 
 
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def _parse_schedule(msg: Any, t_s: float) -> ScheduleRecord:
-    data = np.asarray(msg.data, dtype=float)
-    dims = list(msg.layout.dim)
-    n1 = int(dims[1].size) if len(dims) == 2 else (data.size - 3) // 2
-    offset = int(msg.layout.data_offset) or 3
-    if n1 < 1 or data.size != offset + 2 * n1 or not np.all(np.isfinite(data)):
-        raise ValueError('schedule with {} values does not match its layout (N + 1 = {})'
-                         .format(data.size, n1))
-    start_s, slot_s = float(data[0]), float(data[1])
-    tau, eta = data[offset:offset + n1].copy(), data[offset + n1:offset + 2 * n1].copy()
+    if hasattr(msg, 'tau'):
+        # uavbc_interfaces/Schedule: labelled fields
+        tau = np.asarray(msg.tau, dtype=float).copy()
+        eta = np.asarray(msg.eta, dtype=float).copy()
+        start_s, slot_s = _time_s(msg.start_time), float(msg.slot_s)
+        if tau.size < 1 or tau.size != eta.size:
+            raise ValueError('schedule has {} tau and {} eta values, needs N + 1 >= 1 of '
+                             'each'.format(tau.size, eta.size))
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(eta))
+                and math.isfinite(slot_s)):
+            raise ValueError('schedule values must be finite')
+        plan_id, stamp_ns = int(msg.plan_id), _stamp_ns(msg.header.stamp)
+    else:
+        # legacy std_msgs/Float64MultiArray: [t0, slot_s, plan_id, tau..., eta...]
+        data = np.asarray(msg.data, dtype=float)
+        dims = list(msg.layout.dim)
+        n1 = int(dims[1].size) if len(dims) == 2 else (data.size - 3) // 2
+        offset = int(msg.layout.data_offset) or 3
+        if n1 < 1 or data.size != offset + 2 * n1 or not np.all(np.isfinite(data)):
+            raise ValueError('schedule with {} values does not match its layout (N + 1 = {})'
+                             .format(data.size, n1))
+        start_s, slot_s = float(data[0]), float(data[1])
+        tau, eta = data[offset:offset + n1].copy(), data[offset + n1:offset + 2 * n1].copy()
+        plan_id, stamp_ns = int(round(data[2])), None
     if not 0.0 < slot_s <= SLOT_LIMIT_S:
         raise ValueError('schedule slot_s = {:g} s is outside (0, {:g}] s'.format(
             slot_s, SLOT_LIMIT_S))
@@ -174,8 +210,8 @@ def _parse_schedule(msg: Any, t_s: float) -> ScheduleRecord:
     if eta.min() < 0.0 or eta.max() >= 1.0:
         raise ValueError('schedule eta outside [0, 1) (min {:g}, max {:g})'.format(
             eta.min(), eta.max()))
-    return ScheduleRecord(t_s=t_s, start_s=start_s, slot_s=slot_s,
-                          plan_id=int(round(data[2])), tau=tau, eta=eta)
+    return ScheduleRecord(t_s=t_s, start_s=start_s, slot_s=slot_s, plan_id=plan_id,
+                          tau=tau, eta=eta, stamp_ns=stamp_ns)
 
 
 def _check_position(xyz: np.ndarray, what: str) -> None:
@@ -258,7 +294,8 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
             raise ValueError('plan altitudes must be > 0')
         if np.any(np.diff(stamps) <= 0.0):
             raise ValueError('plan pose stamps must increase')
-        data.plans.append(PlanRecord(t_s=t_s, stamps_s=stamps, xyz_m=xyz))
+        data.plans.append(PlanRecord(t_s=t_s, stamps_s=stamps, xyz_m=xyz,
+                                     stamp_ns=_stamp_ns(msg.header.stamp)))
     elif rel == 'schedule':
         data.schedules.append(_parse_schedule(msg, t_s))
     elif rel == 'pose':

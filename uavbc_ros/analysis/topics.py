@@ -61,7 +61,8 @@ FLOAT64 = 'std_msgs/msg/Float64'
 #: Every topic a mission records, in the order of the contract.
 MISSION_TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec('plan', 'nav_msgs/msg/Path', 'latched'),
-    TopicSpec('schedule', 'std_msgs/msg/Float64MultiArray', 'latched'),
+    TopicSpec('schedule', 'uavbc_interfaces/msg/Schedule', 'latched',
+              ('std_msgs/msg/Float64MultiArray',)),
     TopicSpec('pose', 'geometry_msgs/msg/PoseStamped', 'sensor'),
     TopicSpec('harvested_power_w', STAMPED, 'reliable', (FLOAT64,)),
     TopicSpec('rate_bps', STAMPED, 'reliable', (FLOAT64,)),

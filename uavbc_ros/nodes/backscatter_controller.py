@@ -8,7 +8,7 @@ backscatter phase it cannot pay for is shortened and the shortened time is repor
 logic is :class:`uavbc_ros.core.executor_schedule.SlotExecutor` (no rclpy); this node feeds it
 ROS time and messages.
 
-Subscribes: ``plan`` (nav_msgs/Path) and ``schedule`` (std_msgs/Float64MultiArray), both
+Subscribes: ``plan`` (nav_msgs/Path) and ``schedule`` (uavbc_interfaces/Schedule), both
 reliable transient_local; ``pose`` (geometry_msgs/PoseStamped, QoS ``pose_qos``);
 ``harvested_power_w`` and ``rate_bps`` (uavbc_interfaces/Float64Stamped, from
 ``channel_sim`` or a real front end; each sample is integrated over the time it refers to,
@@ -31,7 +31,9 @@ Malformed schedules or paths (layout, NaN, tau outside [0, 1], eta outside [0, e
 schedule length or timing different from the plan's) are rejected with a logged reason and
 the last good schedule stays in force.  A schedule whose plan has not arrived yet is
 adopted; once a plan is known, a schedule and a plan are adopted together only when they
-match (the pair of a replan may arrive in either order).
+are the same plan: the schedule's ``header.stamp`` (the plan stamp) equals the Path's, and
+start, slot and N agree (the pair of a replan may arrive in either order; a part whose
+counterpart has not arrived yet waits, without a rejection).
 """
 
 from __future__ import annotations
@@ -43,8 +45,8 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
 from .lockstep import LOCKSTEP_FIELD, LockstepStepper
@@ -144,13 +146,15 @@ class BackscatterController(PoseRejections, Node):
         # The pair being executed, re-offered latched so that a planner restarted after a
         # crash (whose own latched samples died with it) can resume the mission.
         self._pub_active_plan = self.create_publisher(Path, 'plan/active', latched_qos())
-        self._pub_active_schedule = self.create_publisher(Float64MultiArray, 'schedule/active',
+        self._pub_active_schedule = self.create_publisher(ScheduleMsg, 'schedule/active',
                                                           latched_qos())
         self._candidate_plan_msg: Path | None = None
-        self._candidate_schedule_msg: Float64MultiArray | None = None
+        self._candidate_schedule_msg: ScheduleMsg | None = None
+        # plan stamps [ns] of the candidate and of the active schedule (None: unknown)
+        self._candidate_stamp_ns: int | None = None
+        self._active_stamp_ns: int | None = None
         self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
-        self.create_subscription(Float64MultiArray, 'schedule', self._on_schedule,
-                                 latched_qos())
+        self.create_subscription(ScheduleMsg, 'schedule', self._on_schedule, latched_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
         self.create_subscription(Float64Stamped, 'harvested_power_w', self._on_harvest,
@@ -208,7 +212,7 @@ class BackscatterController(PoseRejections, Node):
         self._candidate_plan_msg = msg
         self._try_adopt()
 
-    def _on_schedule(self, msg: Float64MultiArray) -> None:
+    def _on_schedule(self, msg: ScheduleMsg) -> None:
         try:
             parsed = cv.schedule_from_msg(msg, eta_max=self._eta_max)
             schedule = validate_schedule(
@@ -219,7 +223,14 @@ class BackscatterController(PoseRejections, Node):
             return
         self._candidate_schedule = schedule
         self._candidate_schedule_msg = msg
+        self._candidate_stamp_ns = parsed.stamp_ns
         self._try_adopt()
+
+    @staticmethod
+    def _other_plan(stamp_ns: int | None, plan: cv.PathPlan) -> bool:
+        """Whether a schedule stamped ``stamp_ns`` belongs to another plan than ``plan``."""
+        return stamp_ns is not None and plan.stamp_ns is not None and \
+            stamp_ns != plan.stamp_ns
 
     def _mismatch(self, schedule: Schedule, plan: cv.PathPlan) -> str | None:
         if schedule.num_slots != plan.num_slots + 1:
@@ -237,11 +248,15 @@ class BackscatterController(PoseRejections, Node):
         schedule, plan = self._candidate_schedule, self._candidate_plan
         if schedule is None:
             active = self._slots.schedule
-            if plan is not None and active is not None and self._mismatch(active, plan) is None:
+            if plan is not None and active is not None and \
+                    not self._other_plan(self._active_stamp_ns, plan) and \
+                    self._mismatch(active, plan) is None:
                 self._plan = plan
                 self._pub_active_plan.publish(self._candidate_plan_msg)
             return
         if plan is not None:
+            if self._other_plan(self._candidate_stamp_ns, plan):
+                return      # the other part of this pair has not arrived yet: wait for it
             reason = self._mismatch(schedule, plan)
             if reason is not None:
                 # Keep both candidates: the matching counterpart of a replan may follow.
@@ -251,6 +266,7 @@ class BackscatterController(PoseRejections, Node):
         self._slots.set_schedule(schedule)
         self._plan = plan
         self._candidate_schedule = None
+        self._active_stamp_ns = self._candidate_stamp_ns
         self._pub_active_schedule.publish(self._candidate_schedule_msg)
         if plan is not None:
             self._pub_active_plan.publish(self._candidate_plan_msg)

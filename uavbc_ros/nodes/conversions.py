@@ -26,10 +26,11 @@ from nav_msgs.msg import Path
 import numpy as np
 from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from ..core.stamped import StampedSample
 
-#: Layout constants of the ``schedule`` topic (see docs/interfaces.md).
+#: Layout constants of the legacy Float64MultiArray ``schedule`` (see docs/interfaces.md).
 SCHEDULE_HEADER_LEN = 3
 SCHEDULE_DIM_LABELS = ('tau_eta', 'slot')
 #: Layout constants of the ``backscatter/command`` topic.
@@ -59,12 +60,27 @@ def time_from_msg(msg: Time) -> float:
     return float(msg.sec) + float(msg.nanosec) * 1e-9
 
 
+def time_to_msg_ns(t_ns: int) -> Time:
+    """ROS time in integer nanoseconds -> builtin_interfaces/Time (exact); >= 0 only."""
+    t_ns = int(t_ns)
+    if t_ns < 0:
+        raise ValueError('time must be >= 0 ns, got {}'.format(t_ns))
+    return Time(sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000)
+
+
+def time_ns_from_msg(msg: Time) -> int:
+    """builtin_interfaces/Time -> integer nanoseconds (exact, for pairing by stamp)."""
+    return int(msg.sec) * 1_000_000_000 + int(msg.nanosec)
+
+
 # --- plan <-> nav_msgs/Path -------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class PathPlan:
     """Trajectory part of a plan as carried by the ``plan`` topic.
 
     ``q_xy_m`` has shape (N + 1, 2); pose n is stamped ``start_time_s + n * slot_s``.
+    ``stamp_ns`` is the Path's ``header.stamp`` in ns: the plan stamp, equal to the stamp of
+    the schedule of the same plan (in bags of the legacy layout it is the mission start).
     """
 
     q_xy_m: np.ndarray
@@ -72,6 +88,7 @@ class PathPlan:
     start_time_s: float
     slot_s: float
     frame_id: str = DEFAULT_FRAME_ID
+    stamp_ns: int | None = None
 
     @property
     def num_slots(self) -> int:
@@ -80,18 +97,20 @@ class PathPlan:
 
 
 def plan_to_path(q_xy_m: np.ndarray, altitude_m: float, start_time_s: float, slot_s: float,
-                 frame_id: str = DEFAULT_FRAME_ID) -> Path:
+                 frame_id: str = DEFAULT_FRAME_ID, stamp_ns: int | None = None) -> Path:
     """Plan positions q_0..q_N -> nav_msgs/Path at z = altitude, pose n at start + n slot_s.
 
-    The path header is stamped with the mission start.  Orientation is identity (the model
-    has no heading).
+    The path header is stamped with the plan stamp ``stamp_ns`` (the schedule of the same
+    plan carries the same stamp), or with the mission start when None.  Orientation is
+    identity (the model has no heading).
     """
     q = _check_xy_array(q_xy_m, 'q_xy_m')
     _check_positive(slot_s, 'slot_s')
     _check_finite(altitude_m, 'altitude_m')
     msg = Path()
     msg.header.frame_id = frame_id
-    msg.header.stamp = time_to_msg(start_time_s)
+    msg.header.stamp = (time_to_msg(start_time_s) if stamp_ns is None
+                        else time_to_msg_ns(stamp_ns))
     poses = []
     for n, (x, y) in enumerate(q):
         pose = PoseStamped()
@@ -134,16 +153,19 @@ def path_to_plan(msg: Path, expected_frame: str | None = DEFAULT_FRAME_ID,
     if np.ptp(xyz[:, 2]) > 1e-6:
         raise ValueError('plan poses must share one altitude')
     return PathPlan(q_xy_m=xyz[:, :2].copy(), altitude_m=float(xyz[0, 2]),
-                    start_time_s=float(stamps[0]), slot_s=slot_s, frame_id=frame)
+                    start_time_s=float(stamps[0]), slot_s=slot_s, frame_id=frame,
+                    stamp_ns=time_ns_from_msg(msg.header.stamp))
 
 
-# --- schedule <-> Float64MultiArray -----------------------------------------------------
+# --- schedule <-> uavbc_interfaces/Schedule (and the legacy Float64MultiArray) --------
 @dataclasses.dataclass(frozen=True)
 class Schedule:
     """Time-splitting ratios and reflection coefficients of a plan (``schedule`` topic).
 
     ``tau`` and ``eta`` have shape (N + 1,); ``start_time_s`` is the mission start (ROS time,
-    s); ``plan_id`` increments on every replan.
+    s); ``plan_id`` increments on every replan.  ``stamp_ns`` is the plan stamp (ROS time in
+    ns, equal to the ``header.stamp`` of the plan's nav_msgs/Path; None when read from the
+    legacy Float64MultiArray layout, which has none) and ``frame_id`` the plan's frame.
     """
 
     start_time_s: float
@@ -151,6 +173,8 @@ class Schedule:
     plan_id: int
     tau: np.ndarray
     eta: np.ndarray
+    stamp_ns: int | None = None
+    frame_id: str = ''
 
     @property
     def num_slots(self) -> int:
@@ -167,13 +191,7 @@ class Schedule:
         return slot_index_at(t_s, self.start_time_s, self.slot_s, self.num_slots)
 
 
-def schedule_to_msg(schedule: Schedule) -> Float64MultiArray:
-    """:class:`Schedule` -> std_msgs/Float64MultiArray with the contract layout.
-
-    ``layout.dim = [tau_eta (size 2, stride 2 (N + 1)), slot (size N + 1, stride N + 1)]``,
-    ``data_offset = 3``; ``data = [start_time_s, slot_s, plan_id, tau_0..tau_N,
-    eta_0..eta_N]``.
-    """
+def _checked_schedule_arrays(schedule: Schedule) -> tuple[np.ndarray, np.ndarray]:
     tau = _check_ratio_array(schedule.tau, 'tau', 1.0)
     eta = _check_ratio_array(schedule.eta, 'eta', 1.0, high_open=True)
     if tau.shape != eta.shape:
@@ -181,6 +199,38 @@ def schedule_to_msg(schedule: Schedule) -> Float64MultiArray:
             tau.size, eta.size))
     _check_positive(schedule.slot_s, 'slot_s')
     _check_finite(schedule.start_time_s, 'start_time_s')
+    return tau, eta
+
+
+def schedule_to_msg(schedule: Schedule) -> ScheduleMsg:
+    """:class:`Schedule` -> uavbc_interfaces/Schedule (the ``schedule`` topic).
+
+    ``header.stamp`` = the plan stamp ``stamp_ns`` (the mission start when None),
+    ``header.frame_id`` = ``frame_id``; ``start_time`` = the mission start.
+    """
+    tau, eta = _checked_schedule_arrays(schedule)
+    msg = ScheduleMsg()
+    msg.header.frame_id = schedule.frame_id
+    msg.header.stamp = (time_to_msg(schedule.start_time_s) if schedule.stamp_ns is None
+                        else time_to_msg_ns(schedule.stamp_ns))
+    if int(schedule.plan_id) < 0:
+        raise ValueError('plan_id must be >= 0, got {!r}'.format(schedule.plan_id))
+    msg.plan_id = int(schedule.plan_id) & 0xFFFFFFFF
+    msg.start_time = time_to_msg(schedule.start_time_s)
+    msg.slot_s = float(schedule.slot_s)
+    msg.tau = tau.tolist()
+    msg.eta = eta.tolist()
+    return msg
+
+
+def schedule_to_array_msg(schedule: Schedule) -> Float64MultiArray:
+    """:class:`Schedule` -> the legacy std_msgs/Float64MultiArray layout (older bags).
+
+    ``layout.dim = [tau_eta (size 2, stride 2 (N + 1)), slot (size N + 1, stride N + 1)]``,
+    ``data_offset = 3``; ``data = [start_time_s, slot_s, plan_id, tau_0..tau_N,
+    eta_0..eta_N]``.
+    """
+    tau, eta = _checked_schedule_arrays(schedule)
     n1 = int(tau.size)
     msg = Float64MultiArray()
     msg.layout.dim = [
@@ -194,14 +244,47 @@ def schedule_to_msg(schedule: Schedule) -> Float64MultiArray:
     return msg
 
 
-def schedule_from_msg(msg: Float64MultiArray, eta_max: float | None = None,
-                      expected_slots: int | None = None) -> Schedule:
-    """std_msgs/Float64MultiArray of the ``schedule`` topic -> :class:`Schedule`, validated.
+def _checked_schedule(start_s: float, slot_s: float, plan_id: float, tau: np.ndarray,
+                      eta: np.ndarray, eta_max: float | None, expected_slots: int | None,
+                      stamp_ns: int | None, frame_id: str) -> Schedule:
+    if tau.size < 1 or tau.size != eta.size:
+        raise ValueError('schedule tau and eta must have the same length N + 1 >= 1, got '
+                         '{} and {}'.format(tau.size, eta.size))
+    n1 = int(tau.size)
+    if expected_slots is not None and n1 != expected_slots + 1:
+        raise ValueError('schedule must have N + 1 = {} slots, got {}'.format(
+            expected_slots + 1, n1))
+    if not (math.isfinite(start_s) and start_s >= 0.0):
+        raise ValueError('schedule start time must be >= 0 s, got {!r}'.format(start_s))
+    _check_positive(slot_s, 'slot_s')
+    if not math.isfinite(plan_id) or plan_id < 0 or not float(plan_id).is_integer():
+        raise ValueError('schedule plan_id must be a whole number >= 0, got {!r}'.format(
+            plan_id))
+    _check_ratio_array(tau, 'tau', 1.0)
+    if eta_max is None:
+        _check_ratio_array(eta, 'eta', 1.0, high_open=True)
+    else:
+        _check_ratio_array(eta, 'eta', eta_max + 1e-12)
+    return Schedule(start_time_s=float(start_s), slot_s=float(slot_s), plan_id=int(plan_id),
+                    tau=tau, eta=eta, stamp_ns=stamp_ns, frame_id=frame_id)
 
-    Checks the layout (labels, sizes, strides, data_offset), the data length 3 + 2 (N + 1),
-    finiteness, slot_s > 0, start time >= 0, plan_id a whole number >= 0, tau in [0, 1] and
-    eta in [0, eta_max] (or [0, 1) when eta_max is None); ``expected_slots`` checks N.
+
+def schedule_from_msg(msg, eta_max: float | None = None,
+                      expected_slots: int | None = None) -> Schedule:
+    """``schedule`` message -> :class:`Schedule`, validated.
+
+    Accepts uavbc_interfaces/Schedule and the legacy std_msgs/Float64MultiArray layout
+    (labels, sizes, strides, data_offset 3, data length 3 + 2 (N + 1)).  Checks
+    finiteness, slot_s > 0, start time >= 0, plan_id a whole number >= 0, tau and eta of
+    one length N + 1, tau in [0, 1] and eta in [0, eta_max] (or [0, 1) when eta_max is
+    None); ``expected_slots`` checks N.
     """
+    if hasattr(msg, 'tau'):
+        tau = np.asarray(msg.tau, dtype=float).copy()
+        eta = np.asarray(msg.eta, dtype=float).copy()
+        return _checked_schedule(time_from_msg(msg.start_time), float(msg.slot_s),
+                                 float(msg.plan_id), tau, eta, eta_max, expected_slots,
+                                 time_ns_from_msg(msg.header.stamp), msg.header.frame_id)
     dims = list(msg.layout.dim)
     if len(dims) != 2 or tuple(d.label for d in dims) != SCHEDULE_DIM_LABELS:
         raise ValueError('schedule layout must have dims labelled {}, got {}'.format(
@@ -220,25 +303,11 @@ def schedule_from_msg(msg: Float64MultiArray, eta_max: float | None = None,
             SCHEDULE_HEADER_LEN + 2 * n1, data.size))
     if not np.all(np.isfinite(data)):
         raise ValueError('schedule data must be finite (no NaN or inf)')
-    if expected_slots is not None and n1 != expected_slots + 1:
-        raise ValueError('schedule must have N + 1 = {} slots, got {}'.format(
-            expected_slots + 1, n1))
     start_s, slot_s, plan_id = data[:SCHEDULE_HEADER_LEN]
-    if start_s < 0.0:
-        raise ValueError('schedule start time must be >= 0 s, got {!r}'.format(start_s))
-    _check_positive(slot_s, 'slot_s')
-    if plan_id < 0 or not float(plan_id).is_integer():
-        raise ValueError('schedule plan_id must be a whole number >= 0, got {!r}'.format(
-            plan_id))
     tau = data[SCHEDULE_HEADER_LEN:SCHEDULE_HEADER_LEN + n1].copy()
     eta = data[SCHEDULE_HEADER_LEN + n1:].copy()
-    _check_ratio_array(tau, 'tau', 1.0)
-    if eta_max is None:
-        _check_ratio_array(eta, 'eta', 1.0, high_open=True)
-    else:
-        _check_ratio_array(eta, 'eta', eta_max + 1e-12)
-    return Schedule(start_time_s=float(start_s), slot_s=float(slot_s), plan_id=int(plan_id),
-                    tau=tau, eta=eta)
+    return _checked_schedule(float(start_s), float(slot_s), float(plan_id), tau, eta,
+                             eta_max, expected_slots, None, '')
 
 
 # --- backscatter/command ----------------------------------------------------------------

@@ -31,8 +31,9 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Header
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
@@ -88,7 +89,7 @@ class MissionObserver(Node):
         self._pub_clock = self.create_publisher(Clock, '/clock',
                                                 clock_qos() if lockstep else CLOCK_QOS)
         self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, 'schedule', self._on_schedule, LATCHED_QOS)
+        self.create_subscription(ScheduleMsg, 'schedule', self._on_schedule, LATCHED_QOS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  LOCKSTEP_POSE_QOS if lockstep else POSE_QOS['sensor_data'])
         if lockstep:
@@ -187,7 +188,7 @@ class MissionObserver(Node):
                 self._plans.append(plan)
                 self._pair_first()
 
-    def _on_schedule(self, msg: Float64MultiArray) -> None:
+    def _on_schedule(self, msg: ScheduleMsg) -> None:
         try:
             sched = cv.schedule_from_msg(msg)
         except ValueError:
@@ -200,7 +201,18 @@ class MissionObserver(Node):
 
     def _pair_first(self) -> None:
         if self._first_pair is None and self._plans and self._schedules:
-            self._first_pair = (self._plans[0], self._schedules[0])
+            plan = self._plan_of(self._schedules[0])
+            if plan is not None:
+                self._first_pair = (plan, self._schedules[0])
+
+    def _plan_of(self, sched: cv.Schedule) -> cv.PathPlan | None:
+        """The plan received with the same plan stamp as ``sched`` (else the latest)."""
+        if sched.stamp_ns is None:
+            return self._plans[-1] if self._plans else None
+        for plan in reversed(self._plans):
+            if plan.stamp_ns == sched.stamp_ns:
+                return plan
+        return None
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
@@ -279,10 +291,12 @@ class MissionObserver(Node):
         with self._lock:
             planned = initial = as_flown = math.nan
             replans = 0
-            if self._plans and self._schedules:
-                planned = self._bits(self._plans[-1], self._schedules[-1])
+            final_plan = self._plan_of(self._schedules[-1]) if self._schedules else None
+            if final_plan is not None:
+                planned = self._bits(final_plan, self._schedules[-1])
                 as_flown = self._as_flown(self._schedules[-1])
-                initial = self._bits(*self._first_pair)
+                if self._first_pair is not None:
+                    initial = self._bits(*self._first_pair)
                 replans = self._schedules[-1].plan_id - self._schedules[0].plan_id
             delivered = self._delivered
             gap = delivered - planned

@@ -4,7 +4,9 @@ On start it plans the whole mission from the configured start q_I (``plan_missio
 publishes, latched (reliable, transient_local, depth 1):
 
 * ``plan`` (nav_msgs/Path): q_0..q_N at z = H, pose n stamped mission_start + n slot_s;
-* ``schedule`` (std_msgs/Float64MultiArray): [start, slot_s, plan_id, tau_0..N, eta_0..N];
+* ``schedule`` (uavbc_interfaces/Schedule): plan_id, mission start, slot_s, tau, eta;
+  its ``header.stamp`` (the plan stamp, the ROS time of publication, unique per plan) is
+  the ``header.stamp`` of the plan's Path, so consumers pair the two exactly;
 * ``diagnostics`` (diagnostic_msgs/DiagnosticArray): status, objective, iterations, solve
   time and the verdict of every true constraint of P1/P2.
 
@@ -52,9 +54,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
 from .log_throttle import bounded, KeyedThrottle
@@ -219,6 +221,7 @@ class PlannerNode(Node):
         self._current: PlanResult | None = None
         self._start_s: float | None = None
         self._plan_id = -1
+        self._plan_stamp_ns = 0
         self._replans = 0
         self._failed_replans = 0
         self._last_replan_reason = ''
@@ -255,7 +258,7 @@ class PlannerNode(Node):
         self._preview: PlanResult | None = None
 
         self._pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
-        self._pub_schedule = self.create_publisher(Float64MultiArray, 'schedule', LATCHED_QOS)
+        self._pub_schedule = self.create_publisher(ScheduleMsg, 'schedule', LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  POSE_QOS[self.get_parameter('pose_qos').value])
@@ -268,7 +271,7 @@ class PlannerNode(Node):
         # its wait set raises InvalidHandle in spin (seen at start-up under load).
         no_events = SubscriptionEventCallbacks(use_default_callbacks=False)
         self._resume_subs = [
-            self.create_subscription(Float64MultiArray, topic, self._on_foreign_schedule,
+            self.create_subscription(ScheduleMsg, topic, self._on_foreign_schedule,
                                      LATCHED_QOS, event_callbacks=no_events)
             for topic in ('schedule', 'schedule/active')
         ] + [
@@ -706,8 +709,10 @@ class PlannerNode(Node):
         sc = Scenario.from_config(cfg)
         self._start_s = foreign.start_time_s
         self._plan_id = foreign.plan_id
+        self._plan_stamp_ns = max(self._plan_stamp_ns, foreign.stamp_ns or 0)
         plan = self._foreign_plan
-        if plan is not None and plan.num_slots == cfg.num_slots:
+        if plan is not None and plan.num_slots == cfg.num_slots and (
+                foreign.stamp_ns is None or plan.stamp_ns == foreign.stamp_ns):
             q = plan.q_xy_m
         elif self._initial_outcome is not None and self._initial_outcome.result is not None:
             q = self._initial_outcome.result.q_xy_m
@@ -729,7 +734,7 @@ class PlannerNode(Node):
         self._initial_outcome = None
         self._request('resume')
 
-    def _on_foreign_schedule(self, msg: Float64MultiArray) -> None:
+    def _on_foreign_schedule(self, msg: ScheduleMsg) -> None:
         if self._decided or self._plan_id >= 0:
             return
         try:
@@ -845,16 +850,24 @@ class PlannerNode(Node):
         return float(np.sum(delivered_bits_per_slot(sc, self._current.q_xy_m,
                                                     self._current.tau, self._current.eta)))
 
+    def _next_plan_stamp_ns(self) -> int:
+        """Plan stamp: ROS time now [ns], strictly later than the previous plan's."""
+        now_ns = int(self.get_clock().now().nanoseconds)
+        self._plan_stamp_ns = max(now_ns, self._plan_stamp_ns + 1)
+        return self._plan_stamp_ns
+
     def _publish_plan(self) -> None:
         cfg = self._cfg
         res = self._current
+        stamp_ns = self._next_plan_stamp_ns()
         self._pub_plan.publish(cv.plan_to_path(res.q_xy_m, cfg.scenario.altitude_m,
                                                self._start_s, cfg.scenario.slot_s,
-                                               self._frame_id))
+                                               self._frame_id, stamp_ns=stamp_ns))
         self._pub_schedule.publish(cv.schedule_to_msg(cv.Schedule(
             start_time_s=self._start_s, slot_s=cfg.scenario.slot_s, plan_id=self._plan_id,
             tau=np.clip(res.tau, 0.0, 1.0),
-            eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)))))
+            eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=stamp_ns,
+            frame_id=self._frame_id)))
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Key/values of the planner's DiagnosticStatus (also used by tests)."""
