@@ -3,6 +3,13 @@
 :func:`write_mission_bag` writes a small mission (N = 4 slots of 0.5 s, one replan) into a
 rosbag2/MCAP bag with the standard ROS2_JAZZY typestore of ``rosbags`` (no rclpy, none of
 the project's code) and returns the numbers a correct report must find, constructed by hand.
+
+``layout='legacy'`` (the default) writes the topic types of the first releases: the
+positional std_msgs/Float64MultiArray ``schedule`` and ``backscatter/command`` and unstamped
+std_msgs/Float64 telemetry, with the Path stamped with the mission start.  ``layout='current'``
+writes uavbc_interfaces/Schedule, BackscatterCommand and Float64Stamped (their definitions
+read from the ``.msg`` files of ``interfaces/uavbc_interfaces``) and stamps each Path and its
+schedule with one plan stamp.
 """
 
 from __future__ import annotations
@@ -12,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 
 START_S = 100.0
 SLOT_S = 0.5
@@ -43,17 +50,29 @@ def expected_planned_bits(source_xy, destination_xy) -> float:
     return total
 
 
+MSG_DIR = Path(__file__).resolve().parents[1] / 'interfaces' / 'uavbc_interfaces' / 'msg'
+
+
 def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = '/ub1',
-                      hostile: dict | None = None) -> dict:
+                      hostile: dict | None = None, layout: str = 'legacy') -> dict:
     """Write the synthetic mission bag at ``path``; return the expected summary values.
 
     ``hostile`` replaces parts of the replan (the second plan and schedules) to build bad
     bags: ``plan_b`` (positions (5, 2) or (5, 3)), ``tau_b``, ``eta_b``, ``slot_s_b`` (the
-    schedule's slot length), ``config_text`` (the stored configuration); the expected
-    values are then those of the unchanged bag.
+    schedule's slot length), ``config_text`` (the stored configuration),
+    ``stale_plan_at_s`` (plan 0 recorded again at this bag time); the expected values are
+    then those of the unchanged bag.
     """
     hostile = dict(hostile or {})
+    assert layout in ('legacy', 'current'), layout
+    current = layout == 'current'
     ts = get_typestore(Stores.ROS2_JAZZY)
+    if current:
+        own: dict = {}
+        for msg_file in sorted(MSG_DIR.glob('*.msg')):
+            own.update(get_types_from_msg(msg_file.read_text(),
+                                          'uavbc_interfaces/msg/' + msg_file.stem))
+        ts.register(own)
     types = ts.types
     Time = types['builtin_interfaces/msg/Time']
     Header = types['std_msgs/msg/Header']
@@ -76,38 +95,59 @@ def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = 
             position=Point(x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
 
-    def plan(q) -> object:
+    def plan(q, stamp_s: float) -> object:
         q = np.asarray(q, dtype=float)
         if q.shape[1] == 2:
             q = np.column_stack([q, np.full(q.shape[0], ALTITUDE_M)])
-        return PathMsg(header=header(START_S), poses=[
+        return PathMsg(header=header(stamp_s if current else START_S), poses=[
             pose(START_S + n * SLOT_S, xyz) for n, xyz in enumerate(q)])
 
-    def schedule(plan_id: int, tau, eta, slot_s: float = SLOT_S) -> object:
+    def schedule(plan_id: int, tau, eta, slot_s: float = SLOT_S, stamp_s: float = START_S
+                 ) -> object:
+        if current:
+            return types['uavbc_interfaces/msg/Schedule'](
+                header=header(stamp_s), plan_id=plan_id, start_time=header(START_S).stamp,
+                slot_s=slot_s, tau=np.array(tau, dtype=float), eta=np.array(eta, dtype=float))
         n1 = len(tau)
         return Array(layout=Layout(dim=[Dim(label='tau_eta', size=2, stride=2 * n1),
                                         Dim(label='slot', size=n1, stride=n1)],
                                    data_offset=3),
                      data=np.array([START_S, slot_s, float(plan_id)] + list(tau) + list(eta)))
 
-    def command(mode: int, eta: float, slot: int) -> object:
+    def command(mode: int, eta: float, slot: int, t_s: float) -> object:
+        if current:
+            return types['uavbc_interfaces/msg/BackscatterCommand'](
+                header=header(t_s), mode=mode, eta=eta, slot=slot, plan_id=0)
         return Array(layout=Layout(dim=[Dim(label='mode_eta_slot', size=3, stride=3)],
                                    data_offset=0),
                      data=np.array([float(mode), eta, float(slot)]))
 
+    def scalar(value: float, t_s: float) -> object:
+        if current:
+            return types['uavbc_interfaces/msg/Float64Stamped'](header=header(t_s), data=value)
+        return Float64(data=value)
+
+    schedule_type = ('uavbc_interfaces/msg/Schedule' if current
+                     else 'std_msgs/msg/Float64MultiArray')
+    command_type = ('uavbc_interfaces/msg/BackscatterCommand' if current
+                    else 'std_msgs/msg/Float64MultiArray')
+    scalar_type = 'uavbc_interfaces/msg/Float64Stamped' if current else 'std_msgs/msg/Float64'
     msgs: list[tuple[str, str, float, object]] = []
     pre = namespace.rstrip('/') + '/'
-    msgs.append((pre + 'plan', 'nav_msgs/msg/Path', 99.9, plan(PLAN_A)))
-    msgs.append((pre + 'schedule', 'std_msgs/msg/Float64MultiArray', 99.9,
-                 schedule(0, TAU_A, ETA_A)))
+    # plan stamps (layout 'current'): 99.9 s for plan 0, 101.0 s for the replan
+    msgs.append((pre + 'plan', 'nav_msgs/msg/Path', 99.9, plan(PLAN_A, 99.9)))
+    msgs.append((pre + 'schedule', schedule_type, 99.9, schedule(0, TAU_A, ETA_A,
+                                                                 stamp_s=99.9)))
     msgs.append((pre + 'plan', 'nav_msgs/msg/Path', 101.05,
-                 plan(hostile.get('plan_b', PLAN_B))))
+                 plan(hostile.get('plan_b', PLAN_B), 101.0)))
     replan = (1, hostile.get('tau_b', TAU_B), hostile.get('eta_b', ETA_B),
-              hostile.get('slot_s_b', SLOT_S))
-    msgs.append((pre + 'schedule', 'std_msgs/msg/Float64MultiArray', 101.05,
-                 schedule(*replan)))
-    msgs.append((pre + 'schedule', 'std_msgs/msg/Float64MultiArray', 101.5,
-                 schedule(*replan)))
+              hostile.get('slot_s_b', SLOT_S), 101.0)
+    msgs.append((pre + 'schedule', schedule_type, 101.05, schedule(*replan)))
+    msgs.append((pre + 'schedule', schedule_type, 101.5, schedule(*replan)))
+    if 'stale_plan_at_s' in hostile:
+        # plan 0 again, after the final schedule (a stale re-offer by another writer)
+        msgs.append((pre + 'plan', 'nav_msgs/msg/Path', hostile['stale_plan_at_s'],
+                     plan(PLAN_A, 99.9)))
     # Poses: the plan in force (A before its replacement at 101.05 s, then B) at the stamp
     # plus a known offset in y; one pose before the mission start and one after its end with
     # large offsets, which the report must leave out.
@@ -127,16 +167,16 @@ def write_mission_bag(path: Path, with_positions: bool = True, namespace: str = 
                  pose(103.0, (20.0, 15.0, ALTITUDE_M))))
     energy = [0.0, 1e-6, 3e-6, 2e-6, 4e-6]
     for k, value in enumerate(energy):
-        msgs.append((pre + 'energy_j', 'std_msgs/msg/Float64', START_S + 0.5 * k,
-                     Float64(data=value)))
+        msgs.append((pre + 'energy_j', scalar_type, START_S + 0.5 * k,
+                     scalar(value, START_S + 0.5 * k)))
     delivered = [0.0, 1000.0, 5000.0, 12000.0]
     for k, value in enumerate(delivered):
-        msgs.append((pre + 'delivered_bits', 'std_msgs/msg/Float64', START_S + 0.5 * (k + 1),
-                     Float64(data=value)))
+        msgs.append((pre + 'delivered_bits', scalar_type, START_S + 0.5 * (k + 1),
+                     scalar(value, START_S + 0.5 * (k + 1))))
     for t_s, mode, slot in ((100.0, 0, 0), (100.25, 1, 0), (100.5, 0, 1), (100.75, 1, 1),
                             (101.0, 0, 2)):
-        msgs.append((pre + 'backscatter/command', 'std_msgs/msg/Float64MultiArray', t_s,
-                     command(mode, 0.5 if mode else 0.0, slot)))
+        msgs.append((pre + 'backscatter/command', command_type, t_s,
+                     command(mode, 0.5 if mode else 0.0, slot, t_s)))
     values = [KeyValue(key='objective_bits', value='12345.5')]
     if with_positions:
         values += [KeyValue(key='scenario.source_xy_m', value='[4.0, 1.0]'),

@@ -153,3 +153,38 @@ def test_replay_ignores_an_uninstalled_type_and_loses_no_first_message(ros_node,
     assert ignored == ['replay: ignoring a topic /gizmo, reason: message type '
                        'gizmo_msgs/msg/Widget is not installed here']
     assert got == values
+
+
+def test_replay_of_a_legacy_layout_mission_bag(ros_node, tmp_path):
+    """A bag of the legacy layout (Float64MultiArray schedule) replays as it was recorded.
+
+    Its schedules arrive in their recorded type and still parse (``schedule_from_msg``
+    reads both layouts); ``uavbc report`` reads the same bag (test_report.py).
+    """
+    from nav_msgs.msg import Path as PathMsg
+    from std_msgs.msg import Float64MultiArray
+    from synthetic_bag import write_mission_bag
+
+    from uavbc_ros.nodes import conversions as cv
+    node, context = ros_node
+    bag = tmp_path / 'legacy'
+    write_mission_bag(bag, layout='legacy')
+    schedules, plans = [], []
+    node.create_subscription(Float64MultiArray, '/ub1/schedule', schedules.append,
+                             QoSProfile(depth=100))
+    node.create_subscription(PathMsg, '/ub1/plan', plans.append, QoSProfile(depth=100))
+    proc = _replay(str(bag), '--rate', '4', '--topics', '/ub1/schedule', '/ub1/plan')
+    try:
+        _spin_until(node, context, lambda: (len(schedules) >= 3 and len(plans) >= 2)
+                    or proc.poll() not in (None, 0))
+        _out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err
+    parsed = [cv.schedule_from_msg(m) for m in schedules]
+    assert [s.plan_id for s in parsed] == [0, 1, 1]
+    assert all(s.stamp_ns is None and s.start_time_s == 100.0 for s in parsed)
+    assert [len(cv.path_to_plan(m).q_xy_m) for m in plans] == [5, 5]

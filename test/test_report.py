@@ -23,10 +23,12 @@ CLOSE = ('planned_bits', 'energy_mean_j', 'harvest_time_s', 'deviation_max_m',
          'deviation_mean_m', 'planned_backscatter_time_s')
 
 
-@pytest.mark.parametrize('with_positions', [True, False])
-def test_report_numbers_on_independent_bag(tmp_path, capsys, with_positions):
+@pytest.mark.parametrize('with_positions, layout', [(True, 'legacy'), (False, 'legacy'),
+                                                    (True, 'current'), (False, 'current')])
+def test_report_numbers_on_independent_bag(tmp_path, capsys, with_positions, layout):
+    """The same numbers from a bag of the legacy layout and one of the current types."""
     bag = tmp_path / 'bag'
-    expected = write_mission_bag(bag, with_positions=with_positions)
+    expected = write_mission_bag(bag, with_positions=with_positions, layout=layout)
     out = tmp_path / 'out'
     assert uavbc_main(['report', str(bag), '--out', str(out)]) == 0
     printed = capsys.readouterr().out
@@ -96,3 +98,20 @@ def test_report_picks_namespace_when_bag_holds_several(tmp_path, capsys):
     assert uavbc_main(['report', str(bag), '--out', str(out), '--namespace', 'ub1']) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'ub1' in err[0]
+
+
+@pytest.mark.parametrize('layout, paired', [('current', True), ('legacy', False)])
+def test_report_pairs_the_final_schedule_with_its_plan_by_stamp(tmp_path, layout, paired):
+    """A Path recorded after the final schedule but stamped as another plan is not used.
+
+    With plan stamps (current layout) the final plan is the one whose header.stamp is the
+    final schedule's; a legacy bag has none, and the last Path received is taken.
+    """
+    bag = tmp_path / 'bag'
+    expected = write_mission_bag(bag, layout=layout, hostile={'stale_plan_at_s': 102.6})
+    out = tmp_path / 'out'
+    assert uavbc_main(['report', str(bag), '--out', str(out), '--no-plots']) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['plan_messages'] == 3
+    same = summary['planned_bits'] == pytest.approx(expected['planned_bits'], rel=1e-9)
+    assert same == paired, (summary['planned_bits'], expected['planned_bits'])
