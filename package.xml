@@ -20,6 +20,7 @@
   <depend>nav_msgs</depend>
   <depend>sensor_msgs</depend>
   <depend>diagnostic_msgs</depend>
+  <depend>visualization_msgs</depend>
   <depend>rosgraph_msgs</depend>
   <depend>rcl_interfaces</depend>
   <depend>uavbc_interfaces</depend>

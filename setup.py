@@ -29,7 +29,8 @@ INSTALL_REQUIRES = ['numpy', 'scipy', 'cvxpy', 'osqp', 'clarabel>=0.11', 'ecos',
 ROS_WHEELS = ['ros-jazzy-rclpy[fastrtps]', 'ros-jazzy-std-msgs', 'ros-jazzy-std-srvs',
               'ros-jazzy-geometry-msgs', 'ros-jazzy-nav-msgs', 'ros-jazzy-sensor-msgs',
               'ros-jazzy-diagnostic-msgs', 'ros-jazzy-rosgraph-msgs',
-              'ros-jazzy-rcl-interfaces', 'ros-jazzy-builtin-interfaces']
+              'ros-jazzy-rcl-interfaces', 'ros-jazzy-builtin-interfaces',
+              'ros-jazzy-visualization-msgs']
 # Only the cross-checks and `uavbc bench`: the IPOPT reference (casadi), memory of a plan.
 REFERENCE = ['casadi', 'psutil']
 DASK = ['dask[distributed]']
@@ -63,7 +64,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE_NAME]),
         ('share/' + PACKAGE_NAME, ['package.xml']),
-        ('share/' + PACKAGE_NAME + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE_NAME + '/config', glob('config/*.yaml') + glob('config/*.rviz')
+         + glob('config/*.json')),
         ('share/' + PACKAGE_NAME + '/launch', glob('launch/*')),
     ],
     package_data={PACKAGE_NAME: ['data/*.yaml']},

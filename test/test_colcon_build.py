@@ -104,7 +104,8 @@ def test_ament_index_manifest_and_config_installed(workspace):
         (REPO_ROOT / 'package.xml').read_text()
     assert (share / PACKAGE_NAME / 'config' / 'default.yaml').read_text() == \
         (REPO_ROOT / 'config' / 'default.yaml').read_text()
-    for path in sorted((REPO_ROOT / 'config').glob('*.yaml')):
+    for path in sorted(p for pattern in ('*.yaml', '*.rviz', '*.json')
+                       for p in (REPO_ROOT / 'config').glob(pattern)):
         assert (share / PACKAGE_NAME / 'config' / path.name).is_file(), path.name
 
 

@@ -155,13 +155,15 @@ def test_setup_cfg_script_dirs():
 
 
 def test_setup_py_installs_marker_manifest_config_and_launch(setup_kwargs):
-    """data_files: ament index marker, package.xml, every config/*.yaml, launch/."""
+    """data_files: ament index marker, package.xml, config/ (YAML, RViz, Foxglove), launch/."""
     data_files = {dest: sorted(files) for dest, files in setup_kwargs['data_files']}
     assert data_files['share/ament_index/resource_index/packages'] == \
         ['resource/' + PACKAGE_NAME]
     assert (REPO_ROOT / 'resource' / PACKAGE_NAME).is_file()
     assert 'package.xml' in data_files['share/' + PACKAGE_NAME]
-    configs = sorted('config/' + p.name for p in (REPO_ROOT / 'config').glob('*.yaml'))
+    configs = sorted('config/' + p.name for pattern in ('*.yaml', '*.rviz', '*.json')
+                     for p in (REPO_ROOT / 'config').glob(pattern))
+    assert {'config/uavbc.rviz', 'config/foxglove_layout.json'} <= set(configs)
     assert 'config/default.yaml' in configs
     assert data_files['share/{}/config'.format(PACKAGE_NAME)] == configs
     launch = sorted('launch/' + p.name for p in (REPO_ROOT / 'launch').glob('*')

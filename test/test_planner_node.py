@@ -107,6 +107,9 @@ def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     assert sched.plan_id == 0
     # float64 seconds since the epoch resolve 2.4e-7 s; the Path stamps are integer ns
     assert sched.start_time_s == pytest.approx(plan.start_time_s, abs=1e-6)
+    # one plan stamp on both (exact, in ns), and the plan's frame on the schedule
+    assert sched.stamp_ns is not None and sched.stamp_ns == plan.stamp_ns
+    assert sched.frame_id == 'map'
     # Mission start = ROS (wall) time of the first publication.
     assert abs(sched.start_time_s - time.time()) < 30.0
     # the diagnostics latched at the time of matching may be those of 'planning' (a slow
@@ -164,6 +167,20 @@ def test_accepted_parameter_change_replans(ros, planner):
     # The path and the schedule are two topics: neither's delivery waits for the other's.
     assert wait_for(lambda: ros.received['schedule'] and cv.schedule_from_msg(
         ros.received['schedule'][-1]).plan_id == 1, 10.0), 'the schedule of plan 1 did not arrive'
+    # plans 0 and 1 share t0, slot_s and N; their plan stamps tell them apart, exactly
+    plans = {cv.path_to_plan(m).stamp_ns: cv.path_to_plan(m) for m in ros.received['plan']}
+    scheds = [cv.schedule_from_msg(m) for m in ros.received['schedule']]
+    assert [s.plan_id for s in scheds][-1] == 1
+    assert scheds[-1].stamp_ns in plans and plans[scheds[-1].stamp_ns].altitude_m == 9.0
+    stamps = [s.stamp_ns for s in scheds]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len({s.plan_id for s in scheds})
+    assert len({s.start_time_s for s in scheds}) == 1
+    # the markers of the current plan (module uavbc_ros.nodes.markers; test_markers.py)
+    specs = planner.marker_specs()
+    assert specs[0].stamp_ns == scheds[-1].stamp_ns
+    assert {m.ns for m in specs} >= {'source', 'destination', 'q_I', 'q_F', 'plan', 'hover',
+                                     'hover_text', 'labels'}
+    assert any(m.text == 'q_F (plan 1)' for m in specs)
 
 
 def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):

@@ -206,7 +206,7 @@ class MissionObserver(Node):
                 self._first_pair = (plan, self._schedules[0])
 
     def _plan_of(self, sched: cv.Schedule) -> cv.PathPlan | None:
-        """The plan received with the same plan stamp as ``sched`` (else the latest)."""
+        """Return the plan with the plan stamp of ``sched`` (legacy: the latest plan)."""
         if sched.stamp_ns is None:
             return self._plans[-1] if self._plans else None
         for plan in reversed(self._plans):

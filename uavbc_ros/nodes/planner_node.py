@@ -58,8 +58,14 @@ from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
+try:    # ros-jazzy-visualization-msgs (requirements.txt); without it: no markers
+    from visualization_msgs.msg import MarkerArray
+except ImportError:     # pragma: no cover - depends on the installation
+    MarkerArray = None
+
 from . import conversions as cv
 from .log_throttle import bounded, KeyedThrottle
+from .markers import plan_markers, to_marker_array
 from .node_main import run_node
 from .ros_params import (config_from_node, declare_config_parameters,
                          install_config_validator, parameter_overrides)
@@ -260,6 +266,13 @@ class PlannerNode(Node):
         self._pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
         self._pub_schedule = self.create_publisher(ScheduleMsg, 'schedule', LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
+        self._pub_markers = None
+        self._markers_pose_stamp: float | None = None
+        if MarkerArray is not None:
+            self._pub_markers = self.create_publisher(MarkerArray, 'markers', LATCHED_QOS)
+        else:
+            self.get_logger().warning('visualization_msgs is not installed: no markers '
+                                      '(install ros-jazzy-visualization-msgs)')
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  POSE_QOS[self.get_parameter('pose_qos').value])
         self.create_subscription(Float64Stamped, 'energy_j', self._on_energy, SCALAR_QOS)
@@ -868,6 +881,29 @@ class PlannerNode(Node):
             tau=np.clip(res.tau, 0.0, 1.0),
             eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=stamp_ns,
             frame_id=self._frame_id)))
+        self._publish_markers()
+
+    def marker_specs(self) -> list:
+        """Return the markers of the current plan and the last pose (tests use it too)."""
+        if self._current is None:
+            return []
+        sc = self._cfg.scenario
+        pose = self._pose
+        return plan_markers(
+            self._current.q_xy_m, self._current.tau, sc.slot_s, sc.altitude_m,
+            sc.source_xy_m, sc.destination_xy_m, self._plan_id, stamp_ns=self._plan_stamp_ns,
+            ub_xyz_m=None if pose is None else pose[1],
+            ub_stamp_ns=0 if pose is None else max(0, int(round(pose[0] * 1e9))))
+
+    def _publish_markers(self, only_if_moved: bool = False) -> None:
+        """Publish ``markers`` (latched): on every plan, and when the UB has moved."""
+        if self._pub_markers is None or self._current is None:
+            return
+        pose_stamp = None if self._pose is None else self._pose[0]
+        if only_if_moved and pose_stamp == self._markers_pose_stamp:
+            return
+        self._markers_pose_stamp = pose_stamp
+        self._pub_markers.publish(to_marker_array(self.marker_specs(), self._frame_id))
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Key/values of the planner's DiagnosticStatus (also used by tests)."""
@@ -921,6 +957,7 @@ class PlannerNode(Node):
         status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message,
                                       self.diagnostic_values())
         self._pub_diag.publish(cv.diagnostic_array(self._now_s(), [status]))
+        self._publish_markers(only_if_moved=True)
 
 
 def main(args: list[str] | None = None) -> int:
