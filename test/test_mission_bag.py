@@ -1,7 +1,9 @@
 """End to end: ``uavbc mission --bag`` records through the recorder, ``uavbc report`` reads it.
 
 A short simulated mission (10 s, 20 slots, speed x5) over real DDS with the recorder started
-by the mission runner; the report of the bag must agree with the runner's own summary.
+by the mission runner; the report of the bag must agree with the runner's own summary: the
+same key names (``uavbc_ros.analysis.vocabulary.SHARED_KEYS``) with the same values, the
+older mission names kept as aliases.
 """
 
 import json
@@ -12,6 +14,8 @@ import sys
 
 import pytest
 import yaml
+
+from uavbc_ros.analysis.vocabulary import MISSION_ALIASES, SHARED_KEYS
 
 BIN = Path(sys.executable).parent
 
@@ -46,3 +50,25 @@ def test_mission_bag_report_matches_the_runner_summary(tmp_path):
     slot_s = report['slot_s']
     assert abs(report['backscatter_time_s'] - report['planned_backscatter_time_s']) < 2 * slot_s
     assert report['deviation_max_m'] < 0.5
+
+    # One vocabulary: every shared key in both, computed the same way.
+    for key in SHARED_KEYS:
+        assert key in mission and key in report, key
+    for key in ('plan_ids', 'replans', 'num_slots', 'slot_s', 'mission_start_s',
+                'mission_end_s', 'plan_messages', 'schedule_messages'):
+        assert report[key] == mission[key], (key, report[key], mission[key])
+    assert report['planned_bits'] == pytest.approx(mission['planned_bits'], rel=1e-9)
+    assert report['delivered_bits'] == pytest.approx(mission['delivered_bits'], rel=1e-9)
+    # energy_j samples stamped in the mission window [t0, t0 + (N + 1) slot_s]: the same
+    # samples for both (reliable), so the same minimum and final value
+    for key in ('energy_min_j', 'energy_final_j'):
+        assert report[key] == pytest.approx(mission[key], rel=1e-9, abs=1e-15), key
+    assert report['energy_mean_j'] == pytest.approx(mission['energy_mean_j'], rel=1e-2)
+    assert report['energy_samples'] == pytest.approx(mission['energy_samples'], rel=0.05)
+    # pose is best effort (sensor data): the runner and the recorder may each miss a few
+    for key in ('deviation_max_m', 'deviation_mean_m'):
+        assert report[key] == pytest.approx(mission[key], abs=0.01), key
+    assert report['deviation_samples'] == pytest.approx(mission['deviation_samples'],
+                                                        rel=0.1)
+    for old, new in MISSION_ALIASES.items():
+        assert mission[old] == mission[new], old

@@ -3,7 +3,8 @@
 :func:`load_mission` reads the mission topics of one UB namespace (``docs/recording.md``)
 into arrays; :func:`summarize` computes the report: planned against delivered bits, energy
 buffer minimum and mean, time spent harvesting and backscattering, deviation of the flown
-path from the plan, and the number of replans.
+path from the plan, and the number of replans.  Keys and definitions shared with
+``uavbc mission --summary-json`` are those of :mod:`uavbc_ros.analysis.vocabulary`.
 
 Time bases: every ``*_t_s`` array of :class:`MissionData` is the bag timestamp (the
 recorder's receive time, ROS time) in seconds; pose and plan stamps are the header stamps
@@ -29,6 +30,7 @@ import numpy as np
 
 from .bag import BagError, BagInfo, iter_messages, read_info
 from .topics import MISSION_TOPIC_SPECS, MISSION_TOPICS, relative_name
+from .vocabulary import deviation_stats, energy_stats, mission_window_s, replans_from_plan_ids
 from ..core.config import Config, ConfigError, SCHEMA
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import energy_margin_j, Scenario
@@ -88,6 +90,9 @@ class MissionData:
     pose_stamp_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     pose_xyz_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
     series: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    #: per series: the ROS time each value refers to (header stamp; the bag time of
+    #: unstamped legacy std_msgs/Float64 samples)
+    series_stamp_s: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     command_t_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     command_mode: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     command_eta: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -247,7 +252,7 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
         wanted[topic] = spec.name
     data = MissionData(bag=bag, namespace=ns, info=info)
     poses: list[tuple[float, float, float, float, float]] = []
-    series: dict[str, list[tuple[float, float]]] = {name: [] for name in SERIES_TOPICS}
+    series: dict[str, list[tuple[float, float, float]]] = {name: [] for name in SERIES_TOPICS}
     commands: list[tuple[float, float, float]] = []
     missing = [name for name in REPORT_TOPICS
                if not any(rel == name and info.topics[t].message_count > 0
@@ -275,6 +280,7 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
         if values:
             arr = np.asarray(values, dtype=float)
             data.series[name] = (arr[:, 0], arr[:, 1])
+            data.series_stamp_s[name] = arr[:, 2]
     if commands:
         arr = np.asarray(commands, dtype=float)
         data.command_t_s, data.command_mode, data.command_eta = arr[:, 0], arr[:, 1], arr[:, 2]
@@ -306,7 +312,8 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
         value = float(msg.data)
         if not math.isfinite(value):
             raise ValueError('{} must be finite, got {!r}'.format(rel, value))
-        series[rel].append((t_s, value))
+        header = getattr(msg, 'header', None)
+        series[rel].append((t_s, value, t_s if header is None else _time_s(header.stamp)))
     elif rel == 'backscatter/command' and hasattr(msg, 'mode'):
         # uavbc_interfaces/BackscatterCommand: the ROS time it holds from is its stamp
         commands.append((_time_s(msg.header.stamp), float(msg.mode), float(msg.eta)))
@@ -438,7 +445,7 @@ def planned_curves(data: MissionData, sc: Scenario) -> PlannedCurves | None:
 
 
 def plan_deviation_m(data: MissionData) -> np.ndarray:
-    """Distance [m] of each pose from the plan interpolated at the pose's stamp.
+    """Horizontal distance [m] of each pose from the plan interpolated at the pose's stamp.
 
     Each pose is compared with the latest plan received before it (bag time), linearly
     interpolated between q_n and q_{n+1} at the pose stamp, holding q_N during the final
@@ -459,7 +466,7 @@ def plan_deviation_m(data: MissionData) -> np.ndarray:
         if stamp < stamps[0] or stamp > stamps[-1] + slot_s:
             continue
         ref = np.array([np.interp(stamp, stamps, plan.xyz_m[:, k]) for k in range(3)])
-        out.append(float(np.linalg.norm(xyz - ref)))
+        out.append(float(np.linalg.norm(xyz[:2] - ref[:2])))
     return np.asarray(out)
 
 
@@ -528,13 +535,14 @@ def summarize(data: MissionData, cfg: Config, config_source: str) -> dict[str, A
     summary['delivered_bits'] = delivered
     summary['delivered_fraction'] = (delivered / planned if planned and delivered is not None
                                      else None)
+    window = None if sched is None else mission_window_s(sched.start_s, sched.slot_s,
+                                                         int(sched.tau.size) - 1)
+    summary['mission_end_s'] = None if window is None else window[1]
     if 'energy_j' in data.series:
-        energy = data.series['energy_j'][1]
-        summary.update(energy_min_j=float(np.min(energy)), energy_mean_j=float(np.mean(energy)),
-                       energy_final_j=float(energy[-1]), energy_samples=int(energy.size))
+        summary.update(energy_stats(data.series_stamp_s['energy_j'],
+                                    data.series['energy_j'][1], window))
     else:
-        summary.update(energy_min_j=None, energy_mean_j=None, energy_final_j=None,
-                       energy_samples=0)
+        summary.update(energy_stats([], [], window))
     if data.command_t_s.size:
         harvest_s, back_s = command_times_s(data)
         total = harvest_s + back_s
@@ -548,16 +556,13 @@ def summarize(data: MissionData, cfg: Config, config_source: str) -> dict[str, A
         summary['planned_backscatter_time_s'] = float(np.sum(sched.tau * sched.slot_s))
     else:
         summary['planned_harvest_time_s'] = summary['planned_backscatter_time_s'] = None
-    dev = plan_deviation_m(data)
-    summary['deviation_max_m'] = float(np.max(dev)) if dev.size else None
-    summary['deviation_mean_m'] = float(np.mean(dev)) if dev.size else None
-    summary['deviation_samples'] = int(dev.size)
+    summary.update(deviation_stats(plan_deviation_m(data)))
     plan_ids = sorted({s.plan_id for s in data.schedules})
     summary['plan_messages'] = len(data.plans)
     summary['schedule_messages'] = len(data.schedules)
     summary['plan_ids'] = plan_ids
     if plan_ids:
-        summary['replans'] = len(plan_ids) - 1
+        summary['replans'] = replans_from_plan_ids(plan_ids)
         summary['replans_source'] = 'distinct plan_id in schedule'
     else:
         summary['replans'] = max(len(data.plans) - 1, 0) if data.plans else None

@@ -23,12 +23,18 @@ and prints a summary computed from what it observed on the topics:
 * planned bits (final plan and schedule, evaluated with the core model; also the first
   plan's), delivered bits (last ``delivered_bits``), their gap, and ``as_flown_bits`` (the
   schedule evaluated with the model on the poses actually flown);
-* the minimum of ``energy_j`` (energy causality: it must never be negative);
-* replans (plan_id of the final schedule minus the first one; failed replans from the
-  planner's diagnostics);
-* max/mean distance of ``pose`` from the plan in force at that ROS time, and the largest
-  speed between consecutive poses (against ``scenario.max_speed_mps``);
+* ``energy_j`` in the mission window: minimum, mean, final (energy causality: it must never
+  be negative);
+* replans (distinct plan_id values minus one; failed replans from the planner's
+  diagnostics);
+* max/mean horizontal distance of ``pose`` from the plan in force at that ROS time, and the
+  largest speed between consecutive poses (against ``scenario.max_speed_mps``);
 * wall time, and every node's exit status.
+
+The keys shared with ``uavbc report`` have its names and definitions
+(:mod:`uavbc_ros.analysis.vocabulary`); the older names (``min_energy_j``,
+``final_energy_j``, ``max_deviation_m``, ``mean_deviation_m``, ``plans_received``) stay as
+aliases.
 
 Exit status: 0 when every node ran and stopped cleanly, 1 when a node failed (died, exited
 non-zero, or had to be killed) or the mission did not complete, 2 on bad input.
@@ -824,11 +830,11 @@ def format_summary(summary: dict[str, Any]) -> str:
         '  as flown bits     {} (delivered - as flown: {} %)'.format(
             num('as_flown_bits'), num('as_flown_gap_percent', '{:.3g}')),
         '  minimum energy    {} J (energy never negative: {})'.format(
-            num('min_energy_j'), summary.get('energy_never_negative')),
+            num('energy_min_j'), summary.get('energy_never_negative')),
         '  replans           {} (failed {})'.format(summary.get('replans'),
                                                     summary.get('failed_replans')),
-        '  plan deviation    max {} m, mean {} m'.format(num('max_deviation_m', '{:.3g}'),
-                                                         num('mean_deviation_m', '{:.3g}')),
+        '  plan deviation    max {} m, mean {} m'.format(num('deviation_max_m', '{:.3g}'),
+                                                         num('deviation_mean_m', '{:.3g}')),
         '  max speed         {} m/s (limit {:g} m/s)'.format(num('max_speed_mps', '{:.4g}'),
                                                              summary.get('speed_limit_mps')),
         '  nodes             {}'.format(', '.join(

@@ -7,11 +7,14 @@ context.  It uses wall-clock ROS time itself (it is the clock source) and record
   (evaluated with the core model) and the number of replans (plan_id increments);
 * ``pose``: distance from the plan in force (linear between q_n and q_{n+1}, as the
   vehicle's reference) and the speed between consecutive poses;
-* ``energy_j`` (minimum, negative samples), ``delivered_bits`` (last value);
+* ``energy_j`` (statistics in the mission window, negative samples), ``delivered_bits``
+  (last value);
 * the planner's ``diagnostics`` (failed replans, status);
 * in lockstep, ``lockstep/ack`` (the ROS time each simulated node has fully processed),
   which the runner waits for before the next ``/clock`` step.
 
+The summary uses the key names and definitions of ``uavbc report``
+(:mod:`uavbc_ros.analysis.vocabulary`), with the older names as aliases.
 The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
 evaluated with the model on the positions actually flown
 (:func:`uavbc_ros.core.stamped.as_flown_bits`).
@@ -38,6 +41,8 @@ from uavbc_interfaces.msg import Schedule as ScheduleMsg
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
+from ..analysis.vocabulary import (energy_stats, mission_window_s, replans_from_plan_ids,
+                                   with_mission_aliases)
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import downlink_rate_bps, Scenario
@@ -81,6 +86,7 @@ class MissionObserver(Node):
         self._energy_min = math.inf
         self._energy_last = math.nan
         self._energy_negative = 0
+        self._energy_log: list[tuple[float, float]] = []    # (stamp, J)
         self._delivered = math.nan
         self._planner_diag: dict[str, str] = {}
         self._rejected: dict[str, int] = {}
@@ -253,6 +259,7 @@ class MissionObserver(Node):
                 return
             self._energy_min = min(self._energy_min, value)
             self._energy_last = value
+            self._energy_log.append((cv.time_from_msg(msg.header.stamp), value))
             if value < 0.0:
                 self._energy_negative += 1
 
@@ -290,14 +297,18 @@ class MissionObserver(Node):
         """Everything observed, as a JSON-ready dictionary."""
         with self._lock:
             planned = initial = as_flown = math.nan
-            replans = 0
             final_plan = self._plan_of(self._schedules[-1]) if self._schedules else None
             if final_plan is not None:
                 planned = self._bits(final_plan, self._schedules[-1])
                 as_flown = self._as_flown(self._schedules[-1])
                 if self._first_pair is not None:
                     initial = self._bits(*self._first_pair)
-                replans = self._schedules[-1].plan_id - self._schedules[0].plan_id
+            plan_ids = sorted({s.plan_id for s in self._schedules})
+            final = self._schedules[-1] if self._schedules else None
+            window = None if final is None else mission_window_s(
+                final.start_time_s, final.slot_s, final.num_slots)
+            energy = energy_stats([t for t, _ in self._energy_log],
+                                  [v for _, v in self._energy_log], window)
             delivered = self._delivered
             gap = delivered - planned
             diag = dict(self._planner_diag)
@@ -312,16 +323,18 @@ class MissionObserver(Node):
                 if as_flown and math.isfinite(as_flown) else None,
                 'gap_percent': _num(100.0 * gap / planned) if planned and
                 math.isfinite(planned) else None,
-                'min_energy_j': _num(self._energy_min),
-                'final_energy_j': _num(self._energy_last),
+                **energy,
                 'energy_negative_samples': self._energy_negative,
                 'energy_never_negative': bool(math.isfinite(self._energy_min)
                                               and self._energy_negative == 0),
-                'replans': int(replans),
+                'replans': replans_from_plan_ids(plan_ids),
+                'plan_ids': plan_ids,
                 'failed_replans': failed,
-                'plans_received': len(self._plans),
-                'max_deviation_m': _num(self._dev_max) if self._dev_n else None,
-                'mean_deviation_m': _num(self._dev_sum / self._dev_n) if self._dev_n else None,
+                'plan_messages': len(self._plans),
+                'schedule_messages': len(self._schedules),
+                'deviation_max_m': _num(self._dev_max) if self._dev_n else None,
+                'deviation_mean_m': _num(self._dev_sum / self._dev_n) if self._dev_n else None,
+                'deviation_samples': self._dev_n,
                 'max_speed_mps': _num(self._speed_max) if self._poses > 1 else None,
                 'speed_limit_mps': float(self.cfg.scenario.max_speed_mps),
                 'poses_received': self._poses,
@@ -336,7 +349,7 @@ class MissionObserver(Node):
                 'fading': self.cfg.channel.fading,
                 'rejected_messages': dict(self._rejected),
             }
-        return out
+        return with_mission_aliases(out)
 
 
 def _num(value: float) -> float | None:
