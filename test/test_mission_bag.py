@@ -13,9 +13,8 @@ import subprocess
 import sys
 
 import pytest
-import yaml
-
 from uavbc_ros.analysis.vocabulary import MISSION_ALIASES, SHARED_KEYS
+import yaml
 
 BIN = Path(sys.executable).parent
 

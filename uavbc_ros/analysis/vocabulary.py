@@ -79,7 +79,7 @@ def deviation_stats(deviations_m: Iterable[float]) -> dict[str, Any]:
 
 def replans_from_plan_ids(plan_ids: Iterable[int]) -> int | None:
     """Distinct plan ids minus one (None without a schedule)."""
-    ids = set(int(i) for i in plan_ids)
+    ids = {int(i) for i in plan_ids}
     return len(ids) - 1 if ids else None
 
 
