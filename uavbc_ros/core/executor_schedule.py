@@ -29,7 +29,7 @@ class ScheduleError(ValueError):
 
 
 class Mode(enum.IntEnum):
-    """Operating mode of the UB, as sent on ``backscatter/command`` (data[0])."""
+    """Operating mode of the UB, as sent on ``backscatter/command`` (its ``mode``)."""
 
     HARVEST = 0
     BACKSCATTER = 1
