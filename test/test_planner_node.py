@@ -239,3 +239,31 @@ def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
             break
         time.sleep(0.05)
     assert planner.diagnostic_values()['rejected.pose'] > before
+
+
+def test_markers_are_latched_for_a_late_subscriber(ros, planner):
+    """With visualization_msgs installed: `markers` of plan 0 in map, valid, then the UB."""
+    msgs = pytest.importorskip('visualization_msgs.msg')
+    got = []
+    ros.probe.create_subscription(msgs.MarkerArray, 'markers', got.append, LATCHED_QOS)
+    assert wait_for(lambda: got, 15.0), 'no latched markers'
+    markers = got[-1].markers
+    assert markers[0].action == msgs.Marker.DELETEALL
+    keys = [(m.ns, m.id) for m in markers]
+    assert len(keys) == len(set(keys))
+    assert {m.header.frame_id for m in markers} == {'map'}
+    for m in markers[1:]:
+        assert m.action == msgs.Marker.ADD
+        assert all(0.0 <= c <= 1.0 for c in (m.color.r, m.color.g, m.color.b, m.color.a))
+        assert all(math.isfinite(v) for p in m.points for v in (p.x, p.y, p.z))
+    plan = planner.marker_specs()
+    assert [k for k in keys if k[0] != 'ub'] == [(s.ns, s.id) for s in plan if s.ns != 'ub']
+    # a pose: the UB marker follows within a diagnostics period
+    pub = ros.probe.create_publisher(PoseStamped, 'pose', POSE_QOS['sensor_data'])
+    assert wait_for(lambda: pub.get_subscription_count() >= 1, 10.0)
+
+    def ub_shown():
+        pub.publish(cv.pose_to_msg([0.5, 9.5, 8.0], time.time()))
+        return any(m.ns == 'ub' and abs(m.pose.position.x - 0.5) < 1e-9
+                   for m in got[-1].markers)
+    assert wait_for(ub_shown, 15.0), 'the UB marker did not appear'
