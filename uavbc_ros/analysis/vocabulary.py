@@ -52,8 +52,9 @@ def energy_stats(stamps_s: Sequence[float], values_j: Sequence[float],
                  window: tuple[float, float] | None) -> dict[str, Any]:
     """energy_min_j, energy_mean_j, energy_final_j, energy_samples of the samples in window.
 
-    ``window`` None takes every sample.  The final energy is that of the latest stamp.
-    Without a sample the three values are None and the count 0.
+    ``window`` None takes every sample.  The final energy is the last sample in the order
+    received (the controller stamps in increasing order).  Without a sample the three
+    values are None and the count 0.
     """
     t = np.asarray(stamps_s, dtype=float)
     v = np.asarray(values_j, dtype=float)
@@ -65,7 +66,7 @@ def energy_stats(stamps_s: Sequence[float], values_j: Sequence[float],
         return {'energy_min_j': None, 'energy_mean_j': None, 'energy_final_j': None,
                 'energy_samples': 0}
     return {'energy_min_j': float(np.min(v)), 'energy_mean_j': float(np.mean(v)),
-            'energy_final_j': float(v[int(np.argmax(t))]), 'energy_samples': int(v.size)}
+            'energy_final_j': float(v[-1]), 'energy_samples': int(v.size)}
 
 
 def deviation_stats(deviations_m: Iterable[float]) -> dict[str, Any]:
