@@ -12,8 +12,10 @@ separate processes (``use_sim_time``, localhost DDS, the caller's ``ROS_DOMAIN_I
 * the clock is back-pressured: it advances only while the newest sample received on both
   counted topics is at most ``--max-lag-ticks`` controller periods old, so a probe that is
   descheduled on a loaded machine never lets the controller's keep-last writer (depth 10)
-  overwrite samples the probe has not taken yet.  ``--speed`` is therefore an upper bound;
-  the summary reports the speed reached (``achieved_speed``);
+  overwrite samples the probe has not taken yet; and one clock message advances the clock
+  by at most one controller period, so the controller ticks once per period whatever the
+  load.  ``--speed`` is therefore an upper bound; the summary reports the speed reached
+  (``achieved_speed``);
 * no ``plan``/``schedule`` lost: the plan_ids received are contiguous;
 * resident memory (psutil RSS) of every node grows less than ``--max-growth`` between 25 %
   and 100 % of the mission;
@@ -116,7 +118,7 @@ def run(args) -> dict:
     from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
     from uavbc_ros.nodes import conversions as cv
-    from uavbc_ros.nodes.qos import latched_qos, stream_qos
+    from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, stream_qos
 
     duration_s = args.slots * args.slot_s
     sets = {'use_sim_time': True, 'scenario.duration_s': duration_s,
@@ -166,7 +168,7 @@ def run(args) -> dict:
 
     def on_diag(msg):
         for status in msg.status:
-            if status.name.endswith('backscatter_controller'):
+            if status.name == '/backscatter_controller':   # root namespace
                 state['diag'] = cv.diagnostic_values(status)
 
     def on_schedule(msg):
@@ -181,7 +183,7 @@ def run(args) -> dict:
     probe_qos.history = HistoryPolicy.KEEP_ALL
     counted = [node.create_subscription(Float64Stamped, 'energy_j', on_energy, probe_qos),
                node.create_subscription(Float64Stamped, 'delivered_bits', on_bits, probe_qos)]
-    node.create_subscription(DiagnosticArray, 'diagnostics', on_diag, stream_qos())
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC, on_diag, diagnostics_qos())
     node.create_subscription(ScheduleMsg, 'schedule', on_schedule, latched_qos())
     node.create_subscription(cv.Path, 'plan', on_plan, latched_qos())
     clock_pub = node.create_publisher(Clock, '/clock', 10)
@@ -201,7 +203,9 @@ def run(args) -> dict:
             now = time.monotonic()
             if now >= next_clock:
                 if advance and not behind():
-                    sim['t'] += args.speed * (now - last)
+                    # at most one controller period per clock message: the tick count
+                    # (one per period) then does not depend on how late this loop ran
+                    sim['t'] += min(args.speed * (now - last), 1.0 / args.controller_hz)
                 elif advance:
                     state['held_wall_s'] += now - last
                 last = now

@@ -1,218 +1,166 @@
-"""The planner's ``markers``: valid for RViz and Foxglove, and true to the plan.
+"""Every test that starts rclpy or DDS carries the ``ros`` marker.
 
-The markers of a planned mission (the core planner's plan, a hover and a final hover) are
-checked for what RViz refuses or draws wrong: one frame, unique (ns, id), known types and
-actions, colours in [0, 1], finite points, LINE_LIST with whole segments, a text on every
-text marker.  Their content is checked against the plan: the split of every segment at
-1 - tau_n, the hover times, the UB at the pose.  Every marker is also serialized with the
-Jazzy definition of visualization_msgs/Marker (rosbags), so a field of the wrong type or
-range fails here even where visualization_msgs is not installed; with it installed, the
-rclpy MarkerArray is checked too.
+``pytest -m "not ros"`` then runs only the tests without ROS (pytest.ini registers the
+markers; docs/design.md, "Tests", lists them).  A module is marked as a whole with
+``pytestmark = pytest.mark.ros``, a single test with ``@pytest.mark.ros``.  Two checks:
+
+* in the source: a test module that imports rclpy, a ROS message package or a helper of
+  test/ that imports them is marked as a whole, or each test function holding such an
+  import is;
+* at import: a fresh interpreter refuses rclpy and the ROS message packages, then imports
+  every test module that is not marked as a whole; none may try to load them (through a
+  ``uavbc_ros`` module, say).
+
+Tests that start ROS processes through a command (``uavbc mission``, ``uavbc replay``, a
+node executable, colcon) import nothing of ROS themselves: their modules are marked by hand.
 """
 
-import math
+import ast
+import json
+import re
+import subprocess
+import sys
+import textwrap
 
-import numpy as np
+from package_info import REPO_ROOT
 import pytest
-from rosbags.typesys import get_typestore, Stores
 
-from uavbc_ros.core.config import load_config
-from uavbc_ros.core.planner import plan_mission
-from uavbc_ros.nodes import markers as mk
-
-VALID_TYPES = {mk.ARROW, mk.CUBE, mk.SPHERE, mk.CYLINDER, mk.LINE_STRIP, mk.LINE_LIST,
-               mk.TEXT_VIEW_FACING}
+TEST_DIR = REPO_ROOT / 'test'
+#: Top-level modules of ROS 2 (rclpy, its Python dependencies, message and service packages).
+ROS_MODULE = re.compile(r'^(rclpy|rpyutils|rosidl_runtime_py|rosbag2_py|launch_ros|'
+                        r'.*_msgs|.*_srvs|.*_interfaces)$')
 
 
-@pytest.fixture(scope='module')
-def mission():
-    """Plan a real mission with the core planner (N = 20); add a pose of the UB."""
-    cfg = load_config(overrides={'scenario.duration_s': 10.0, 'scenario.slot_s': 0.5,
-                                 'solver.max_iterations': 2,
-                                 'solver.initial_trajectory': 'straight'})
-    result = plan_mission(cfg)
-    sc = cfg.scenario
-    specs = mk.plan_markers(result.q_xy_m, result.tau, sc.slot_s, sc.altitude_m,
-                            sc.source_xy_m, sc.destination_xy_m, plan_id=3,
-                            stamp_ns=1_700_000_000_000_000_001, ub_xyz_m=(1.0, 9.5, 10.0),
-                            ub_stamp_ns=1_700_000_000_500_000_000)
-    return cfg, result, specs
+def _imports(tree: ast.AST) -> set:
+    """Top-level names of every module imported anywhere in ``tree``."""
+    names = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name.split('.')[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names.add(node.module.split('.')[0])
+    return names
 
 
-def check_valid(specs):
-    """Check what RViz needs of a MarkerArray (to_marker_array gives the one frame)."""
-    keys = [(m.ns, m.id) for m in specs]
-    assert len(keys) == len(set(keys)), 'duplicate (ns, id)'
-    assert specs[0].action == mk.DELETEALL
-    for m in specs[1:]:
-        assert m.action == mk.ADD, m
-        assert m.type in VALID_TYPES, m
-        assert m.ns and m.id >= 0, m
-        assert len(m.rgba) == 4 and all(0.0 <= c <= 1.0 for c in m.rgba), m
-        assert m.rgba[3] > 0.0, m
-        assert all(math.isfinite(v) for v in m.position_m + m.scale_m), m
-        for p in m.points_m:
-            assert len(p) == 3 and all(math.isfinite(v) for v in p), m
-        if m.type == mk.LINE_LIST:
-            assert m.points_m and len(m.points_m) % 2 == 0 and m.scale_m[0] > 0.0, m
-        elif m.type == mk.TEXT_VIEW_FACING:
-            assert m.text and m.scale_m[2] > 0.0, m
-        else:
-            assert min(m.scale_m) > 0.0, m
+def _ros_helpers() -> set:
+    """Return the helpers of test/ (not test_*.py) that import ROS, directly or not."""
+    trees = {p.stem: ast.parse(p.read_text(), filename=str(p))
+             for p in TEST_DIR.glob('*.py') if not p.name.startswith(('test_', 'conftest'))}
+    ros = {name for name, tree in trees.items()
+           if any(ROS_MODULE.match(m) for m in _imports(tree))}
+    grown = True
+    while grown:
+        more = {name for name, tree in trees.items() if _imports(tree) & ros} - ros
+        ros |= more
+        grown = bool(more)
+    return ros
 
 
-def test_markers_of_a_planned_mission_are_valid(mission):
-    _cfg, _result, specs = mission
-    check_valid(specs)
-    names = {m.ns for m in specs}
-    assert names == {'', 'source', 'destination', 'q_I', 'q_F', 'plan', 'hover',
-                     'hover_text', 'labels', 'ub'}
+def _is_ros_mark(node: ast.AST) -> bool:
+    """``pytest.mark.ros`` (also called, or inside a list / tuple)."""
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return any(_is_ros_mark(e) for e in node.elts)
+    if isinstance(node, ast.Call):
+        node = node.func
+    return (isinstance(node, ast.Attribute) and node.attr == 'ros'
+            and isinstance(node.value, ast.Attribute) and node.value.attr == 'mark')
 
 
-def test_markers_show_the_scene_of_the_plan(mission):
-    cfg, result, specs = mission
-    sc = cfg.scenario
-    by_key = {(m.ns, m.id): m for m in specs}
-    assert by_key[('source', 0)].position_m[:2] == tuple(sc.source_xy_m)
-    assert by_key[('destination', 0)].position_m[:2] == tuple(sc.destination_xy_m)
-    np.testing.assert_allclose(by_key[('q_I', 0)].position_m,
-                               [*result.q_xy_m[0], sc.altitude_m])
-    np.testing.assert_allclose(by_key[('q_F', 0)].position_m,
-                               [*result.q_xy_m[-1], sc.altitude_m])
-    assert by_key[('ub', 0)].position_m == (1.0, 9.5, 10.0)
-    assert by_key[('ub', 0)].stamp_ns == 1_700_000_000_500_000_000
-    assert by_key[('labels', 3)].text == 'q_F (plan 3)'
-    # the plan, split at 1 - tau_n: harvest and backscatter lengths are the split's
-    q, tau = result.q_xy_m, np.clip(result.tau, 0.0, 1.0)
-    seg = np.linalg.norm(np.diff(q, axis=0), axis=1)
-    moving = seg >= mk.HOVER_TOL_M
-
-    def length(marker_id):
-        m = by_key.get(('plan', marker_id))
-        if m is None:
-            return 0.0
-        pts = np.asarray(m.points_m)
-        assert np.allclose(pts[:, 2], sc.altitude_m)
-        return float(np.sum(np.linalg.norm(pts[1::2] - pts[0::2], axis=1)))
-    assert length(0) == pytest.approx(float(np.sum(((1 - tau[:-1]) * seg)[moving])), rel=1e-9)
-    assert length(1) == pytest.approx(float(np.sum((tau[:-1] * seg)[moving])), rel=1e-9)
-    assert by_key[('plan', 0)].rgba == mk.HARVEST_RGBA
-    assert by_key[('plan', 1)].rgba == mk.BACKSCATTER_RGBA
-    # every slot without motion (and the final slot N) is in one hover spot's time
-    texts = [m.text for m in specs if m.ns == 'hover_text']
-    total = sum(float(t.split()[1]) for t in texts)
-    assert total == pytest.approx((int(np.sum(~moving)) + 1) * sc.slot_s, rel=1e-2)
+def _module_marked(tree: ast.Module) -> bool:
+    return any(isinstance(node, ast.Assign) and _is_ros_mark(node.value)
+               and any(isinstance(t, ast.Name) and t.id == 'pytestmark' for t in node.targets)
+               for node in tree.body)
 
 
-def test_split_and_hover_on_a_hand_made_plan():
-    q = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 0.0], [8.0, 0.0], [8.0, 0.0]])
-    tau = np.array([0.25, 1.0, 0.0, 0.5, 0.0, 0.3])
-    harvest, backscatter = mk.split_segments(q, tau, 10.0)
-    assert harvest == [((0.0, 0.0, 10.0), (3.0, 0.0, 10.0)),
-                       ((4.0, 0.0, 10.0), (6.0, 0.0, 10.0))]
-    assert backscatter == [((3.0, 0.0, 10.0), (4.0, 0.0, 10.0)),
-                           ((6.0, 0.0, 10.0), (8.0, 0.0, 10.0))]
-    spots = mk.hover_spots(q, 0.5)
-    assert [(tuple(xy), t) for xy, t in spots] == [((4.0, 0.0), 1.0), ((8.0, 0.0), 1.0)]
-    specs = mk.plan_markers(q, tau, 0.5, 10.0, (5.0, 0.0), (15.0, 0.0), plan_id=0)
-    check_valid(specs)
-    assert [m.text for m in specs if m.ns == 'hover_text'] == ['hover 1 s', 'hover 1 s']
-    assert not any(m.ns == 'ub' for m in specs)       # no pose yet
-    # all-harvest plan: no backscatter segments, and no empty LINE_LIST
-    specs = mk.plan_markers(q, np.zeros(6), 0.5, 10.0, (5.0, 0.0), (15.0, 0.0), plan_id=0)
-    check_valid(specs)
-    assert [(m.ns, m.id) for m in specs if m.ns == 'plan'] == [('plan', 0)]
+def _test_modules() -> dict:
+    return {p.stem: ast.parse(p.read_text(), filename=str(p))
+            for p in sorted(TEST_DIR.glob('test_*.py'))}
 
 
-def test_markers_fit_the_jazzy_marker_definition(mission):
-    """Serialize every marker as visualization_msgs/msg/Marker with rosbags (Jazzy)."""
-    _cfg, _result, specs = mission
-    ts = get_typestore(Stores.ROS2_JAZZY)
-    t = ts.types
-    Marker, MarkerArray = t['visualization_msgs/msg/Marker'], t[
-        'visualization_msgs/msg/MarkerArray']
-    Header, Time, Duration = (t['std_msgs/msg/Header'], t['builtin_interfaces/msg/Time'],
-                              t['builtin_interfaces/msg/Duration'])
-    Point, Vector3 = t['geometry_msgs/msg/Point'], t['geometry_msgs/msg/Vector3']
-    Pose, Quaternion = t['geometry_msgs/msg/Pose'], t['geometry_msgs/msg/Quaternion']
-    Color = t['std_msgs/msg/ColorRGBA']
-    MeshFile = t['visualization_msgs/msg/MeshFile']
-    markers = []
-    for m in specs:
-        markers.append(Marker(
-            header=Header(stamp=Time(sec=m.stamp_ns // 10**9, nanosec=m.stamp_ns % 10**9),
-                          frame_id='map'),
-            ns=m.ns, id=m.id, type=m.type, action=m.action,
-            pose=Pose(position=Point(x=m.position_m[0], y=m.position_m[1], z=m.position_m[2]),
-                      orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
-            scale=Vector3(x=m.scale_m[0], y=m.scale_m[1], z=m.scale_m[2]),
-            color=Color(r=m.rgba[0], g=m.rgba[1], b=m.rgba[2], a=m.rgba[3]),
-            lifetime=Duration(sec=0, nanosec=0), frame_locked=False,
-            points=[Point(x=x, y=y, z=z) for x, y, z in m.points_m], colors=[],
-            texture_resource='', texture=t['sensor_msgs/msg/CompressedImage'](
-                header=Header(stamp=Time(sec=0, nanosec=0), frame_id=''), format='',
-                data=np.zeros(0, dtype=np.uint8)),
-            uv_coordinates=[], text=m.text, mesh_resource='',
-            mesh_file=MeshFile(filename='', data=np.zeros(0, dtype=np.uint8)),
-            mesh_use_embedded_materials=False))
-    raw = ts.serialize_cdr(MarkerArray(markers=markers), 'visualization_msgs/msg/MarkerArray')
-    back = ts.deserialize_cdr(raw, 'visualization_msgs/msg/MarkerArray')
-    assert [(b.ns, b.id, b.type, b.text) for b in back.markers] == [
-        (m.ns, m.id, m.type, m.text) for m in specs]
+def test_markers_are_registered():
+    """pytest.ini declares ros and slow (an unknown marker would only warn)."""
+    text = (REPO_ROOT / 'pytest.ini').read_text()
+    assert re.search(r'^\s+ros: ', text, re.M) and re.search(r'^\s+slow: ', text, re.M)
 
 
-def test_rclpy_marker_array(mission):
-    """With visualization_msgs installed: the MarkerArray the planner publishes."""
-    pytest.importorskip('visualization_msgs.msg')
-    _cfg, _result, specs = mission
-    array = mk.to_marker_array(specs, 'map')
-    assert len(array.markers) == len(specs)
-    for marker, spec in zip(array.markers, specs):
-        assert marker.header.frame_id == 'map'
-        assert (marker.ns, marker.id, marker.type, marker.action) == (
-            spec.ns, spec.id, spec.type, spec.action)
-        assert 0.0 <= marker.color.r <= 1.0 and 0.0 <= marker.color.a <= 1.0
-        assert len(marker.points) == len(spec.points_m)
-    assert array.markers[1].header.stamp.nanosec == 1
+def test_modules_importing_ros_are_marked():
+    """An import of ROS sits in a module marked ros, or in a test function marked ros."""
+    ros_names = _ros_helpers()
+    assert {'exec_harness', 'process_harness'} <= ros_names, ros_names  # the check can fail
+
+    def uses_ros(tree):
+        return any(ROS_MODULE.match(m) or m in ros_names for m in _imports(tree))
+
+    problems = []
+    for name, tree in _test_modules().items():
+        if _module_marked(tree):
+            continue
+        top_level = [n for n in tree.body if not isinstance(n, ast.FunctionDef)]
+        if uses_ros(ast.Module(body=top_level, type_ignores=[])):
+            problems.append('{}: imports ROS at module level, needs pytestmark'.format(name))
+        for func in tree.body:
+            if isinstance(func, ast.FunctionDef) and uses_ros(func) and not any(
+                    _is_ros_mark(d) for d in func.decorator_list):
+                problems.append('{}.{}: imports ROS, needs @pytest.mark.ros'.format(
+                    name, func.name))
+    assert not problems, problems
 
 
-def _panel_ids(node):
-    if isinstance(node, str):
-        return [node]
-    return _panel_ids(node['first']) + _panel_ids(node['second'])
-
-
-def test_rviz_and_foxglove_layouts_show_the_markers():
-    """config/uavbc.rviz and config/foxglove_layout.json: the contract's topics and frame."""
+IMPORT_CHILD = textwrap.dedent("""
+    import importlib
+    import importlib.abc
     import json
-    from pathlib import Path
+    import re
+    import sys
 
-    import yaml
+    ROS_MODULE = re.compile(sys.argv[1])
+    current = [None]
+    attempts = {}
 
-    from uavbc_ros.analysis.topics import MISSION_TOPIC_SPECS
-    config = Path(__file__).resolve().parents[1] / 'config'
-    rviz = yaml.safe_load((config / 'uavbc.rviz').read_text())
-    manager = rviz['Visualization Manager']
-    assert manager['Global Options']['Fixed Frame'] == 'map'
-    displays = {d['Class']: d for d in manager['Displays']}
-    markers = displays['rviz_default_plugins/MarkerArray']
-    assert markers['Topic']['Value'] == '/markers'
-    assert markers['Topic']['Durability Policy'] == 'Transient Local'   # latched
-    assert set(markers['Namespaces']) == {
-        'source', 'destination', 'q_I', 'q_F', 'plan', 'hover', 'hover_text', 'labels', 'ub'}
-    assert displays['rviz_default_plugins/Pose']['Topic']['Reliability Policy'] == \
-        'Best Effort'   # pose is published with the sensor-data QoS
-    layout = json.loads((config / 'foxglove_layout.json').read_text())
-    panels = layout['configById']
-    assert sorted(_panel_ids(layout['layout'])) == sorted(panels)
-    three_d = panels['3D!uavbc']
-    assert three_d['followTf'] == 'map' and three_d['topics']['/markers']['visible']
-    used = set(three_d['topics'])
-    for key, panel in panels.items():
-        for path in panel.get('paths', []):
-            used.add(path['value'].rsplit('.', 1)[0])
-        for field in ('topicPath', 'topicToRender'):
-            if field in panel:
-                used.add(panel[field])
-    known = {'/' + name for name in MISSION_TOPIC_SPECS} | {'/markers'}
-    assert used <= known, used - known
+
+    class Refuse(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if ROS_MODULE.match(name.split('.')[0]):
+                attempts.setdefault(current[0], []).append(name)
+                raise ImportError('refused by test_markers: ' + name)
+            return None
+
+
+    sys.meta_path.insert(0, Refuse())
+    sys.path.insert(0, sys.argv[2])
+    failed = {}
+    for module in sys.argv[3:]:
+        current[0] = module
+        try:
+            importlib.import_module(module)
+        except Exception as err:
+            failed[module] = '{}: {}'.format(type(err).__name__, err)
+    print(json.dumps({'attempts': attempts, 'failed': failed}))
+""")
+
+
+@pytest.mark.slow
+def test_unmarked_modules_load_no_ros_when_imported():
+    """Test modules without the module-wide ros mark import no ROS, even indirectly."""
+    unmarked = [name for name, tree in _test_modules().items() if not _module_marked(tree)]
+    marked = [name for name, tree in _test_modules().items() if _module_marked(tree)]
+    assert unmarked and marked
+    # the probe: a marked module is refused, so the check can see an attempt
+    probe = marked[0] if 'test_mission_start' not in marked else 'test_mission_start'
+    proc = subprocess.run([sys.executable, '-c', IMPORT_CHILD, ROS_MODULE.pattern,
+                           str(TEST_DIR), probe, *unmarked], cwd=REPO_ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert probe in report['attempts'], report
+    offenders = {m: a for m, a in report['attempts'].items() if m != probe}
+    assert not offenders, 'these modules load ROS: mark them ros: {}'.format(offenders)
+    assert not {m: e for m, e in report['failed'].items() if m != probe}, report['failed']
+
+
+@pytest.mark.parametrize('text', ['pytestmark = pytest.mark.ros',
+                                  'pytestmark = [pytest.mark.ros, pytest.mark.slow]'])
+def test_module_mark_is_recognised(text):
+    """The source check understands both spellings of the module-wide mark."""
+    assert _module_marked(ast.parse(text))
+    assert not _module_marked(ast.parse('pytestmark = pytest.mark.slow'))

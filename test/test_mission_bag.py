@@ -16,6 +16,8 @@ import pytest
 from uavbc_ros.analysis.vocabulary import MISSION_ALIASES, SHARED_KEYS
 import yaml
 
+pytestmark = pytest.mark.ros
+
 BIN = Path(sys.executable).parent
 
 

@@ -36,6 +36,13 @@ The keys shared with ``uavbc report`` have its names and definitions
 ``final_energy_j``, ``max_deviation_m``, ``mean_deviation_m``, ``plans_received``) stay as
 aliases.
 
+Foreign planners (issue 20 D12): before starting the nodes the runner listens for
+``DOMAIN_CHECK_S`` and refuses to start (exit 1, one line) when its ROS domain already has a
+uavbc node or a publisher of ``plan`` / ``schedule`` (another mission, a stale planner, a
+replay).  A foreign plan during the mission (another publisher of ``plan`` / ``schedule``,
+or a schedule of another mission start or with a plan_id that goes back) stops the mission:
+every node is stopped, the summary says ``foreign_planner`` and the run fails (exit 1).
+
 Exit status: 0 when every node ran and stopped cleanly, 1 when a node failed (died, exited
 non-zero, or had to be killed) or the mission did not complete, 2 on bad input.
 """
@@ -57,10 +64,10 @@ import threading
 import time
 from typing import Any
 
-from uavbc_ros.commands.common import (add_config_arguments, config_from_args, fail,
-                                       output_path_error)
+from uavbc_ros.commands.common import (add_config_arguments, config_from_args, emit, fail,
+                                       output_path_error, write_output)
 from uavbc_ros.core import vehicle_profiles
-from uavbc_ros.core.config import Config, ConfigError, parse_set_options, SCHEMA
+from uavbc_ros.core.config import Config, ConfigError, Field, parse_set_options, SCHEMA
 from uavbc_ros.nodes.lockstep import ACK_TOPIC
 import yaml
 
@@ -101,6 +108,10 @@ LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller')
 LOCKSTEP_STEP_S = 0.05
 #: Wall period of re-sending the current step while waiting for the reports [s].
 LOCKSTEP_RESEND_S = 0.05
+#: Wall time the runner listens on its domain for other uavbc nodes before starting [s].
+DOMAIN_CHECK_S = 1.0
+#: Wall period of the check for a foreign planner during the mission [s].
+FOREIGN_CHECK_S = 0.2
 #: Default wall-clock watchdog of one lockstep step [s]: a step normally takes milliseconds;
 #: this only has to outlast a stalled machine, not a slow one.
 LOCKSTEP_TIMEOUT_S = 30.0
@@ -182,14 +193,32 @@ def run(args: argparse.Namespace) -> int:
         options = options_from_args(args)
     except ConfigError as err:
         return fail(str(err))
-    runner = MissionRunner(cfg, options)
+    try:
+        runner = MissionRunner(cfg, options)
+    except OSError as err:   # the temporary log directory (a full /tmp)
+        return fail('cannot create a log directory: {}'.format(err.strerror or err),
+                    EXIT_FAILED)
     try:
         summary = runner.run()
     except MissionError as err:
+        runner.remove_own_log_dir()
         return fail(str(err), EXIT_FAILED)
-    print(format_summary(summary))
+    # Issue 20 D11: on a full disk every output fails alone, with one line; the summary is
+    # kept wherever it can be written (the JSON goes to stdout if its file cannot be).
+    stdout_error = emit(format_summary(summary))
     if options.summary_json is not None:
-        options.summary_json.write_text(json.dumps(summary, indent=2, sort_keys=True) + '\n')
+        text = json.dumps(summary, indent=2, sort_keys=True)
+        error = write_output(options.summary_json, text + '\n')
+        if error:
+            if stdout_error or emit(text):
+                return fail('--summary-json: {}; and {}: the summary is lost'.format(
+                    error, stdout_error or 'stdout failed too'), EXIT_FAILED)
+            return fail('--summary-json: {}; the summary JSON was printed on stdout '
+                        'instead'.format(error), EXIT_FAILED)
+    if stdout_error:
+        return fail('{}; the summary is in --summary-json {}'.format(
+            stdout_error, options.summary_json) if options.summary_json is not None
+            else stdout_error + ': the summary is lost', EXIT_FAILED)
     return EXIT_OK if summary['ok'] else EXIT_FAILED
 
 
@@ -290,6 +319,7 @@ def parse_node_params(items: list[str]) -> dict[str, Any]:
                               '--no-lockstep')
         if not key or any(not part.replace('_', 'a').isalnum() for part in key.split('.')):
             raise ConfigError('--param {!r}: not a valid parameter name'.format(key))
+        check_node_param(key, value)
         if isinstance(value, list):
             if not value or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
                                     for v in value):
@@ -299,6 +329,46 @@ def parse_node_params(items: list[str]) -> dict[str, Any]:
         elif not isinstance(value, (bool, int, float, str)):
             raise ConfigError('--param {}: unsupported value {!r}'.format(key, value))
     return params
+
+
+def check_node_param(key: str, value: Any) -> None:
+    """Check ``--param KEY=VALUE`` against every node that declares KEY, before any starts.
+
+    Raises ConfigError (one line) for a name no uavbc_ros node has, naming the closest valid
+    one, and for a value of the wrong type or out of range for one of those nodes.
+    """
+    from uavbc_ros.nodes.node_params import check_field_value
+    from uavbc_ros.nodes.param_check import (is_standard_parameter, known_parameter_names,
+                                             node_parameter_definitions,
+                                             unknown_parameter_text)
+    if is_standard_parameter(key):
+        return
+    names = known_parameter_names() - SCHEMA.keys()
+    if key not in names:
+        raise ConfigError('--param {}: {}'.format(key, unknown_parameter_text(
+            key, names, 'no uavbc_ros node has it')))
+    if key == 'bag_dir':
+        raise ConfigError('--param bag_dir: set by the runner; use --bag')
+    for spec in node_parameter_definitions().get(key, []):
+        if isinstance(spec, Field):
+            try:
+                check_field_value(key, spec, value)
+            except ConfigError as err:
+                raise ConfigError('--param {}'.format(err)) from None
+            continue
+        default, desc = spec
+        ok = type(value) is type(default) or (
+            isinstance(default, float) and isinstance(value, int)
+            and not isinstance(value, bool))
+        for rng in list(desc.floating_point_range) + list(desc.integer_range):
+            ok = ok and rng.from_value <= value <= rng.to_value
+        if not ok:
+            text = desc.additional_constraints or type(default).__name__
+            ranges = list(desc.floating_point_range) + list(desc.integer_range)
+            if ranges:
+                text = 'a {} in [{:g}, {:g}]'.format(type(default).__name__,
+                                                     ranges[0].from_value, ranges[0].to_value)
+            raise ConfigError('--param {} must be {}, got {!r}'.format(key, text, value))
 
 
 def speed_scaled_params(speed: float) -> dict[str, float]:
@@ -347,6 +417,11 @@ class MissionRunner:
         self._own_log_dir = options.log_dir is None
         self.log_dir = options.log_dir or Path(tempfile.mkdtemp(prefix='uavbc_mission_'))
 
+    def remove_own_log_dir(self) -> None:
+        """Remove the temporary log directory (not one given with --log-dir)."""
+        if self._own_log_dir:
+            shutil.rmtree(self.log_dir, ignore_errors=True)
+
     # --- processes ----------------------------------------------------------------------
     def _write_params(self) -> Path:
         from uavbc_ros.nodes.ros_params import config_to_ros_yaml_dict
@@ -362,7 +437,10 @@ class MissionRunner:
         extra['lockstep'] = bool(self.options.lockstep)
         data = config_to_ros_yaml_dict(self.cfg, '/**', extra)
         path = self.log_dir / 'mission_params.yaml'
-        path.write_text(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+        error = write_output(path, yaml.safe_dump(data, sort_keys=False,
+                                                  default_flow_style=None))
+        if error:
+            raise MissionError('parameter file: {}'.format(error))
         return path
 
     def _env(self) -> dict[str, str]:
@@ -384,7 +462,11 @@ class MissionRunner:
 
     def _start(self, name: str, module: str, params_file: Path, extra: list[str]) -> None:
         log_path = self.log_dir / '{}.log'.format(name)
-        log = open(log_path, 'wb')  # noqa: SIM115 - handed to the child, closed below
+        try:
+            log = open(log_path, 'wb')  # noqa: SIM115 - handed to the child, closed below
+        except OSError as err:
+            raise MissionError('cannot create the log {}: {}'.format(
+                log_path, err.strerror or err)) from None
         cmd = self._command(name, module) + ['--ros-args', '--params-file', str(params_file)]
         cmd += extra
         try:
@@ -450,7 +532,12 @@ class MissionRunner:
         else:
             clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
         failure = ''
+        self._observer = observer
+        self._foreign_checked = -math.inf
         try:
+            busy = self._domain_busy(observer)
+            if busy:
+                raise MissionError(busy)
             clock.start()
             for name, module, extra in vehicle_profiles.mission_processes(
                     self.options.vehicle, MISSION_NODES):
@@ -485,13 +572,61 @@ class MissionRunner:
             summary.update(clock.flight_stats())
         summary['domain_id'] = self.options.domain_id
         summary['bag_dir'] = str(self.options.bag_dir) if self.options.bag_dir else None
-        summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed'])
+        self._check_recording(summary)
+        summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed']
+                             and not summary['recording_failure'])
         if summary['ok'] and self._own_log_dir:
             shutil.rmtree(self.log_dir, ignore_errors=True)
             summary['log_dir'] = None
         else:
             summary['log_dir'] = str(self.log_dir)
         return summary
+
+    def _check_recording(self, summary: dict[str, Any]) -> None:
+        """With --bag: a recording the recorder reported stopped, or one without metadata.
+
+        The mission itself may have flown to its end; the run fails with one line saying
+        what the bag holds (issue 20 D11: a full disk).
+        """
+        bag = self.options.bag_dir
+        if bag is None:
+            summary['recording_failure'] = None
+            return
+        if not summary.get('recording_failure') and not (bag / 'metadata.yaml').is_file():
+            summary['recording_failure'] = ('the bag {} has no metadata.yaml: run uavbc bag '
+                                            'repair {}'.format(bag, bag))
+        if summary['recording_failure'] and not summary.get('failure'):
+            print('uavbc mission: recording failed: {}'.format(
+                ' '.join(str(summary['recording_failure']).split())), file=sys.stderr)
+
+    def _domain_busy(self, observer) -> str:
+        """'' when the domain is free for this mission, else the one-line reason."""
+        deadline = time.monotonic() + DOMAIN_CHECK_S
+        while True:
+            busy = observer.domain_busy()
+            if busy:
+                return ('ROS domain {} is in use: {}; stop it or choose another --domain-id'
+                        .format(self.options.domain_id, busy))
+            if time.monotonic() >= deadline:
+                return ''
+            time.sleep(0.05)
+
+    def _foreign(self) -> str:
+        """'' or the failure text when another planner is on the domain (throttled)."""
+        if time.monotonic() - self._foreign_checked < FOREIGN_CHECK_S:
+            return ''
+        self._foreign_checked = time.monotonic()
+        reason = self._observer.foreign_planner()
+        if not reason:
+            return ''
+        return ('foreign planner on ROS domain {}: {}; the mission was stopped'.format(
+            self.options.domain_id, reason))
+
+    def _dead_or_foreign(self) -> str:
+        dead = self._dead()
+        if dead:
+            return self._death_text(dead)
+        return self._foreign()
 
     def _wait_ready(self, observer, clock) -> str:
         """Wait until every node is up and the first plan is latched; '' or the failure."""
@@ -517,9 +652,9 @@ class MissionRunner:
         want_matches = (3 + extra, 2 + extra)
         ready_since = None
         while time.monotonic() < deadline:
-            dead = self._dead()
-            if dead:
-                return self._death_text(dead)
+            failure = self._dead_or_foreign()
+            if failure:
+                return failure
             up = (required <= observer.node_names() and observer.has_schedule()
                   and all(observer.count_publishers(t) >= 1 for t in ready_publishers)
                   and all(nodes <= observer.subscriber_nodes(t)
@@ -543,9 +678,9 @@ class MissionRunner:
         """Lockstep: wait until the step topics are matched, before any /clock."""
         ready_since = None
         while time.monotonic() < deadline:
-            dead = self._dead()
-            if dead:
-                return self._death_text(dead)
+            failure = self._dead_or_foreign()
+            if failure:
+                return failure
             up = (required <= observer.node_names()
                   and all(observer.count_publishers(t) >= 1 for t in READY_PUBLISHERS)
                   and all(nodes <= observer.subscriber_nodes(t)
@@ -578,7 +713,8 @@ class MissionRunner:
                 sched = latest
                 boundaries = phase_boundaries_s(sched.start_time_s, sched.slot_s, sched.tau)
             failure = clock.advance(min(lockstep_next_s(
-                clock.now_s(), self.options.lockstep_step_s, boundaries), stop_s))
+                clock.now_s(), self.options.lockstep_step_s, boundaries), stop_s)) \
+                or self._foreign()
             if failure:
                 progress.done()
                 return failure
@@ -603,10 +739,10 @@ class MissionRunner:
         last_print = 0.0
         progress = Progress(self.options.progress, end_s - observer.mission_start_s())
         while True:
-            dead = self._dead()
-            if dead:
+            failure = self._dead_or_foreign()
+            if failure:
                 progress.done()
-                return self._death_text(dead)
+                return failure
             now = clock.now_s()
             if time.monotonic() - last_print > 0.5:
                 last_print = time.monotonic()
@@ -841,6 +977,10 @@ def format_summary(summary: dict[str, Any]) -> str:
             '{} {}'.format(name, 'ok' if info['ok'] else 'FAILED (status {})'.format(
                 info['exit_code'])) for name, info in summary.get('nodes', {}).items())),
     ]
+    if summary.get('recording_failure'):
+        lines.append('  recording         FAILED: {}'.format(summary['recording_failure']))
+    if summary.get('foreign_planner'):
+        lines.append('  foreign planner   {}'.format(summary['foreign_planner']))
     if summary.get('log_dir'):
         lines.append('  logs              {}'.format(summary['log_dir']))
     return '\n'.join(lines)

@@ -28,7 +28,6 @@ import dataclasses
 import math
 
 import numpy as np
-import scipy.sparse
 
 from . import slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
@@ -163,6 +162,7 @@ class DirectJointStep:
                  np.concatenate([-np.ones(n1), np.ones(n1)]),
                  np.concatenate([np.zeros(n1), np.ones(n1)]))
         # objective: min -lin.x + 1/4 |M x + sq_c|^2 = 1/2 x' (M'M / 2) x + (M' sq_c / 2 - lin).x
+        import scipy.sparse     # here: the compiled solver needs no scipy
         m_mat = scipy.sparse.csr_matrix(
             (np.concatenate([d.sq_a, d.sq_us, d.sq_ud]),
              (np.concatenate([ix, ix, ix]), np.concatenate([tau + ix, us + ix, ud + ix]))),
@@ -196,8 +196,8 @@ def joint_qcqp(sc: Scenario, d: JointData, q_prev: np.ndarray, tau_prev: np.ndar
     (z_{-1} = 0).  With z_n >= en_rhs_n this holds for some z exactly when the prefix sums
     of DirectJointStep do (take z at its upper bound); it replaces that program's slack
     v >= (...)^2 and the equality z_n = z_{n-1} + ... - v / 4, so a slot has 6 variables and
-    no equality row, and the solver's blocks shrink from 8 to 6 (docs/performance.md, item
-    23).  Unlike the trajectory step (``reach_bound_m2``) no upper bound on u is needed:
+    no equality row, and the solver's blocks shrink from 8 to 6 (CHANGELOG.md, performance
+    item 23).  Unlike the trajectory step (``reach_bound_m2``) no upper bound on u is needed:
     the square term of the objective (coefficients sq_us, sq_ud > 0) keeps the optimal set
     bounded.  The start point is the previous iterate with tight slacks.
     """

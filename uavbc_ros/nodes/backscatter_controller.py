@@ -33,7 +33,18 @@ the last good schedule stays in force.  A schedule whose plan has not arrived ye
 adopted; once a plan is known, a schedule and a plan are adopted together only when they
 are the same plan: the schedule's ``header.stamp`` (the plan stamp) equals the Path's, and
 start, slot and N agree (the pair of a replan may arrive in either order; a part whose
-counterpart has not arrived yet waits, without a rejection).
+counterpart has not arrived yet waits, without a rejection).  ``plan`` is taken raw and converted
+on a worker thread (:mod:`uavbc_ros.nodes.plan_intake`, issue 20 D7), so the loop keeps its
+rate at any N; a schedule waits for a plan in conversion, and in lockstep so does the next
+step.
+
+Foreign planners (issue 20 D12): while the active mission has not ended, a schedule whose
+mission start differs from the active one (by more than ``schedule_timing_tol_s``) or whose
+plan_id goes back comes from another planner (a restarted planner resumes the mission with
+the same start and the next plan_ids).  It is still adopted (the newest writer wins, as
+before), but with a throttled warning, a WARN diagnostic ``foreign schedule: ...`` until
+both missions have ended, and the values ``foreign_schedules`` / ``last_foreign_schedule``;
+``schedule_publishers`` counts the writers of ``schedule``.
 """
 
 from __future__ import annotations
@@ -53,8 +64,10 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
+from .plan_intake import PlanIntake
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
-from .qos import latched_qos, POSE_QOS_CHOICES, pose_subscription_qos, stream_qos
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
+                  POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
 from ..core.energy_buffer import BufferParams
@@ -137,23 +150,31 @@ class BackscatterController(PoseRejections, Node):
         self._stale_warned = False
         self._command = self._slots.command_at(0.0)
         self._last_report = None
+        self._foreign_schedules = 0
+        self._last_foreign = ''
+        self._foreign_warn_until_s = -math.inf
 
         self._pub_command = self.create_publisher(BackscatterCommand, 'backscatter/command',
                                                   stream_qos())
         self._pub_energy = self.create_publisher(Float64Stamped, 'energy_j', stream_qos())
         self._pub_bits = self.create_publisher(Float64Stamped, 'delivered_bits', stream_qos())
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', stream_qos())
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         # The pair being executed, re-offered latched so that a planner restarted after a
         # crash (whose own latched samples died with it) can resume the mission.
         self._pub_active_plan = self.create_publisher(Path, 'plan/active', latched_qos())
         self._pub_active_schedule = self.create_publisher(ScheduleMsg, 'schedule/active',
                                                           latched_qos())
-        self._candidate_plan_msg: Path | None = None
+        self._candidate_plan_msg: bytes | None = None
+        self._schedule_waits = False   # a candidate schedule waits for a plan in conversion
         self._candidate_schedule_msg: ScheduleMsg | None = None
         # plan stamps [ns] of the candidate and of the active schedule (None: unknown)
         self._candidate_stamp_ns: int | None = None
         self._active_stamp_ns: int | None = None
-        self.create_subscription(Path, 'plan', self._on_plan, latched_qos())
+        # a plan of N + 1 poses is deserialized and converted off the executor thread, so
+        # the control loop keeps its rate at any N (issue 20 D7; plan_intake)
+        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['frame_id'],
+                                       self._on_plan, self._on_bad_plan)
         self.create_subscription(ScheduleMsg, 'schedule', self._on_schedule, latched_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
@@ -202,15 +223,29 @@ class BackscatterController(PoseRejections, Node):
             what, reason, 'schedule plan_id {}'.format(active.plan_id) if active is not None
             else 'harvest-only mode (no valid schedule yet)'))
 
-    def _on_plan(self, msg: Path) -> None:
-        try:
-            plan = cv.path_to_plan(msg, expected_frame=self._p['frame_id'])
-        except ValueError as err:
-            self._reject('plan', str(err))
-            return
+    def _on_bad_plan(self, err: ValueError) -> None:
+        self._reject('plan', str(err))
+        if self._schedule_waits:
+            self._try_adopt()   # the schedule held for this plan, against the last good one
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
+    def _on_plan(self, plan: cv.PathPlan, raw: bytes) -> None:
         self._candidate_plan = plan
-        self._candidate_plan_msg = msg
+        self._candidate_plan_msg = raw   # re-published as it came, on plan/active
         self._try_adopt()
+        if self.lockstep is not None:
+            self.lockstep.poll()
+
+    @property
+    def plan_intake(self) -> PlanIntake:
+        """Return the plan intake (conversion counts, worker threads)."""
+        return self._plan_intake
+
+    def destroy_node(self) -> None:
+        """Stop the plan intake's worker, then destroy the node."""
+        self._plan_intake.close()
+        super().destroy_node()
 
     def _on_schedule(self, msg: ScheduleMsg) -> None:
         try:
@@ -246,6 +281,9 @@ class BackscatterController(PoseRejections, Node):
 
     def _try_adopt(self) -> None:
         schedule, plan = self._candidate_schedule, self._candidate_plan
+        self._schedule_waits = schedule is not None and self._plan_intake.busy
+        if self._schedule_waits:
+            return   # a plan is being converted: judge the pair when it is here
         if schedule is None:
             active = self._slots.schedule
             if plan is not None and active is not None and \
@@ -263,6 +301,8 @@ class BackscatterController(PoseRejections, Node):
                 self._reject('schedule/plan pair', reason)
                 return
         previous = self._slots.schedule
+        if previous is not None:
+            self._check_foreign(previous, schedule)
         self._slots.set_schedule(schedule)
         self._plan = plan
         self._candidate_schedule = None
@@ -275,6 +315,41 @@ class BackscatterController(PoseRejections, Node):
                 'executing schedule plan_id {} ({} slots of {:g} s from t = {:.3f} s)'.format(
                     schedule.plan_id, schedule.num_slots, schedule.slot_s,
                     schedule.start_time_s))
+
+    def foreign_reason(self, previous: Schedule, schedule: Schedule, now: float) -> str | None:
+        """Why ``schedule`` comes from another planner than ``previous`` (None: it does not).
+
+        Only while ``previous``'s mission runs (``now`` before its end): then a different
+        mission start or a plan_id that goes back is foreign.  After its end a new mission
+        may start.
+        """
+        if now >= previous.end_time_s:
+            return None
+        if abs(schedule.start_time_s - previous.start_time_s) > self._p['schedule_timing_tol_s']:
+            return ('mission start jumped from {:.3f} s to {:.3f} s (plan_id {} -> {}) while '
+                    'the mission runs'.format(previous.start_time_s, schedule.start_time_s,
+                                              previous.plan_id, schedule.plan_id))
+        if schedule.plan_id < previous.plan_id:
+            return 'plan_id went back from {} to {} (same mission start {:.3f} s)'.format(
+                previous.plan_id, schedule.plan_id, schedule.start_time_s)
+        return None
+
+    def _check_foreign(self, previous: Schedule, schedule: Schedule) -> None:
+        now = now_s(self)
+        reason = self.foreign_reason(previous, schedule, now)
+        if reason is None:
+            return
+        self._foreign_schedules += 1
+        self._last_foreign = reason
+        self._foreign_warn_until_s = max(previous.end_time_s, schedule.end_time_s)
+        self.get_logger().warning(
+            'schedule from another planner ({} publisher(s) of schedule): {}; adopting '
+            'it'.format(self.count_publishers('schedule'), reason), throttle_duration_sec=5.0)
+
+    @property
+    def foreign_schedules(self) -> int:
+        """Return how many schedules were adopted from another planner (issue 20 D12)."""
+        return self._foreign_schedules
 
     def _on_pose(self, msg: PoseStamped) -> None:
         now = now_s(self)
@@ -317,6 +392,8 @@ class BackscatterController(PoseRejections, Node):
 
     def _lockstep_step(self, t_s: float) -> bool:
         """One lockstep tick at t_s, once the channel's samples of the last step are in."""
+        if self._plan_intake.busy:
+            return False   # a received plan first (it is polled again when handed over)
         last = self._last_t
         if last is not None and last < t_s and not (self._harvest.covers(last)
                                                     and self._rate.covers(last)):
@@ -409,6 +486,9 @@ class BackscatterController(PoseRejections, Node):
         cmd = self._command
         if schedule is None:
             level, message = DiagnosticStatus.OK, 'harvest-only: no valid schedule yet'
+        elif now < self._foreign_warn_until_s:
+            level, message = (DiagnosticStatus.WARN,
+                              'foreign schedule: ' + bounded(self._last_foreign))
         elif not self._pose_fresh:
             level, message = DiagnosticStatus.WARN, 'harvest-only fallback: no fresh pose'
         elif self._stale_warned or self.channel_age_s(self._rate, now) > \
@@ -447,12 +527,15 @@ class BackscatterController(PoseRejections, Node):
             'plan_id': schedule.plan_id if schedule is not None else -1,
             'rejected_messages': self._rejections,
             'last_rejection': self._last_rejection,
+            'foreign_schedules': self._foreign_schedules,
+            'last_foreign_schedule': self._last_foreign,
+            'schedule_publishers': self.count_publishers('schedule'),
             'rejected_poses': self.pose_rejections,
             'last_pose_rejection': self.last_pose_rejection,
             'published_samples': self._published,
             'lockstep_steps': self.lockstep.steps if self.lockstep is not None else 0,
         }
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message, values)
+        status = cv.diagnostic_status(diagnostic_name(self), level, message, values)
         self._pub_diag.publish(cv.diagnostic_array(now, [status]))
 
 

@@ -143,9 +143,21 @@ def path_to_plan(msg: Path, expected_frame: str | None = DEFAULT_FRAME_ID,
                 pose.header.frame_id, frame))
     xyz = np.array([[p.pose.position.x, p.pose.position.y, p.pose.position.z]
                     for p in msg.poses], dtype=float)
+    stamps = np.array([time_from_msg(p.header.stamp) for p in msg.poses])
+    return plan_from_arrays(frame, xyz, stamps, stamp_tol_s,
+                            stamp_ns=time_ns_from_msg(msg.header.stamp))
+
+
+def plan_from_arrays(frame: str, xyz: np.ndarray, stamps: np.ndarray,
+                     stamp_tol_s: float = 1e-6, stamp_ns: int | None = None) -> PathPlan:
+    """Path frame, (N + 1, 3) positions and N + 1 stamps [s] -> :class:`PathPlan`, validated.
+
+    The array checks of :func:`path_to_plan` (finite coordinates, stamps equally spaced by
+    slot_s > 0, one altitude); the frame checks are the caller's.  ``stamp_ns`` is the
+    Path's ``header.stamp`` (the plan stamp).
+    """
     if not np.all(np.isfinite(xyz)):
         raise ValueError('plan positions must be finite')
-    stamps = np.array([time_from_msg(p.header.stamp) for p in msg.poses])
     steps = np.diff(stamps)
     slot_s = float(steps[0])
     if slot_s <= 0.0 or np.max(np.abs(steps - slot_s)) > stamp_tol_s + 1e-9 * stamps[-1]:
@@ -154,7 +166,7 @@ def path_to_plan(msg: Path, expected_frame: str | None = DEFAULT_FRAME_ID,
         raise ValueError('plan poses must share one altitude')
     return PathPlan(q_xy_m=xyz[:, :2].copy(), altitude_m=float(xyz[0, 2]),
                     start_time_s=float(stamps[0]), slot_s=slot_s, frame_id=frame,
-                    stamp_ns=time_ns_from_msg(msg.header.stamp))
+                    stamp_ns=stamp_ns)
 
 
 # --- schedule <-> uavbc_interfaces/Schedule (and the legacy Float64MultiArray) --------

@@ -7,8 +7,10 @@ publishes, latched (reliable, transient_local, depth 1):
 * ``schedule`` (uavbc_interfaces/Schedule): plan_id, mission start, slot_s, tau, eta;
   its ``header.stamp`` (the plan stamp, the ROS time of publication, unique per plan) is
   the ``header.stamp`` of the plan's Path, so consumers pair the two exactly;
-* ``diagnostics`` (diagnostic_msgs/DiagnosticArray): status, objective, iterations, solve
-  time and the verdict of every true constraint of P1/P2.
+* ``markers`` (visualization_msgs/MarkerArray): the scene of the plan, for RViz / Foxglove;
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray; volatile, republished every
+  ``diagnostics_period_s``): status, objective, iterations, solve time and the verdict of
+  every true constraint of P1/P2.
 
 The mission starts (mission time 0) at the ROS time the first plan is published, unless
 ``mission.start_time_s`` pins it.  Online it subscribes to ``pose`` and ``energy_j`` and
@@ -67,6 +69,7 @@ from . import conversions as cv
 from .log_throttle import bounded, KeyedThrottle
 from .markers import plan_markers, to_marker_array
 from .node_main import run_node
+from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC
 from .ros_params import (config_from_node, declare_config_parameters,
                          install_config_validator, parameter_overrides)
 from ..core.config import Config, ConfigError, load_config
@@ -76,7 +79,7 @@ from ..core.planner import plan_mission, Planner, replan
 from ..core.result import PlanResult, PlanStatus
 from ..core.slot_ipm import describe_backend
 
-#: QoS of the latched topics plan, schedule and diagnostics.
+#: QoS of the latched topics plan and schedule.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          history=HistoryPolicy.KEEP_LAST)
@@ -232,6 +235,7 @@ class PlannerNode(Node):
         self._failed_replans = 0
         self._last_replan_reason = ''
         self._last_failure = ''
+        self._last_refusal = ''
         self._last_replan_ros_s = -math.inf
         self._pose: tuple[float, np.ndarray] | None = None
         self._energy_j: float | None = None
@@ -265,7 +269,8 @@ class PlannerNode(Node):
 
         self._pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
         self._pub_schedule = self.create_publisher(ScheduleMsg, 'schedule', LATCHED_QOS)
-        self._pub_diag = self.create_publisher(DiagnosticArray, 'diagnostics', LATCHED_QOS)
+        self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
+                                               diagnostics_qos())
         self._pub_markers = None
         self._markers_pose_stamp: float | None = None
         if MarkerArray is not None:
@@ -457,10 +462,15 @@ class PlannerNode(Node):
                             scheme=self.get_parameter('scheme').value)
         state = self._replan_state()
         if state is None:
-            self._serve(ticket, False, 'no replan: the mission has (almost) ended; keeping '
-                        'plan {}'.format(self._plan_id))
+            refusal = ('no replan: the mission has (almost) ended, no slot is left to '
+                       're-optimise after the solve time (requested by {}); keeping plan '
+                       '{}'.format(reason, self._plan_id))
+            self._last_refusal = refusal
+            self.get_logger().warning(refusal)
+            self._serve(ticket, False, refusal)
             with self._lock:
                 self._pending = None
+            self._publish_diagnostics()
             return None
         slot_index, position, energy = state
         return SolveJob(kind='replan', reason=reason, cfg=self._cfg, ticket=ticket,
@@ -913,6 +923,7 @@ class PlannerNode(Node):
             'failed_replans': self._failed_replans,
             'last_replan_reason': self._last_replan_reason,
             'last_failure': self._last_failure,
+            'last_refused_replan': self._last_refusal,
             'deviation_m': self._deviation_m,
             'max_deviation_m': self._dev_max_m,
             'mean_deviation_m': self._dev_sum_m / self._dev_count if self._dev_count else 0.0,
@@ -954,7 +965,7 @@ class PlannerNode(Node):
         else:
             level = DiagnosticStatus.OK
             message = 'plan {} ({})'.format(self._plan_id, self._current.status.value)
-        status = cv.diagnostic_status(self.get_fully_qualified_name(), level, message,
+        status = cv.diagnostic_status(diagnostic_name(self), level, message,
                                       self.diagnostic_values())
         self._pub_diag.publish(cv.diagnostic_array(self._now_s(), [status]))
         self._publish_markers(only_if_moved=True)
