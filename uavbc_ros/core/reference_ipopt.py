@@ -22,6 +22,11 @@ symbolically (shapes: q (N + 1, 2), tau and eta (N + 1,)):
   the sums literally (dense Jacobian).  Both describe the same feasible set;
 * speed (P1:e) in squared form ||q_{n+1} - q_n||^2 <= (V_max delta_t)^2;
 * end points (P1:f) q_0 = q_I, q_N = q_F (fixed by bounds);
+* with ``scenario.max_accel_mps2`` > 0 the acceleration limit of docs/model.md D11 in
+  squared form |q_{n+1} - 2 q_n + q_{n-1}|^2 <= (a_max delta_t^2)^2 for n = 1..N-1, at
+  rest in the first and last slot (q_1 = q_I, q_{N-1} = q_F by bounds; a replan's
+  ``Scenario.before_xy_m`` replaces the first rest by a row with q_{-1}); path starts are
+  then projected onto the feasible paths first (:func:`.acceleration.project_path`);
 * 0 <= tau_n <= 1 (P1:g), 0 <= eta_n <= eta_max (P1:h).
 
 Scaling (docs/model.md D8): bits in megabits, energies in microjoules, squared steps
@@ -42,6 +47,7 @@ from typing import Any, Iterable
 import casadi as ca
 import numpy as np
 
+from .acceleration import project_path, rest_pairs
 from .config import Config
 from .evaluate import evaluate_plan, PlanEvaluation
 from .model import (energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line,
@@ -154,6 +160,21 @@ def _terms(sc: Scenario, qx, qy, tau, eta):
     return delivered, uplink, slot_energy
 
 
+def _accel_rows(sc: Scenario, qx, qy):
+    """Bounded second differences of D11 squared, over (a_max delta_t^2)^2.
+
+    Rows n = 1..N-1, |q_{n+1} - 2 q_n + q_{n-1}|^2, and with ``Scenario.before_xy_m`` also
+    |q_1 - 2 q_0 + q_{-1}|^2; the rests (q_1 = q_0 at the start without before_xy_m,
+    q_{N-1} = q_N) are bounds of the variables.
+    """
+    d2x = qx[2:] - 2.0 * qx[1:-1] + qx[:-2]
+    d2y = qy[2:] - 2.0 * qy[1:-1] + qy[:-2]
+    if sc.before_xy_m is not None:
+        d2x = ca.vertcat(qx[1] - 2.0 * qx[0] + float(sc.before_xy_m[0]), d2x)
+        d2y = ca.vertcat(qy[1] - 2.0 * qy[0] + float(sc.before_xy_m[1]), d2y)
+    return (d2x ** 2 + d2y ** 2) / sc.accel_step_m ** 2
+
+
 # --- starts -------------------------------------------------------------------------------
 def energy_neutral_tau(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray:
     """tau_n = P_h / (P_h + P_c): each slot spends exactly what it harvests (feasible, eq. 8)."""
@@ -178,6 +199,9 @@ def start_plan(sc: Scenario, start: Any) -> tuple[str, np.ndarray, np.ndarray, n
         else:
             raise ValueError('unknown start {!r}: use straight, via_midpoint, a (q, tau, eta) '
                              'tuple or a plan'.format(start))
+        if sc.accel_step_m > 0.0:
+            projected = project_path(sc, q)
+            q = projected if projected is not None else q
         tau = energy_neutral_tau(sc, q)
         eta = np.full(sc.num_slots + 1, sc.eta_max)
         return start, q, tau, eta
@@ -269,6 +293,11 @@ def solve_reference(cfg: Config | Scenario, start: Any = 'straight', check_deman
     g_list = [g_energy, g_speed, g_cache]
     lbg = [np.zeros(n1), np.full(n1 - 1, -np.inf), [-np.inf]]
     ubg = [energy_ub, np.full(n1 - 1, 1.0 - SPEED_MARGIN), [0.0]]
+    if sc.accel_step_m > 0.0 and n1 > 2:
+        g_accel = _accel_rows(sc, qx, qy)               # <= 1 - margin
+        g_list.append(g_accel)
+        lbg.append(np.full(g_accel.shape[0], -np.inf))
+        ubg.append(np.full(g_accel.shape[0], 1.0 - SPEED_MARGIN))
     if check_demand:
         g_list.append(sc.demand_bits / BITS_PER_MBIT - delivered)   # <= 0
         lbg.append([-np.inf])
@@ -284,6 +313,11 @@ def solve_reference(cfg: Config | Scenario, start: Any = 'straight', check_deman
     lbx_qy[0] = ubx_qy[0] = sc.start_xy_m[1]
     lbx_qx[-1] = ubx_qx[-1] = sc.end_xy_m[0]
     lbx_qy[-1] = ubx_qy[-1] = sc.end_xy_m[1]
+    if sc.accel_step_m > 0.0:
+        for i, j in rest_pairs(sc, n1):     # at rest in the first / last slot (D11)
+            point = sc.start_xy_m if j == 0 else sc.end_xy_m
+            lbx_qx[i] = ubx_qx[i] = point[0]
+            lbx_qy[i] = ubx_qy[i] = point[1]
     lbx = [lbx_qx, lbx_qy, np.zeros(n1), np.zeros(n1)]
     ubx = [ubx_qx, ubx_qy, np.ones(n1), np.full(n1, sc.eta_max)]
     x0 = [q0[:, 0], q0[:, 1], np.clip(tau0, 0.0, 1.0), np.clip(eta0, 0.0, sc.eta_max)]

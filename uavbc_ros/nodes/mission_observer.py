@@ -53,6 +53,7 @@ from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from .qos import DIAGNOSTICS_TOPIC
 from ..analysis.vocabulary import (energy_stats, mission_window_s, replans_from_plan_ids,
                                    with_mission_aliases)
+from ..core.acceleration import peak_accel_mps2
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import downlink_rate_bps, Scenario
@@ -109,6 +110,8 @@ class MissionObserver(Node):
         self._energy_negative = 0
         self._energy_log: list[tuple[float, float]] = []    # (stamp, J)
         self._delivered = math.nan
+        self._delivered_stamp_s = -math.inf
+        self._energy_stamp_s = -math.inf
         self._planner_diag: dict[str, str] = {}
         self._rejected: dict[str, int] = {}
         self._foreign = ''
@@ -148,11 +151,24 @@ class MissionObserver(Node):
 
         Returns the nodes still missing (empty when all reported).
         """
+        return self.wait_acks_until({name: t_s for name in names}, timeout_s)
+
+    def wait_acks_until(self, required: dict[str, float], timeout_s: float) -> set[str]:
+        """Wait up to ``timeout_s`` (wall) until each node has processed its time.
+
+        ``required`` maps node name -> ROS time; returns the nodes still missing.
+        """
         def missing() -> set[str]:
-            return {n for n in names if self._acks.get(n, -math.inf) < t_s - 1e-9}
+            return {n for n, t_s in required.items()
+                    if self._acks.get(n, -math.inf) < t_s - 1e-9}
         with self._ack_cond:
             self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
             return missing()
+
+    def delivered_stamp_s(self) -> float:
+        """Stamp of the latest ``delivered_bits`` received (-inf before the first)."""
+        with self._lock:
+            return self._delivered_stamp_s
 
     def _on_ack(self, msg: Header) -> None:
         name, t_s = cv.lockstep_ack_from_msg(msg)
@@ -357,6 +373,7 @@ class MissionObserver(Node):
 
     def _on_energy(self, msg: Float64Stamped) -> None:
         value = float(msg.data)
+        stamp = cv.time_from_msg(msg.header.stamp)
         with self._lock:
             if self._frozen:
                 return
@@ -364,16 +381,20 @@ class MissionObserver(Node):
                 self._reject('energy_j')
                 return
             self._energy_min = min(self._energy_min, value)
-            self._energy_last = value
-            self._energy_log.append((cv.time_from_msg(msg.header.stamp), value))
+            if stamp >= self._energy_stamp_s:
+                # the latest by stamp (messages of different topics may overtake each other)
+                self._energy_last, self._energy_stamp_s = value, stamp
+            self._energy_log.append((stamp, value))
             if value < 0.0:
                 self._energy_negative += 1
 
     def _on_delivered(self, msg: Float64Stamped) -> None:
         value = float(msg.data)
+        stamp = cv.time_from_msg(msg.header.stamp)
         with self._lock:
-            if not self._frozen and math.isfinite(value):
-                self._delivered = value
+            if (not self._frozen and math.isfinite(value)
+                    and stamp >= self._delivered_stamp_s):
+                self._delivered, self._delivered_stamp_s = value, stamp
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         with self._lock:
@@ -448,6 +469,11 @@ class MissionObserver(Node):
                 'deviation_samples': self._dev_n,
                 'max_speed_mps': _num(self._speed_max) if self._poses > 1 else None,
                 'speed_limit_mps': float(self.cfg.scenario.max_speed_mps),
+                # largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of the plan in force, at
+                # rest at both ends (the true constraint 'acceleration', docs/model.md D11)
+                'plan_max_accel_mps2': _num(peak_accel_mps2(self._sc, self._plans[-1].q_xy_m))
+                if self._plans else None,
+                'accel_limit_mps2': float(self.cfg.scenario.max_accel_mps2),
                 'poses_received': self._poses,
                 'num_slots': self.cfg.num_slots,
                 'slot_s': float(self.cfg.scenario.slot_s),
