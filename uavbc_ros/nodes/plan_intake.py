@@ -8,10 +8,12 @@ in a plan callback, that stalled the controller's 50 Hz loop for seconds and sil
 
 :class:`PlanIntake` subscribes to the plan topic *raw* (the executor only copies the
 serialized bytes: O(1) Python work), and a worker thread of its own converts the newest
-one; the result is handed back to the executor through a guard condition, where
-``on_plan(result, raw)`` only swaps references.  A plan superseded before its conversion
-started is skipped (the topic is latched: only the newest counts).  The raw bytes are kept
-so that a node can re-publish the plan (``plan/active``) without serializing it again.
+one; the result is handed back to the executor as a task (``node.executor.create_task``,
+thread-safe in rclpy's Python executors and in the C++ EventsExecutor, which does not
+support guard conditions), where ``on_plan(result, raw)`` only swaps references.  A plan
+superseded before its conversion started is skipped (the topic is latched: only the newest
+counts).  The raw bytes are kept so that a node can re-publish the plan (``plan/active``)
+without serializing it again.
 
 The conversion (:func:`plan_from_cdr`) reads the positions and stamps straight from the
 CDR bytes with numpy when the poses have the uniform layout our planner writes
@@ -158,7 +160,7 @@ class PlanIntake:
                  on_plan: Callable[[Any, bytes], None],
                  on_error: Callable[[ValueError], None],
                  convert: Callable[[cv.PathPlan], Any] | None = None):
-        """Create the raw subscription, the guard condition and the worker thread."""
+        """Create the raw subscription and the worker thread."""
         self._expected_frame = expected_frame
         self._convert = convert
         self._on_plan = on_plan
@@ -174,7 +176,7 @@ class PlanIntake:
         self.superseded = 0
         #: Thread idents that ran a conversion (the executor's thread never does).
         self.converter_threads: set[int] = set()
-        self._guard = node.create_guard_condition(self._deliver)
+        self._node = node
         node.create_subscription(Path, topic, self._on_raw, qos, raw=True)
         self._thread = threading.Thread(target=self._run, daemon=True,
                                         name='plan-intake-' + node.get_name())
@@ -219,10 +221,17 @@ class PlanIntake:
                     return
                 self.converted += 1
                 self._done.append((raw, result, error))
+            executor = self._node.executor
+            if executor is None:
+                continue   # not spun (yet): poll() hands it over
             try:
-                self._guard.trigger()
-            except Exception:   # noqa: BLE001 - the node is being destroyed
+                executor.create_task(self._deliver)
+            except Exception:   # noqa: BLE001 - the executor or node is being shut down
                 return
+
+    def poll(self) -> None:
+        """Hand over the plans converted so far (on the thread that spins the node)."""
+        self._deliver()
 
     def _deliver(self) -> None:
         """Executor thread: hand the converted plans over."""
