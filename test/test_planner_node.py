@@ -70,7 +70,7 @@ class Ros:
         self._thread.join(timeout=5.0)
 
 
-def wait_for(predicate, timeout_s=30.0):
+def wait_for(predicate, timeout_s=60.0):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if predicate():
@@ -97,7 +97,7 @@ def planner(ros):
 
 def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     ros.subscribe()
-    assert wait_for(lambda: all(ros.received.values()), 15.0), 'latched data not received'
+    assert wait_for(lambda: all(ros.received.values()), 60.0), 'latched data not received'
     n1 = int(DURATION_S / SLOT_S) + 1
     plan = cv.path_to_plan(ros.received['plan'][-1])
     assert plan.q_xy_m.shape == (n1, 2)
@@ -113,12 +113,14 @@ def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     # one plan stamp on both (exact, in ns), and the plan's frame on the schedule
     assert sched.stamp_ns is not None and sched.stamp_ns == plan.stamp_ns
     assert sched.frame_id == 'map'
-    # Mission start = ROS (wall) time of the first publication.
-    assert abs(sched.start_time_s - time.time()) < 30.0
+    # Mission start = ROS (wall) time of the first publication: seconds to a minute ago on
+    # a loaded machine (the waits above, up to 2 min); the bound catches another time base
+    # (sim time 0, ms) without timing the planner
+    assert abs(sched.start_time_s - time.time()) < 600.0
     # the diagnostics latched at the time of matching may be those of 'planning' (a slow
     # initial solve publishes them in between): wait for the plan's
     assert wait_for(lambda: 'feasible' in cv.diagnostic_values(
-        ros.received['diagnostics'][-1].status[0]), 15.0)
+        ros.received['diagnostics'][-1].status[0]), 60.0)
     status = ros.received['diagnostics'][-1].status[0]
     assert status.name == ros.namespace + '/planner'
     assert cv.diagnostic_level(status) == DiagnosticStatus.OK[0]
@@ -162,14 +164,14 @@ def test_accepted_parameter_change_replans(ros, planner):
     assert planner.get_parameter('scenario.altitude_m').value == 9.0
     assert wait_for(lambda: planner.diagnostic_values()['plan_id'] == 1)
     # the plan id is set before the replan count and reason: wait for those too
-    assert wait_for(lambda: planner.diagnostic_values()['replans'] == 1, 10.0)
+    assert wait_for(lambda: planner.diagnostic_values()['replans'] == 1, 60.0)
     values = planner.diagnostic_values()
     assert values['last_replan_reason'].startswith('parameter change: scenario.altitude_m')
     assert wait_for(lambda: ros.received['plan'] and cv.path_to_plan(
-        ros.received['plan'][-1]).altitude_m == 9.0, 10.0)
+        ros.received['plan'][-1]).altitude_m == 9.0, 60.0)
     # The path and the schedule are two topics: neither's delivery waits for the other's.
     assert wait_for(lambda: ros.received['schedule'] and cv.schedule_from_msg(
-        ros.received['schedule'][-1]).plan_id == 1, 10.0), 'the schedule of plan 1 did not arrive'
+        ros.received['schedule'][-1]).plan_id == 1, 60.0), 'the schedule of plan 1 did not arrive'
     # plans 0 and 1 share t0, slot_s and N; their plan stamps tell them apart, exactly
     plans = {cv.path_to_plan(m).stamp_ns: cv.path_to_plan(m) for m in ros.received['plan']}
     scheds = [cv.schedule_from_msg(m) for m in ros.received['schedule']]
@@ -178,7 +180,7 @@ def test_accepted_parameter_change_replans(ros, planner):
     stamps = [s.stamp_ns for s in scheds]
     assert stamps == sorted(stamps) and len(set(stamps)) == len({s.plan_id for s in scheds})
     assert len({s.start_time_s for s in scheds}) == 1
-    # the markers of the current plan (module uavbc_ros.nodes.markers; test_markers.py)
+    # the markers of the current plan (module uavbc_ros.nodes.markers; test_viz_markers.py)
     specs = planner.marker_specs()
     assert specs[0].stamp_ns == scheds[-1].stamp_ns
     assert {m.ns for m in specs} >= {'source', 'destination', 'q_I', 'q_F', 'plan', 'hover',
@@ -208,7 +210,7 @@ def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):
 
 def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
     pub = ros.probe.create_publisher(PoseStamped, 'pose', POSE_QOS['sensor_data'])
-    assert wait_for(lambda: pub.get_subscription_count() >= 1, 10.0)
+    assert wait_for(lambda: pub.get_subscription_count() >= 1, 60.0)
     now = time.time()
     bad = [cv.pose_to_msg([math.nan, 0.0, 8.0], now),
            cv.pose_to_msg([0.0, 10.0, 8.0], now, frame_id='odom'),
@@ -227,15 +229,18 @@ def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
         if planner.diagnostic_values()['plan_id'] >= 1:
             break
         time.sleep(0.1)
-    assert wait_for(lambda: planner.diagnostic_values()['plan_id'] >= 1, 30.0)
+    # a replan solves in this process, which shares 2 loaded cores: a deadline, not a bound
+    assert wait_for(lambda: planner.diagnostic_values()['plan_id'] >= 1, 120.0)
     assert wait_for(lambda: planner.diagnostic_values()['last_replan_reason'].startswith(
-        'deviation'), 10.0), planner.diagnostic_values()['last_replan_reason']
+        'deviation'), 30.0), planner.diagnostic_values()['last_replan_reason']
     values = planner.diagnostic_values()
     assert values['max_deviation_m'] > 30.0
     # Out of order: older than the last accepted pose, but not stale.
     before = planner.diagnostic_values()['rejected.pose']
-    last = time.time()
     for _ in range(200):
+        # stamped now on every turn: a stamp taken once before the loop grows stale while
+        # the loop runs (slowly, on a loaded machine), and a stale pose is rejected too
+        last = time.time()
         pub.publish(cv.pose_to_msg([0.0, 50.0, 8.0], last))
         pub.publish(cv.pose_to_msg([0.0, 50.0, 8.0], last - 0.3))
         if planner.diagnostic_values()['rejected.pose'] > before:

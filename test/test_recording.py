@@ -57,6 +57,10 @@ ENERGY = [0.0, 2e-6, 5e-6, 4e-6, 7e-6, 6e-6, 9e-6, 8e-6, 1.1e-5, 1.0e-5]
 DELIVERED = [0.0, 800.0, 2500.0, 4000.0, 9000.0]
 POSE_DY_M = 0.2
 N_POSES = 20
+#: Reliable messages the recording fixture publishes, per topic (under /ub1).
+EXPECTED_COUNTS = {'plan': 2, 'schedule': 2, 'energy_j': len(ENERGY),
+                   'delivered_bits': len(DELIVERED), 'backscatter/command': len(DELIVERED),
+                   'diagnostics': 1}
 TYPES = {'plan': PathMsg, 'schedule': ScheduleMsg, 'pose': PoseStamped,
          'energy_j': Float64Stamped, 'delivered_bits': Float64Stamped,
          'backscatter/command': BackscatterCommand,
@@ -152,11 +156,21 @@ def recording(tmp_path_factory):
                 pubs['schedule'].publish(cv.schedule_to_msg(cv.Schedule(
                     START_S, SLOT_S, 1, TAU[1], ETA[1])))
             tick()
-        # every reliable sample acknowledged by the recorder, then time to write it
+        # every reliable sample acknowledged by the recorder, then written: an acknowledged
+        # sample is in the recorder's reader, not yet in the bag, and the recorder does not
+        # drain its readers on SIGINT, so a fixed 1 s sleep lost samples of a recorder
+        # stalled by machine load; the committed chunks (every <= 1 s) are waited for
         for name, pub in pubs.items():
             if name != 'pose':     # best effort: never acknowledged
-                assert pub.wait_for_all_acked(Duration(seconds=10.0)), name
-        time.sleep(1.0)
+                assert pub.wait_for_all_acked(Duration(seconds=30.0)), name
+        expected = {_abs(name): count for name, count in EXPECTED_COUNTS.items()}
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            committed = _committed_counts(bag, root / 'scratch')
+            if all(committed.get(topic, 0) >= n for topic, n in expected.items()):
+                break
+            time.sleep(0.5)
+        time.sleep(0.5)     # the best-effort poses sent before the last reliable sample
         proc.send_signal(signal.SIGINT)
         _out, err = proc.communicate(timeout=30)
     finally:
@@ -183,10 +197,7 @@ def test_recorder_closes_bag_on_sigint_with_jazzy_metadata(recording):
     assert (recording['bag'] / 'mission_bag.mcap').is_file()
     assert meta['compression_mode'] == '' and meta['compression_format'] == ''
     topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
-    expected_counts = {'plan': 2, 'schedule': 2, 'energy_j': len(ENERGY),
-                       'delivered_bits': len(DELIVERED), 'backscatter/command': len(DELIVERED),
-                       'diagnostics': 1}
-    for name, count in expected_counts.items():
+    for name, count in EXPECTED_COUNTS.items():
         assert topics[_abs(name)]['message_count'] == count, name
     # Best effort over localhost: allow a few drops, but not many.
     assert N_POSES - 3 <= topics['/ub1/pose']['message_count'] <= N_POSES
@@ -308,13 +319,17 @@ def topic_count(bag, topic):
 def test_replay_over_dds_to_another_process(recording, tmp_path):
     bag = recording['bag']
     out = tmp_path / 'listener.json'
+    # the listener ends by itself once every energy sample and both plans are in (it is
+    # not stopped after a fixed sleep); 120 s is only its deadline
+    env = dict(os.environ, REPLAY_LISTENER_UNTIL='/ub1/energy_j:{},/ub1/plan:2'.format(
+        len(ENERGY)))
     listener = subprocess.Popen(
-        [sys.executable, str(HERE / 'replay_listener.py'), str(out), '40',
+        [sys.executable, str(HERE / 'replay_listener.py'), str(out), '120',
          '/ub1/energy_j=uavbc_interfaces/msg/Float64Stamped=reliable',
          '/ub1/plan=nav_msgs/msg/Path=latched',
          '/ub1/pose=geometry_msgs/msg/PoseStamped=best_effort',
          '/clock=rosgraph_msgs/msg/Clock=best_effort'],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         assert listener.stdout.readline().strip() == 'ready'
         rate = 2.0
@@ -326,9 +341,7 @@ def test_replay_over_dds_to_another_process(recording, tmp_path):
         assert replay.returncode == 0, replay.stderr
         assert 'Traceback' not in replay.stderr
         assert 'replay: done' in replay.stderr
-        time.sleep(0.5)
-        listener.send_signal(signal.SIGINT)
-        listener.communicate(timeout=30)
+        listener.communicate(timeout=150)
     finally:
         if listener.poll() is None:
             listener.kill()
@@ -432,6 +445,21 @@ def _recorder(namespace, bag, *params):
                             env=dict(os.environ))
 
 
+def _committed_counts(bag, scratch):
+    """Messages per topic recoverable from ``bag`` right now (repaired in a copy of it)."""
+    from uavbc_ros.analysis.bag_repair import repair_bag
+    shutil.rmtree(scratch, ignore_errors=True)
+    try:
+        shutil.copytree(bag, scratch)
+        repair_bag(scratch)
+        counts = {}
+        for topic, _m, _s, _raw in iter_raw(scratch):
+            counts[topic] = counts.get(topic, 0) + 1
+        return counts
+    except Exception:   # noqa: BLE001 - not written yet (empty file, no channel)
+        return {}
+
+
 def _committed_energy(bag, scratch):
     """Energy values recoverable from ``bag`` right now (repaired in a copy of it)."""
     from uavbc_ros.analysis.bag_repair import repair_bag
@@ -466,7 +494,11 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
         for k in range(1, 200):
             energy.publish(cv.stamped_msg(float(k), 0.0))
             time.sleep(0.005)
-        assert energy.wait_for_all_acked(Duration(seconds=10.0))
+            if k % 5 == 0:
+                # back-pressure: never more than 5 unacknowledged samples in the depth-10
+                # writer history, which a recorder stalled by machine load would lose
+                assert energy.wait_for_all_acked(Duration(seconds=30.0))
+        assert energy.wait_for_all_acked(Duration(seconds=30.0))
         scratch = tmp_path / 'scratch'
         _wait_for(lambda: len(_committed_energy(bag, scratch)) >= 200, 30.0,
                   'the recorder to commit 200 messages while recording')
