@@ -23,8 +23,8 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
-from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.backscatter_controller import BackscatterController
@@ -52,7 +52,7 @@ def measure(n_slots: int, start_s: float) -> dict:
                               lambda m: stamps['setpoint_bridge'].append(time.monotonic()),
                               stream_qos())
     plan_pub = probe.create_publisher(cv.Path, 'plan', latched_qos())
-    sched_pub = probe.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+    sched_pub = probe.create_publisher(ScheduleMsg, 'schedule', latched_qos())
 
     def pair(n):
         q = np.zeros((n + 1, 2))

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
-from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.nodes import conversions as cv
@@ -108,7 +108,7 @@ def test_a_foreign_plan_during_the_mission_stops_it_and_fails(tmp_path):
         t0 = cv.time_from_msg(bits[-1].header.stamp) + 5.0
         n = 41
         plan_pub = probe.node.create_publisher(cv.Path, 'plan', latched_qos())
-        sched_pub = probe.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+        sched_pub = probe.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
         plan_pub.publish(cv.plan_to_path(np.zeros((n, 2)), 10.0, t0, 0.5))
         sched_pub.publish(cv.schedule_to_msg(cv.Schedule(t0, 0.5, 0, np.ones(n),
                                                          np.full(n, 0.5))))
@@ -142,7 +142,7 @@ def test_observer_replans_never_negative_and_foreign_schedules_kept_out():
     observer = MissionObserver(load_config(None, ['scenario.duration_s=20']), h.context)
     h.executor.add_node(observer)
     try:
-        pub = h.node.create_publisher(Float64MultiArray, 'schedule', latched_qos())
+        pub = h.node.create_publisher(ScheduleMsg, 'schedule', latched_qos())
         n = 41
 
         def schedule(start_s, plan_id):

@@ -18,8 +18,8 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS
@@ -57,7 +57,7 @@ class Ros:
     def subscribe(self):
         """Late-joining subscriptions to the planner's latched topics."""
         self.probe.create_subscription(Path, 'plan', self.received['plan'].append, LATCHED_QOS)
-        self.probe.create_subscription(Float64MultiArray, 'schedule',
+        self.probe.create_subscription(ScheduleMsg, 'schedule',
                                        self.received['schedule'].append, LATCHED_QOS)
         self.probe.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                        self.received['diagnostics'].append, diagnostics_qos())
@@ -110,6 +110,9 @@ def test_late_subscriber_gets_plan_schedule_and_diagnostics(ros, planner):
     assert sched.plan_id == 0
     # float64 seconds since the epoch resolve 2.4e-7 s; the Path stamps are integer ns
     assert sched.start_time_s == pytest.approx(plan.start_time_s, abs=1e-6)
+    # one plan stamp on both (exact, in ns), and the plan's frame on the schedule
+    assert sched.stamp_ns is not None and sched.stamp_ns == plan.stamp_ns
+    assert sched.frame_id == 'map'
     # Mission start = ROS (wall) time of the first publication: seconds to a minute ago on
     # a loaded machine (the waits above, up to 2 min); the bound catches another time base
     # (sim time 0, ms) without timing the planner
@@ -169,6 +172,20 @@ def test_accepted_parameter_change_replans(ros, planner):
     # The path and the schedule are two topics: neither's delivery waits for the other's.
     assert wait_for(lambda: ros.received['schedule'] and cv.schedule_from_msg(
         ros.received['schedule'][-1]).plan_id == 1, 60.0), 'the schedule of plan 1 did not arrive'
+    # plans 0 and 1 share t0, slot_s and N; their plan stamps tell them apart, exactly
+    plans = {cv.path_to_plan(m).stamp_ns: cv.path_to_plan(m) for m in ros.received['plan']}
+    scheds = [cv.schedule_from_msg(m) for m in ros.received['schedule']]
+    assert [s.plan_id for s in scheds][-1] == 1
+    assert scheds[-1].stamp_ns in plans and plans[scheds[-1].stamp_ns].altitude_m == 9.0
+    stamps = [s.stamp_ns for s in scheds]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len({s.plan_id for s in scheds})
+    assert len({s.start_time_s for s in scheds}) == 1
+    # the markers of the current plan (module uavbc_ros.nodes.markers; test_viz_markers.py)
+    specs = planner.marker_specs()
+    assert specs[0].stamp_ns == scheds[-1].stamp_ns
+    assert {m.ns for m in specs} >= {'source', 'destination', 'q_I', 'q_F', 'plan', 'hover',
+                                     'hover_text', 'labels'}
+    assert any(m.text == 'q_F (plan 1)' for m in specs)
 
 
 def test_replan_service_and_failed_replan_keeps_last_plan(ros, planner):
@@ -230,3 +247,31 @@ def test_bad_poses_are_rejected_and_a_deviation_triggers_a_replan(ros, planner):
             break
         time.sleep(0.05)
     assert planner.diagnostic_values()['rejected.pose'] > before
+
+
+def test_markers_are_latched_for_a_late_subscriber(ros, planner):
+    """With visualization_msgs installed: `markers` of plan 0 in map, valid, then the UB."""
+    msgs = pytest.importorskip('visualization_msgs.msg')
+    got = []
+    ros.probe.create_subscription(msgs.MarkerArray, 'markers', got.append, LATCHED_QOS)
+    assert wait_for(lambda: got, 15.0), 'no latched markers'
+    markers = got[-1].markers
+    assert markers[0].action == msgs.Marker.DELETEALL
+    keys = [(m.ns, m.id) for m in markers]
+    assert len(keys) == len(set(keys))
+    assert {m.header.frame_id for m in markers} == {'map'}
+    for m in markers[1:]:
+        assert m.action == msgs.Marker.ADD
+        assert all(0.0 <= c <= 1.0 for c in (m.color.r, m.color.g, m.color.b, m.color.a))
+        assert all(math.isfinite(v) for p in m.points for v in (p.x, p.y, p.z))
+    plan = planner.marker_specs()
+    assert [k for k in keys if k[0] != 'ub'] == [(s.ns, s.id) for s in plan if s.ns != 'ub']
+    # a pose: the UB marker follows within a diagnostics period
+    pub = ros.probe.create_publisher(PoseStamped, 'pose', POSE_QOS['sensor_data'])
+    assert wait_for(lambda: pub.get_subscription_count() >= 1, 10.0)
+
+    def ub_shown():
+        pub.publish(cv.pose_to_msg([0.5, 9.5, 8.0], time.time()))
+        return any(m.ns == 'ub' and abs(m.pose.position.x - 0.5) < 1e-9
+                   for m in got[-1].markers)
+    assert wait_for(ub_shown, 15.0), 'the UB marker did not appear'

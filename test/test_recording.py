@@ -32,6 +32,7 @@ from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.analysis.bag import iter_raw, read_info
 from uavbc_ros.cli import main as uavbc_main
@@ -60,7 +61,7 @@ N_POSES = 20
 EXPECTED_COUNTS = {'plan': 2, 'schedule': 2, 'energy_j': len(ENERGY),
                    'delivered_bits': len(DELIVERED), 'backscatter/command': len(DELIVERED),
                    'diagnostics': 1}
-TYPES = {'plan': PathMsg, 'schedule': Float64MultiArray, 'pose': PoseStamped,
+TYPES = {'plan': PathMsg, 'schedule': ScheduleMsg, 'pose': PoseStamped,
          'energy_j': Float64Stamped, 'delivered_bits': Float64Stamped,
          'backscatter/command': BackscatterCommand,
          'diagnostics': DiagnosticArray}

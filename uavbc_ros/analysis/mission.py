@@ -3,11 +3,15 @@
 :func:`load_mission` reads the mission topics of one UB namespace (``docs/recording.md``)
 into arrays; :func:`summarize` computes the report: planned against delivered bits, energy
 buffer minimum and mean, time spent harvesting and backscattering, deviation of the flown
-path from the plan, and the number of replans.
+path from the plan, and the number of replans.  Keys and definitions shared with
+``uavbc mission --summary-json`` are those of :mod:`uavbc_ros.analysis.vocabulary`.
 
 Time bases: every ``*_t_s`` array of :class:`MissionData` is the bag timestamp (the
 recorder's receive time, ROS time) in seconds; pose and plan stamps are the header stamps
-(ROS time).  Mission time is ROS time minus the mission start of the schedule (data[0]).
+(ROS time).  Mission time is ROS time minus the mission start of the schedule
+(``start_time``; ``data[0]`` in the legacy Float64MultiArray layout).  The final plan is
+the plan whose ``header.stamp`` is the final schedule's plan stamp (bags of the legacy
+layout, without plan stamps: the last plan received).
 
 The planned bits use the core model: sum_n tau_n delta_t R_d(q_n, eta_n) (P1:a, Lemma 1) on
 the final plan and schedule, which are full-horizon (past slots as flown/planned).
@@ -26,6 +30,7 @@ import numpy as np
 
 from .bag import BagError, BagInfo, iter_messages, read_info
 from .topics import GLOBAL_TOPIC_SPECS, MISSION_TOPIC_SPECS, MISSION_TOPICS, relative_name
+from .vocabulary import deviation_stats, energy_stats, mission_window_s, replans_from_plan_ids
 from ..core.config import Config, ConfigError, SCHEMA
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.model import energy_margin_j, Scenario
@@ -44,16 +49,24 @@ _NUMBER = re.compile(r'[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?')
 
 @dataclasses.dataclass
 class PlanRecord:
-    """One ``plan`` message: receive time, pose stamps (N + 1,) and positions (N + 1, 3)."""
+    """One ``plan`` message: receive time, pose stamps (N + 1,) and positions (N + 1, 3).
+
+    ``stamp_ns`` is the Path's ``header.stamp`` [ns] (the plan stamp; the mission start in
+    bags of the legacy layout).
+    """
 
     t_s: float
     stamps_s: np.ndarray
     xyz_m: np.ndarray
+    stamp_ns: int | None = None
 
 
 @dataclasses.dataclass
 class ScheduleRecord:
-    """One ``schedule`` message (layout of the topic contract)."""
+    """One ``schedule`` message (uavbc_interfaces/Schedule or the legacy array layout).
+
+    ``stamp_ns`` is the plan stamp [ns] (``header.stamp``), None in the legacy layout.
+    """
 
     t_s: float
     start_s: float
@@ -61,6 +74,7 @@ class ScheduleRecord:
     plan_id: int
     tau: np.ndarray
     eta: np.ndarray
+    stamp_ns: int | None = None
 
 
 @dataclasses.dataclass
@@ -76,6 +90,9 @@ class MissionData:
     pose_stamp_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     pose_xyz_m: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((0, 3)))
     series: dict[str, tuple[np.ndarray, np.ndarray]] = dataclasses.field(default_factory=dict)
+    #: per series: the ROS time each value refers to (header stamp; the bag time of
+    #: unstamped legacy std_msgs/Float64 samples)
+    series_stamp_s: dict[str, np.ndarray] = dataclasses.field(default_factory=dict)
     command_t_s: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     command_mode: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
     command_eta: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
@@ -95,7 +112,12 @@ class MissionData:
 
     @property
     def final_plan(self) -> PlanRecord | None:
-        """Last plan received."""
+        """Plan of the final schedule (same plan stamp), else the last plan received."""
+        sched = self.final_schedule
+        if sched is not None and sched.stamp_ns is not None:
+            for plan in reversed(self.plans):
+                if plan.stamp_ns == sched.stamp_ns:
+                    return plan
         return self.plans[-1] if self.plans else None
 
     @property
@@ -159,16 +181,35 @@ ALTITUDE_LIMIT_M = SCHEMA['scenario.altitude_m'].high
 SLOT_LIMIT_S = SCHEMA['scenario.slot_s'].high
 
 
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
 def _parse_schedule(msg: Any, t_s: float) -> ScheduleRecord:
-    data = np.asarray(msg.data, dtype=float)
-    dims = list(msg.layout.dim)
-    n1 = int(dims[1].size) if len(dims) == 2 else (data.size - 3) // 2
-    offset = int(msg.layout.data_offset) or 3
-    if n1 < 1 or data.size != offset + 2 * n1 or not np.all(np.isfinite(data)):
-        raise ValueError('schedule with {} values does not match its layout (N + 1 = {})'
-                         .format(data.size, n1))
-    start_s, slot_s = float(data[0]), float(data[1])
-    tau, eta = data[offset:offset + n1].copy(), data[offset + n1:offset + 2 * n1].copy()
+    if hasattr(msg, 'tau'):
+        # uavbc_interfaces/Schedule: labelled fields
+        tau = np.asarray(msg.tau, dtype=float).copy()
+        eta = np.asarray(msg.eta, dtype=float).copy()
+        start_s, slot_s = _time_s(msg.start_time), float(msg.slot_s)
+        if tau.size < 1 or tau.size != eta.size:
+            raise ValueError('schedule has {} tau and {} eta values, needs N + 1 >= 1 of '
+                             'each'.format(tau.size, eta.size))
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(eta))
+                and math.isfinite(slot_s)):
+            raise ValueError('schedule values must be finite')
+        plan_id, stamp_ns = int(msg.plan_id), _stamp_ns(msg.header.stamp)
+    else:
+        # legacy std_msgs/Float64MultiArray: [t0, slot_s, plan_id, tau..., eta...]
+        data = np.asarray(msg.data, dtype=float)
+        dims = list(msg.layout.dim)
+        n1 = int(dims[1].size) if len(dims) == 2 else (data.size - 3) // 2
+        offset = int(msg.layout.data_offset) or 3
+        if n1 < 1 or data.size != offset + 2 * n1 or not np.all(np.isfinite(data)):
+            raise ValueError('schedule with {} values does not match its layout (N + 1 = {})'
+                             .format(data.size, n1))
+        start_s, slot_s = float(data[0]), float(data[1])
+        tau, eta = data[offset:offset + n1].copy(), data[offset + n1:offset + 2 * n1].copy()
+        plan_id, stamp_ns = int(round(data[2])), None
     if not 0.0 < slot_s <= SLOT_LIMIT_S:
         raise ValueError('schedule slot_s = {:g} s is outside (0, {:g}] s'.format(
             slot_s, SLOT_LIMIT_S))
@@ -180,8 +221,8 @@ def _parse_schedule(msg: Any, t_s: float) -> ScheduleRecord:
     if eta.min() < 0.0 or eta.max() >= 1.0:
         raise ValueError('schedule eta outside [0, 1) (min {:g}, max {:g})'.format(
             eta.min(), eta.max()))
-    return ScheduleRecord(t_s=t_s, start_s=start_s, slot_s=slot_s,
-                          plan_id=int(round(data[2])), tau=tau, eta=eta)
+    return ScheduleRecord(t_s=t_s, start_s=start_s, slot_s=slot_s, plan_id=plan_id,
+                          tau=tau, eta=eta, stamp_ns=stamp_ns)
 
 
 def _check_position(xyz: np.ndarray, what: str) -> None:
@@ -220,7 +261,7 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
         wanted[topic] = spec.name
     data = MissionData(bag=bag, namespace=ns, info=info)
     poses: list[tuple[float, float, float, float, float]] = []
-    series: dict[str, list[tuple[float, float]]] = {name: [] for name in SERIES_TOPICS}
+    series: dict[str, list[tuple[float, float, float]]] = {name: [] for name in SERIES_TOPICS}
     commands: list[tuple[float, float, float]] = []
     missing = [name for name in REPORT_TOPICS
                if not any(rel == name and info.topics[t].message_count > 0
@@ -248,6 +289,7 @@ def load_mission(bag: str | Path, namespace: str | None = None) -> MissionData:
         if values:
             arr = np.asarray(values, dtype=float)
             data.series[name] = (arr[:, 0], arr[:, 1])
+            data.series_stamp_s[name] = arr[:, 2]
     if commands:
         arr = np.asarray(commands, dtype=float)
         data.command_t_s, data.command_mode, data.command_eta = arr[:, 0], arr[:, 1], arr[:, 2]
@@ -267,7 +309,8 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
             raise ValueError('plan altitudes must be > 0')
         if np.any(np.diff(stamps) <= 0.0):
             raise ValueError('plan pose stamps must increase')
-        data.plans.append(PlanRecord(t_s=t_s, stamps_s=stamps, xyz_m=xyz))
+        data.plans.append(PlanRecord(t_s=t_s, stamps_s=stamps, xyz_m=xyz,
+                                     stamp_ns=_stamp_ns(msg.header.stamp)))
     elif rel == 'schedule':
         data.schedules.append(_parse_schedule(msg, t_s))
     elif rel == 'pose':
@@ -278,7 +321,8 @@ def _add_message(data: MissionData, rel: str, t_s: float, msg: Any, poses: list,
         value = float(msg.data)
         if not math.isfinite(value):
             raise ValueError('{} must be finite, got {!r}'.format(rel, value))
-        series[rel].append((t_s, value))
+        header = getattr(msg, 'header', None)
+        series[rel].append((t_s, value, t_s if header is None else _time_s(header.stamp)))
     elif rel == 'backscatter/command' and hasattr(msg, 'mode'):
         # uavbc_interfaces/BackscatterCommand: the ROS time it holds from is its stamp
         commands.append((_time_s(msg.header.stamp), float(msg.mode), float(msg.eta)))
@@ -422,7 +466,7 @@ def planned_curves(data: MissionData, sc: Scenario) -> PlannedCurves | None:
 
 
 def plan_deviation_m(data: MissionData) -> np.ndarray:
-    """Distance [m] of each pose from the plan interpolated at the pose's stamp.
+    """Horizontal distance [m] of each pose from the plan interpolated at the pose's stamp.
 
     Each pose is compared with the latest plan received before it (bag time), linearly
     interpolated between q_n and q_{n+1} at the pose stamp, holding q_N during the final
@@ -443,7 +487,7 @@ def plan_deviation_m(data: MissionData) -> np.ndarray:
         if stamp < stamps[0] or stamp > stamps[-1] + slot_s:
             continue
         ref = np.array([np.interp(stamp, stamps, plan.xyz_m[:, k]) for k in range(3)])
-        out.append(float(np.linalg.norm(xyz - ref)))
+        out.append(float(np.linalg.norm(xyz[:2] - ref[:2])))
     return np.asarray(out)
 
 
@@ -512,13 +556,14 @@ def summarize(data: MissionData, cfg: Config, config_source: str) -> dict[str, A
     summary['delivered_bits'] = delivered
     summary['delivered_fraction'] = (delivered / planned if planned and delivered is not None
                                      else None)
+    window = None if sched is None else mission_window_s(sched.start_s, sched.slot_s,
+                                                         int(sched.tau.size) - 1)
+    summary['mission_end_s'] = None if window is None else window[1]
     if 'energy_j' in data.series:
-        energy = data.series['energy_j'][1]
-        summary.update(energy_min_j=float(np.min(energy)), energy_mean_j=float(np.mean(energy)),
-                       energy_final_j=float(energy[-1]), energy_samples=int(energy.size))
+        summary.update(energy_stats(data.series_stamp_s['energy_j'],
+                                    data.series['energy_j'][1], window))
     else:
-        summary.update(energy_min_j=None, energy_mean_j=None, energy_final_j=None,
-                       energy_samples=0)
+        summary.update(energy_stats([], [], window))
     if data.command_t_s.size:
         harvest_s, back_s = command_times_s(data)
         total = harvest_s + back_s
@@ -532,16 +577,13 @@ def summarize(data: MissionData, cfg: Config, config_source: str) -> dict[str, A
         summary['planned_backscatter_time_s'] = float(np.sum(sched.tau * sched.slot_s))
     else:
         summary['planned_harvest_time_s'] = summary['planned_backscatter_time_s'] = None
-    dev = plan_deviation_m(data)
-    summary['deviation_max_m'] = float(np.max(dev)) if dev.size else None
-    summary['deviation_mean_m'] = float(np.mean(dev)) if dev.size else None
-    summary['deviation_samples'] = int(dev.size)
+    summary.update(deviation_stats(plan_deviation_m(data)))
     plan_ids = sorted({s.plan_id for s in data.schedules})
     summary['plan_messages'] = len(data.plans)
     summary['schedule_messages'] = len(data.schedules)
     summary['plan_ids'] = plan_ids
     if plan_ids:
-        summary['replans'] = len(plan_ids) - 1
+        summary['replans'] = replans_from_plan_ids(plan_ids)
         summary['replans_source'] = 'distinct plan_id in schedule'
     else:
         summary['replans'] = max(len(data.plans) - 1, 0) if data.plans else None

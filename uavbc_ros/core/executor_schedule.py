@@ -26,7 +26,7 @@ from .stamped import ConstantHold
 
 
 class Mode(enum.IntEnum):
-    """Operating mode of the UB, as sent on ``backscatter/command`` (data[0])."""
+    """Operating mode of the UB, as sent on ``backscatter/command`` (its ``mode``)."""
 
     HARVEST = 0
     BACKSCATTER = 1

@@ -7,8 +7,8 @@ context.  It uses wall-clock ROS time itself (it is the clock source) and record
   (evaluated with the core model) and the number of replans (plan_id increments);
 * ``pose``: distance from the plan in force (linear between q_n and q_{n+1}, as the
   vehicle's reference) and the speed between consecutive poses;
-* ``energy_j`` (minimum, negative samples), ``delivered_bits`` (the value of the latest
-  stamp);
+* ``energy_j`` (statistics in the mission window, negative samples), ``delivered_bits``
+  (last value);
 * the planner's status on ``/diagnostics`` (failed replans, status);
 * in lockstep, ``lockstep/ack`` (the ROS time each simulated node has fully processed),
   which the runner waits for before the next ``/clock`` step.
@@ -21,6 +21,8 @@ back, or a publisher of ``plan`` / ``schedule`` other than the first one seen (b
 GID).  Such schedules and plans are kept out of the summary, so ``replans`` (never
 negative) and the planned bits are those of the mission's own planner.
 
+The summary uses the key names and definitions of ``uavbc report``
+(:mod:`uavbc_ros.analysis.vocabulary`), with the older names as aliases.
 The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
 evaluated with the model on the positions actually flown
 (:func:`uavbc_ros.core.stamped.as_flown_bits`).
@@ -40,14 +42,17 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64MultiArray, Header
+from std_msgs.msg import Header
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
 from .lockstep import ack_qos, ACK_TOPIC, clock_qos
 from .plan_intake import plan_from_cdr
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from .qos import DIAGNOSTICS_TOPIC
+from ..analysis.vocabulary import (energy_stats, mission_window_s, replans_from_plan_ids,
+                                   with_mission_aliases)
 from ..core.acceleration import peak_accel_mps2
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
@@ -103,6 +108,7 @@ class MissionObserver(Node):
         self._energy_min = math.inf
         self._energy_last = math.nan
         self._energy_negative = 0
+        self._energy_log: list[tuple[float, float]] = []    # (stamp, J)
         self._delivered = math.nan
         self._delivered_stamp_s = -math.inf
         self._energy_stamp_s = -math.inf
@@ -118,7 +124,7 @@ class MissionObserver(Node):
         # raw: a big plan is read from its bytes in milliseconds (plan_intake), not turned
         # into 100 000 Python objects on the thread that also takes the lockstep reports
         self.create_subscription(Path, 'plan', self._on_plan, LATCHED_QOS, raw=True)
-        self.create_subscription(Float64MultiArray, 'schedule', self._on_schedule, LATCHED_QOS)
+        self.create_subscription(ScheduleMsg, 'schedule', self._on_schedule, LATCHED_QOS)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  LOCKSTEP_POSE_QOS if lockstep else POSE_QOS['sensor_data'])
         if lockstep:
@@ -297,7 +303,7 @@ class MissionObserver(Node):
             self._plans.append(plan)
             self._pair_first()
 
-    def _on_schedule(self, msg: Float64MultiArray) -> None:
+    def _on_schedule(self, msg: ScheduleMsg) -> None:
         try:
             sched = cv.schedule_from_msg(msg)
         except ValueError:
@@ -323,7 +329,18 @@ class MissionObserver(Node):
 
     def _pair_first(self) -> None:
         if self._first_pair is None and self._plans and self._schedules:
-            self._first_pair = (self._plans[0], self._schedules[0])
+            plan = self._plan_of(self._schedules[0])
+            if plan is not None:
+                self._first_pair = (plan, self._schedules[0])
+
+    def _plan_of(self, sched: cv.Schedule) -> cv.PathPlan | None:
+        """Return the plan with the plan stamp of ``sched`` (legacy: the latest plan)."""
+        if sched.stamp_ns is None:
+            return self._plans[-1] if self._plans else None
+        for plan in reversed(self._plans):
+            if plan.stamp_ns == sched.stamp_ns:
+                return plan
+        return None
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
@@ -367,6 +384,7 @@ class MissionObserver(Node):
             if stamp >= self._energy_stamp_s:
                 # the latest by stamp (messages of different topics may overtake each other)
                 self._energy_last, self._energy_stamp_s = value, stamp
+            self._energy_log.append((stamp, value))
             if value < 0.0:
                 self._energy_negative += 1
 
@@ -411,12 +429,18 @@ class MissionObserver(Node):
         """Everything observed, as a JSON-ready dictionary."""
         with self._lock:
             planned = initial = as_flown = math.nan
-            replans = 0
-            if self._plans and self._schedules:
-                planned = self._bits(self._plans[-1], self._schedules[-1])
+            final_plan = self._plan_of(self._schedules[-1]) if self._schedules else None
+            if final_plan is not None:
+                planned = self._bits(final_plan, self._schedules[-1])
                 as_flown = self._as_flown(self._schedules[-1])
-                initial = self._bits(*self._first_pair)
-                replans = max(0, self._schedules[-1].plan_id - self._schedules[0].plan_id)
+                if self._first_pair is not None:
+                    initial = self._bits(*self._first_pair)
+            plan_ids = sorted({s.plan_id for s in self._schedules})
+            final = self._schedules[-1] if self._schedules else None
+            window = None if final is None else mission_window_s(
+                final.start_time_s, final.slot_s, final.num_slots)
+            energy = energy_stats([t for t, _ in self._energy_log],
+                                  [v for _, v in self._energy_log], window)
             delivered = self._delivered
             gap = delivered - planned
             diag = dict(self._planner_diag)
@@ -431,16 +455,18 @@ class MissionObserver(Node):
                 if as_flown and math.isfinite(as_flown) else None,
                 'gap_percent': _num(100.0 * gap / planned) if planned and
                 math.isfinite(planned) else None,
-                'min_energy_j': _num(self._energy_min),
-                'final_energy_j': _num(self._energy_last),
+                **energy,
                 'energy_negative_samples': self._energy_negative,
                 'energy_never_negative': bool(math.isfinite(self._energy_min)
                                               and self._energy_negative == 0),
-                'replans': int(replans),
+                'replans': replans_from_plan_ids(plan_ids),
+                'plan_ids': plan_ids,
                 'failed_replans': failed,
-                'plans_received': len(self._plans),
-                'max_deviation_m': _num(self._dev_max) if self._dev_n else None,
-                'mean_deviation_m': _num(self._dev_sum / self._dev_n) if self._dev_n else None,
+                'plan_messages': len(self._plans),
+                'schedule_messages': len(self._schedules),
+                'deviation_max_m': _num(self._dev_max) if self._dev_n else None,
+                'deviation_mean_m': _num(self._dev_sum / self._dev_n) if self._dev_n else None,
+                'deviation_samples': self._dev_n,
                 'max_speed_mps': _num(self._speed_max) if self._poses > 1 else None,
                 'speed_limit_mps': float(self.cfg.scenario.max_speed_mps),
                 # largest |q_{n+1} - 2 q_n + q_{n-1}| / delta_t^2 of the plan in force, at
@@ -462,7 +488,7 @@ class MissionObserver(Node):
                 'foreign_planner': self._foreign or None,
                 'recording_failure': self._recording_failure or None,
             }
-        return out
+        return with_mission_aliases(out)
 
 
 def _node_text(info) -> str:

@@ -143,7 +143,9 @@ def plan_from_cdr(raw: bytes, expected_frame: str | None = cv.DEFAULT_FRAME_ID
     frame, xyz, stamps = arrays
     if expected_frame is not None and frame != expected_frame:
         raise ValueError('plan frame must be {!r}, got {!r}'.format(expected_frame, frame))
-    return cv.plan_from_arrays(frame, xyz, stamps)
+    sec, nsec = struct.unpack_from('<iI', raw, ENCAPSULATION_BYTES)   # Path header.stamp
+    return cv.plan_from_arrays(frame, xyz, stamps,
+                               stamp_ns=None if sec < 0 else sec * 1_000_000_000 + nsec)
 
 
 class PlanIntake:

@@ -4,7 +4,10 @@ On start it plans the whole mission from the configured start q_I (``plan_missio
 publishes, latched (reliable, transient_local, depth 1):
 
 * ``plan`` (nav_msgs/Path): q_0..q_N at z = H, pose n stamped mission_start + n slot_s;
-* ``schedule`` (std_msgs/Float64MultiArray): [start, slot_s, plan_id, tau_0..N, eta_0..N];
+* ``schedule`` (uavbc_interfaces/Schedule): plan_id, mission start, slot_s, tau, eta;
+  its ``header.stamp`` (the plan stamp, the ROS time of publication, unique per plan) is
+  the ``header.stamp`` of the plan's Path, so consumers pair the two exactly;
+* ``markers`` (visualization_msgs/MarkerArray): the scene of the plan, for RViz / Foxglove;
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray; volatile, republished every
   ``diagnostics_period_s``): status, objective, iterations, solve time and the verdict of
   every true constraint of P1/P2.
@@ -53,12 +56,18 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
-from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
+from uavbc_interfaces.msg import Schedule as ScheduleMsg
+
+try:    # ros-jazzy-visualization-msgs (requirements.txt); without it: no markers
+    from visualization_msgs.msg import MarkerArray
+except ImportError:     # pragma: no cover - depends on the installation
+    MarkerArray = None
 
 from . import conversions as cv
 from .log_throttle import bounded, KeyedThrottle
+from .markers import plan_markers, to_marker_array
 from .node_main import run_node
 from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC
 from .ros_params import (config_from_node, declare_config_parameters,
@@ -223,6 +232,7 @@ class PlannerNode(Node):
         self._current: PlanResult | None = None
         self._start_s: float | None = None
         self._plan_id = -1
+        self._plan_stamp_ns = 0
         self._replans = 0
         self._failed_replans = 0
         self._last_replan_reason = ''
@@ -260,9 +270,16 @@ class PlannerNode(Node):
         self._preview: PlanResult | None = None
 
         self._pub_plan = self.create_publisher(Path, 'plan', LATCHED_QOS)
-        self._pub_schedule = self.create_publisher(Float64MultiArray, 'schedule', LATCHED_QOS)
+        self._pub_schedule = self.create_publisher(ScheduleMsg, 'schedule', LATCHED_QOS)
         self._pub_diag = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                                diagnostics_qos())
+        self._pub_markers = None
+        self._markers_pose_stamp: float | None = None
+        if MarkerArray is not None:
+            self._pub_markers = self.create_publisher(MarkerArray, 'markers', LATCHED_QOS)
+        else:
+            self.get_logger().warning('visualization_msgs is not installed: no markers '
+                                      '(install ros-jazzy-visualization-msgs)')
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  POSE_QOS[self.get_parameter('pose_qos').value])
         self.create_subscription(Float64Stamped, 'energy_j', self._on_energy, SCALAR_QOS)
@@ -274,7 +291,7 @@ class PlannerNode(Node):
         # its wait set raises InvalidHandle in spin (seen at start-up under load).
         no_events = SubscriptionEventCallbacks(use_default_callbacks=False)
         self._resume_subs = [
-            self.create_subscription(Float64MultiArray, topic, self._on_foreign_schedule,
+            self.create_subscription(ScheduleMsg, topic, self._on_foreign_schedule,
                                      LATCHED_QOS, event_callbacks=no_events)
             for topic in ('schedule', 'schedule/active')
         ] + [
@@ -717,8 +734,10 @@ class PlannerNode(Node):
         sc = Scenario.from_config(cfg)
         self._start_s = foreign.start_time_s
         self._plan_id = foreign.plan_id
+        self._plan_stamp_ns = max(self._plan_stamp_ns, foreign.stamp_ns or 0)
         plan = self._foreign_plan
-        if plan is not None and plan.num_slots == cfg.num_slots:
+        if plan is not None and plan.num_slots == cfg.num_slots and (
+                foreign.stamp_ns is None or plan.stamp_ns == foreign.stamp_ns):
             q = plan.q_xy_m
         elif self._initial_outcome is not None and self._initial_outcome.result is not None:
             q = self._initial_outcome.result.q_xy_m
@@ -740,7 +759,7 @@ class PlannerNode(Node):
         self._initial_outcome = None
         self._request('resume')
 
-    def _on_foreign_schedule(self, msg: Float64MultiArray) -> None:
+    def _on_foreign_schedule(self, msg: ScheduleMsg) -> None:
         if self._decided or self._plan_id >= 0:
             return
         try:
@@ -856,16 +875,47 @@ class PlannerNode(Node):
         return float(np.sum(delivered_bits_per_slot(sc, self._current.q_xy_m,
                                                     self._current.tau, self._current.eta)))
 
+    def _next_plan_stamp_ns(self) -> int:
+        """Plan stamp: ROS time now [ns], strictly later than the previous plan's."""
+        now_ns = int(self.get_clock().now().nanoseconds)
+        self._plan_stamp_ns = max(now_ns, self._plan_stamp_ns + 1)
+        return self._plan_stamp_ns
+
     def _publish_plan(self) -> None:
         cfg = self._cfg
         res = self._current
+        stamp_ns = self._next_plan_stamp_ns()
         self._pub_plan.publish(cv.plan_to_path(res.q_xy_m, cfg.scenario.altitude_m,
                                                self._start_s, cfg.scenario.slot_s,
-                                               self._frame_id))
+                                               self._frame_id, stamp_ns=stamp_ns))
         self._pub_schedule.publish(cv.schedule_to_msg(cv.Schedule(
             start_time_s=self._start_s, slot_s=cfg.scenario.slot_s, plan_id=self._plan_id,
             tau=np.clip(res.tau, 0.0, 1.0),
-            eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)))))
+            eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=stamp_ns,
+            frame_id=self._frame_id)))
+        self._publish_markers()
+
+    def marker_specs(self) -> list:
+        """Return the markers of the current plan and the last pose (tests use it too)."""
+        if self._current is None:
+            return []
+        sc = self._cfg.scenario
+        pose = self._pose
+        return plan_markers(
+            self._current.q_xy_m, self._current.tau, sc.slot_s, sc.altitude_m,
+            sc.source_xy_m, sc.destination_xy_m, self._plan_id, stamp_ns=self._plan_stamp_ns,
+            ub_xyz_m=None if pose is None else pose[1],
+            ub_stamp_ns=0 if pose is None else max(0, int(round(pose[0] * 1e9))))
+
+    def _publish_markers(self, only_if_moved: bool = False) -> None:
+        """Publish ``markers`` (latched): on every plan, and when the UB has moved."""
+        if self._pub_markers is None or self._current is None:
+            return
+        pose_stamp = None if self._pose is None else self._pose[0]
+        if only_if_moved and pose_stamp == self._markers_pose_stamp:
+            return
+        self._markers_pose_stamp = pose_stamp
+        self._pub_markers.publish(to_marker_array(self.marker_specs(), self._frame_id))
 
     def diagnostic_values(self) -> dict[str, Any]:
         """Key/values of the planner's DiagnosticStatus (also used by tests)."""
@@ -920,6 +970,7 @@ class PlannerNode(Node):
         status = cv.diagnostic_status(diagnostic_name(self), level, message,
                                       self.diagnostic_values())
         self._pub_diag.publish(cv.diagnostic_array(self._now_s(), [status]))
+        self._publish_markers(only_if_moved=True)
 
 
 def main(args: list[str] | None = None) -> int:
