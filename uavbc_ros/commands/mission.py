@@ -106,8 +106,19 @@ READY_SUBSCRIPTIONS = {
     'harvested_power_w': {'backscatter_controller'},
     'rate_bps': {'backscatter_controller'},
 }
+#: With --bag, the recorder must also subscribe to these before /clock runs: it subscribes
+#: when it discovers a topic's publisher, and samples sent before that are not recorded
+#: (a CI run lost half a mission's backscatter commands that way).
+RECORDER_READY_TOPICS = ('plan', 'schedule', 'energy_j', 'delivered_bits',
+                         'backscatter/command', 'harvested_power_w', 'rate_bps',
+                         'uplink_rate_bps')
 #: Wall time the nodes get after everything is matched, before /clock runs [s].
 SETTLE_S = 0.5
+#: The same with --bag: the recorder's readers are in the graph, but a writer may match
+#: them later (discovery is per side; a lost announcement is repaired after about 3 s), and
+#: a volatile sample sent before that is not recorded.  A CI run lost the first 5 s of a
+#: 10 s mission at --speed 5 with SETTLE_S alone.
+BAG_SETTLE_S = 3.0
 #: The same for the lockstep topics before the first step [s]: shorter, because a message of
 #: a step that finds a reader not yet matched is sent again (the runner re-sends the step
 #: every LOCKSTEP_RESEND_S until every node has reported it, and a node answers a repeated
@@ -500,7 +511,17 @@ class MissionRunner:
         return [n for n in self.nodes if n.proc.poll() is not None]
 
     def _stop_all(self, sigint_timeout_s: float = 10.0, term_timeout_s: float = 3.0) -> None:
-        alive = [n for n in self.nodes if n.proc.poll() is None]
+        # The recorder goes last: each node waits at exit until its reliable samples are
+        # acknowledged (node_main), by the recorder too, so the bag gets the last ones.
+        first = [n for n in self.nodes if n.name != RECORDER[0]]
+        self._stop_nodes(first, sigint_timeout_s, term_timeout_s)
+        self._stop_nodes([n for n in self.nodes if n.name == RECORDER[0]], sigint_timeout_s,
+                         term_timeout_s)
+
+    @staticmethod
+    def _stop_nodes(nodes: list[NodeProcess], sigint_timeout_s: float,
+                    term_timeout_s: float) -> None:
+        alive = [n for n in nodes if n.proc.poll() is None]
         for node in alive:
             node.stopped_by_runner = True
             _signal(node.proc, signal.SIGCONT)  # a stopped node (never reported) too
@@ -663,6 +684,11 @@ class MissionRunner:
         required |= {RECORDER[0]} if self.options.bag_dir else set()
         ready_publishers, ready_subscriptions = vehicle_profiles.mission_ready_topics(
             self.options.vehicle, READY_PUBLISHERS, READY_SUBSCRIPTIONS)
+        if self.options.bag_dir:
+            recorded = RECORDER_READY_TOPICS + (('pose',) if self.options.vehicle == 'sim'
+                                                else ())
+            for topic in recorded:
+                ready_subscriptions.setdefault(topic, set()).add(RECORDER[0])
         deadline = time.monotonic() + self.options.startup_timeout_s
         if self.options.lockstep:
             # Nothing is published before the first /clock: every lockstep message of the
@@ -691,7 +717,8 @@ class MissionRunner:
                                                            want_matches)))
             if up:
                 ready_since = ready_since or time.monotonic()
-                if time.monotonic() - ready_since >= SETTLE_S:
+                if time.monotonic() - ready_since >= (BAG_SETTLE_S if self.options.bag_dir
+                                                      else SETTLE_S):
                     return ''
             else:
                 ready_since = None

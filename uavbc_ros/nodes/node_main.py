@@ -38,12 +38,15 @@ import os
 import signal
 import sys
 import threading
+import time
 from typing import Callable
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.executors import Executor, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from .param_check import check_parameter_overrides, UnknownParameterError
@@ -114,6 +117,30 @@ def stop_with_parent(stop: Callable[[], None], environ=os.environ) -> bool:
     if os.getppid() != parent:
         stop()
     return True
+
+
+#: Longest wait at exit for the reliable readers to acknowledge a node's last samples [s].
+ACK_WAIT_S = 1.0
+
+
+def wait_for_acks(node: Node, timeout_s: float = ACK_WAIT_S) -> None:
+    """Wait until every reliable publisher of ``node`` has its samples acknowledged.
+
+    Called at exit, before the node is destroyed: the last samples (e.g. the final
+    ``delivered_bits``) then reach a recorder that is stopped after this node.  Bounded
+    by ``timeout_s`` in all (a reader that is gone never acknowledges).
+    """
+    deadline = time.monotonic() + timeout_s
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        if pub.qos_profile.reliability != ReliabilityPolicy.RELIABLE:
+            continue
+        try:
+            pub.wait_for_all_acked(Duration(seconds=left))
+        except Exception:   # noqa: BLE001 - a publisher being torn down: nothing to wait for
+            continue
 
 
 def stop_executor(executor: Executor) -> None:
@@ -207,6 +234,7 @@ def run_node(program: str, factory: Callable[[], Node], args: list[str] | None =
         if executor is not None:
             stop_executor(executor)
         if node is not None:
+            wait_for_acks(node)
             if on_exit is not None:
                 code = on_exit(node)
                 if code is not None:

@@ -73,8 +73,12 @@ from ..core.config import ConfigError, load_config, SCHEMA
 CONFIG_ORIGIN_KEY = 'uavbc_ros.config_origin'
 #: rosbag2 metadata version written (ROS 2 Jazzy's rosbag2 writes version 9).
 BAG_VERSION = 9
-#: Depth of every recording subscription (a deep queue so bursts are not dropped).
+#: Depth of every best-effort recording subscription (a deep queue so bursts are not
+#: dropped).  Reliable ones keep all: the reader then takes every sample off the wire and
+#: acknowledges it whatever this process's executor is doing, so a recorder that falls
+#: behind a lockstep mission at ``--speed max`` loses nothing (the queue is drained at exit).
 RECORD_DEPTH = 100
+
 #: Messages held while the ROS clock is still 0 (use_sim_time before the first /clock).
 MAX_PENDING = 10000
 #: Longest allowed chunk period: a SIGKILL or a full disk loses at most about this much.
@@ -113,10 +117,16 @@ def rosbags_qos(profile: QoSProfile) -> Qos:
     )
 
 
+def _history(reliable: bool) -> dict:
+    """History of a recording subscription: keep all when reliable (see RECORD_DEPTH)."""
+    return ({'history': HistoryPolicy.KEEP_ALL} if reliable
+            else {'history': HistoryPolicy.KEEP_LAST, 'depth': RECORD_DEPTH})
+
+
 def request_for_spec(spec: QosSpec) -> QoSProfile:
     """Subscription QoS matching the contract's offer ``spec``."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+        **_history(spec.reliability == 'reliable'),
         reliability=(ReliabilityPolicy.RELIABLE if spec.reliability == 'reliable'
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.durability == 'transient_local'
@@ -129,7 +139,7 @@ def request_for_offers(offers: list[QoSProfile]) -> QoSProfile:
     latched = bool(offers) and all(
         o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH,
+        **_history(reliable),
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
