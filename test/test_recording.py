@@ -27,7 +27,7 @@ import pytest
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
@@ -483,21 +483,21 @@ def test_sigkill_of_the_recorder_then_bag_repair_loses_only_the_last_chunk(tmp_p
     context = rclpy.Context()
     rclpy.init(context=context)
     node = rclpy.create_node('killed_publishers', namespace='/ub7', context=context)
-    energy = node.create_publisher(Float64Stamped, 'energy_j', stream_qos())
+    # a keep-all writer: no sample is dropped from its history before the recorder has it,
+    # however long machine load stalls the recorder (a keep-last-10 writer needed an ack
+    # wait every 5 samples, and each wait can take a heartbeat period of 3 s: 125 s)
+    keep_all = stream_qos()
+    keep_all.history = HistoryPolicy.KEEP_ALL
+    energy = node.create_publisher(Float64Stamped, 'energy_j', keep_all)
     try:
         _wait_for(lambda: energy.get_subscription_count() > 0, 40.0, 'the recorder to match')
-        # the first sample acknowledged before the rest: until the recorder's reader has
-        # matched too, newer samples could push unacknowledged ones out of the depth-10
-        # writer history
+        # the first sample acknowledged before the rest: the recorder's reader has matched
+        # this writer too (a sample sent before that is not delivered: volatile)
         energy.publish(cv.stamped_msg(0.0, 0.0))
         assert energy.wait_for_all_acked(Duration(seconds=10.0))
         for k in range(1, 200):
             energy.publish(cv.stamped_msg(float(k), 0.0))
             time.sleep(0.005)
-            if k % 5 == 0:
-                # back-pressure: never more than 5 unacknowledged samples in the depth-10
-                # writer history, which a recorder stalled by machine load would lose
-                assert energy.wait_for_all_acked(Duration(seconds=30.0))
         assert energy.wait_for_all_acked(Duration(seconds=30.0))
         scratch = tmp_path / 'scratch'
         _wait_for(lambda: len(_committed_energy(bag, scratch)) >= 200, 30.0,
