@@ -471,13 +471,18 @@ def plan_deviation_m(data: MissionData) -> np.ndarray:
     Each pose is compared with the latest plan received before it (bag time), linearly
     interpolated between q_n and q_{n+1} at the pose stamp, holding q_N during the final
     hover slot.  Poses before the first plan, before the mission start or after its end
-    (t_N + slot_s) are left out.
+    (t_N + slot_s) are left out, and so is a pose whose stamp came before (lockstep re-sends
+    a repeated step's pose): one sample per stamp, as the mission runner counts them.
     """
     out: list[float] = []
     if not data.plans or data.pose_t_s.size == 0:
         return np.zeros(0)
     plan_times = np.array([p.t_s for p in data.plans])
+    seen: set[float] = set()
     for t_bag, stamp, xyz in zip(data.pose_t_s, data.pose_stamp_s, data.pose_xyz_m):
+        if stamp in seen:
+            continue
+        seen.add(stamp)
         index = int(np.searchsorted(plan_times, t_bag, side='right')) - 1
         if index < 0:
             continue

@@ -104,6 +104,7 @@ class MissionObserver(Node):
         self._dev_max = 0.0
         self._dev_sum = 0.0
         self._dev_n = 0
+        self._dev_stamp = -math.inf   # stamp of the last pose counted [s]
         self._speed_max = 0.0
         self._energy_min = math.inf
         self._energy_last = math.nan
@@ -364,7 +365,9 @@ class MissionObserver(Node):
                 return
             plan = self._plans[-1]
             t = stamp - plan.start_time_s
-            if 0.0 <= t <= (plan.num_slots + 1) * plan.slot_s:
+            # one sample per stamp: lockstep re-sends a repeated step's pose (same stamp)
+            if 0.0 <= t <= (plan.num_slots + 1) * plan.slot_s and stamp > self._dev_stamp:
+                self._dev_stamp = stamp
                 ref = cv.planned_xy_at(plan.q_xy_m, plan.slot_s, t)
                 dev = float(np.linalg.norm(pos[:2] - ref))
                 self._dev_max = max(self._dev_max, dev)
