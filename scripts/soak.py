@@ -287,7 +287,11 @@ def run(args) -> dict:
                        for k, r in rss.items()},
         })
         for topic in counts:
-            if not 0 <= counts[topic] - published <= 1:
+            # the one tick at the held start time (SIM_START_S) runs while discovery may
+            # not have matched the probe yet (volatile: then not delivered); a count short
+            # by one is a loss only when that first sample did arrive
+            first_lost = int(bool(stamps[topic]) and stamps[topic][0] > SIM_START_S + 1e-9)
+            if not -first_lost <= counts[topic] - published <= 1:
                 got = stamps[topic]
                 gaps = sorted(zip((b - a for a, b in zip(got, got[1:])), got), reverse=True)
                 summary['failed'].append(

@@ -260,7 +260,9 @@ def test_planner_killed_and_restarted_mission_goes_on(tmp_path, procs, probe):
     assert ctrl.alive()
     # nothing but the controller holds the mission now: it re-offers the pair it executes
     # latched on schedule/active and plan/active, from which the restarted planner resumes
-    planner.params['resume.wait_s'] = 3.0
+    # two discovery repair periods (about 3 s each): a CI run lost the pair with 3.0 and
+    # the restarted planner started a new mission
+    planner.params['resume.wait_s'] = 6.0
     restart_s = probe.now_s()
     planner.start()
     planner.wait_log('resuming the mission started at {:.3f} s'.format(before.start_time_s),

@@ -84,9 +84,10 @@ def test_sigusr1_prints_every_thread_stack_and_the_node_keeps_running(tmp_path):
     try:
         proc.wait_log(STARTED['channel_sim'], timeout_s=60.0)
         proc.proc.send_signal(signal.SIGUSR1)
-        proc.wait_log('most recent call first', timeout_s=30.0)
+        # the dump is written frame by frame: wait for the main thread's run_node frame
+        proc.wait_log('in run_node', timeout_s=30.0)
+        assert 'most recent call first' in proc.log()
         assert proc.alive(), proc.log()
-        assert 'run_node' in proc.log()          # the main thread's frames, by function
     finally:
         code = proc.kill(signal.SIGTERM)
     assert code == 0, proc.log()

@@ -28,8 +28,10 @@ def test_short_soak_loses_nothing(tmp_path):
     summary = json.loads(out.read_text())
     assert summary['ok'] and summary['failed'] == []
     assert summary['published_samples'] > 100
-    assert summary['received_energy_j'] - summary['published_samples'] in (0, 1)
-    assert summary['received_delivered_bits'] - summary['published_samples'] in (0, 1)
+    # (-1: the sample of the held start time, sent before the probe matched; soak.py
+    # accepts it only when the first stamp received is later than the start)
+    assert summary['received_energy_j'] - summary['published_samples'] in (-1, 0, 1)
+    assert summary['received_delivered_bits'] - summary['published_samples'] in (-1, 0, 1)
     assert summary['plan_ids'] == [0]
     assert summary['energy_min_j'] >= 0.0
     assert summary['delivered_bits'] >= 0.9 * summary['planned_bits']
