@@ -430,7 +430,7 @@ def test_controller_rejects_malformed_schedules_and_keeps_last_good(harness):
     assert 'tau' in send(np.full(n, 0.5), np.full(n, 0.2), mutate=set_tau)
     assert 'eta' in send(np.full(n, 0.5), np.full(n, 0.2), mutate=lambda m: m.eta.__setitem__(
         0, 0.6))
-    assert '5 slots but the plan has 4 poses' in send(np.full(5, 0.5), np.full(5, 0.2))
+    assert '5 tau/eta entries but the plan has 4 poses' in send(np.full(5, 0.5), np.full(5, 0.2))
     plan_pub = h.node.create_publisher(cv.Path, 'plan', latched_qos())
     before = ctrl.rejections
     plan_pub.publish(cv.plan_to_path(np.zeros((n, 2)), 10.0, START_S, 0.5, frame_id='odom'))
@@ -772,7 +772,7 @@ def test_big_plans_are_converted_off_the_control_thread(harness):
         h.run_until(h.now_s + 0.02, before_step=watch)
     assert all(node.plan_intake.converted == 2 for node in nodes.values()), 'not converted'
     assert h.wait_for(lambda: ctrl.slot_executor.schedule.plan_id == 1)
-    assert ctrl.slot_executor.schedule.num_slots == big + 1
+    assert ctrl.slot_executor.schedule.num_slots == big
     assert veh.vehicle.path is not None and bridge._path is not None
     assert ctrl.rejections == 0
     for name, node in nodes.items():

@@ -93,7 +93,7 @@ def test_delivered_bits_pending_head_is_credited_at_first_rate():
 def _schedule(tau, eta=None, start=10.0, slot=0.5, plan_id=0):
     tau = np.asarray(tau, dtype=float)
     eta = np.full_like(tau, 0.5) if eta is None else np.asarray(eta, dtype=float)
-    return Schedule(start, slot, tau, eta, plan_id)
+    return Schedule(start, slot, plan_id, tau, eta)
 
 
 def test_phase_at_harvest_then_backscatter_and_safe_outside():
@@ -136,16 +136,16 @@ def test_segments_cover_interval_and_match_phase_at(tau, t0_offset, length):
     ([0.5, -0.1], [0.1, 0.1], None, 'outside \\[0, 1\\]'),
     ([0.5, 0.5], [0.1, 0.6], None, 'eta_max'),
     ([0.5, 0.5], [0.1], None, 'same length'),
-    ([0.5, 0.5], [0.1, 0.1], 3, '2 slots but the plan has 3 poses'),
+    ([0.5, 0.5], [0.1, 0.1], 2, '2 entries but a plan of N = 2 slots needs N \\+ 1 = 3'),
 ])
 def test_validate_schedule_rejects_with_reason(tau, eta, expected, match):
     with pytest.raises(ScheduleError, match=match):
-        validate_schedule(Schedule(0.0, 0.5, np.array(tau), np.array(eta)), 0.5, expected)
+        validate_schedule(Schedule(0.0, 0.5, 0, np.array(tau), np.array(eta)), 0.5, expected)
 
 
 def test_validate_schedule_accepts_good_and_bad_slot():
-    good = validate_schedule(_schedule([0.0, 1.0]), 0.5, 2)
-    assert good.num_slots == 2
+    good = validate_schedule(_schedule([0.0, 1.0]), 0.5, 1)
+    assert (good.num_slots, good.num_points) == (1, 2)
     with pytest.raises(ScheduleError, match='slot_s'):
         validate_schedule(_schedule([0.5], slot=0.0), 0.5)
 

@@ -61,7 +61,7 @@ def schedules(draw, eta_max):
     tau = draw(st.lists(st.floats(0.0, 1.0), min_size=n1, max_size=n1))
     eta = draw(st.lists(st.floats(0.0, eta_max), min_size=n1, max_size=n1))
     slot_s = draw(st.sampled_from([0.1, 0.2, 0.5, 1.0]))
-    return Schedule(10.0, slot_s, np.array(tau), np.array(eta), 0)
+    return Schedule(10.0, slot_s, 0, np.array(tau), np.array(eta))
 
 
 @FAST
@@ -71,7 +71,7 @@ def test_slot_executor_keeps_energy_tau_and_eta_bounds(data, eta_max, params):
     ex = SlotExecutor(params)
     ex.set_schedule(schedule)
     t = 9.5
-    backscatter_s = np.zeros(schedule.num_slots)
+    backscatter_s = np.zeros(schedule.num_points)
     steps = data.draw(st.lists(st.tuples(st.floats(1e-4, 0.3), st.floats(0.0, 1e-2),
                                          st.floats(0.0, 1e6), st.booleans()),
                                min_size=1, max_size=60))
@@ -104,7 +104,7 @@ def test_schedule_accepted_iff_tau_and_eta_in_bounds(tau, eta_max, scale):
     ok = bool(np.all(np.isfinite(tau)) and np.all((tau >= 0.0) & (tau <= 1.0))
               and 0.0 <= scale * eta_max <= eta_max)
     try:
-        validate_schedule(Schedule(10.0, 0.5, tau, eta, 0), eta_max)
+        validate_schedule(Schedule(10.0, 0.5, 0, tau, eta), eta_max)
         accepted = True
     except (ScheduleError, ValueError):
         accepted = False

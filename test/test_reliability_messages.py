@@ -164,7 +164,7 @@ def test_controller_rejects_empty_and_malformed_paths_and_schedules(harness):
     rejected(sched_pub, nan_tau, 'tau must be finite')
     longer = cv.schedule_to_msg(cv.Schedule(START_S, 0.5, 8, np.full(n + 3, 0.5),
                                             np.full(n + 3, 0.2)))
-    rejected(sched_pub, longer, '7 slots but the plan has 4 poses')
+    rejected(sched_pub, longer, '7 tau/eta entries but the plan has 4 poses')
     # stamped as the plan's (same plan stamp) but with another start: inconsistent pair
     shifted = cv.schedule_to_msg(cv.Schedule(START_S + 0.3, 0.5, 8, np.full(n, 0.5),
                                              np.full(n, 0.2),

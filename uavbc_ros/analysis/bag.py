@@ -27,6 +27,7 @@ from rosbags.typesys import get_typestore, Stores
 
 from .interface_types import register_uavbc_types
 from .topics import QosSpec
+from ..core.errors import BagError  # noqa: F401  (defined there, re-exported)
 
 #: Errors raised while rosbags reads a bag.  A hostile file can fail in any library below
 #: rosbags, each with its own exception class: ReaderError (metadata, MCAP records),
@@ -43,10 +44,6 @@ INFINITE_TIME = QosTime(9223372036, 854775807)
 FOXY_INFINITE_TIMES = (QosTime(0x7FFFFFFF, 0xFFFFFFFF), QosTime(0x7FFFFFFF, 0x7FFFFFFF))
 #: Largest metadata.yaml read [bytes] (a mission of a few hours writes a few KB).
 MAX_METADATA_BYTES = 16 * 1024 * 1024
-
-
-class BagError(Exception):
-    """A bag cannot be read; the message is one line naming the bag."""
 
 
 def jazzy_typestore():

@@ -33,6 +33,8 @@ from rosbags.rosbag2.storage_mcap import decompress
 from rosbags.typesys import get_types_from_msg, get_typestore, Stores
 import yaml
 
+from ..core.errors import RepairError  # noqa: F401  (defined there, re-exported)
+
 MAGIC = b'\x89MCAP0\r\n'
 #: Largest metadata.yaml read for its custom data and type hashes.
 MAX_METADATA_BYTES = 4 * 2**20
@@ -41,10 +43,6 @@ WORK_DIR = '.uavbc_repair'
 
 _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x02, 0x03, 0x04, 0x05, 0x06
 _OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
-
-
-class RepairError(Exception):
-    """The bag cannot be repaired; the message is one line naming the bag or file."""
 
 
 @dataclasses.dataclass

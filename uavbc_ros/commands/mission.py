@@ -68,6 +68,7 @@ from uavbc_ros.commands.common import (add_config_arguments, config_from_args, e
                                        output_path_error, write_output)
 from uavbc_ros.core import vehicle_profiles
 from uavbc_ros.core.config import Config, ConfigError, Field, parse_set_options, SCHEMA
+from uavbc_ros.core.errors import MissionError  # noqa: F401  (defined there, re-exported)
 from uavbc_ros.nodes.lockstep import ACK_TOPIC
 import yaml
 
@@ -408,10 +409,6 @@ def speed_scaled_params(speed: float) -> dict[str, float]:
     timeout_s = max(1.0, 0.5 * speed)
     return {'pose.max_age_s': timeout_s, 'pose_timeout_s': timeout_s,
             'channel_timeout_s': timeout_s}
-
-
-class MissionError(RuntimeError):
-    """The mission could not be run (a node failed to start, a timeout)."""
 
 
 @dataclasses.dataclass

@@ -29,6 +29,7 @@ import sys
 from typing import Any
 
 from uavbc_ros.commands.common import add_config_arguments, ConfigError, fail
+from uavbc_ros.core.errors import SpecError  # noqa: F401  (defined there, re-exported)
 from uavbc_ros.core.schemes import SCHEMES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -38,10 +39,6 @@ SCHEMA_VERSION = 1
 MAX_VALUES = 10000
 MAX_PLANS = 100000
 CSV_NAME, PNG_NAME, JSON_NAME = 'sweep.csv', 'sweep.png', 'sweep.json'
-
-
-class SpecError(ValueError):
-    """A --key or --values argument is invalid; the message names it (one line)."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -10,6 +10,11 @@ UB only harvests (the safe mode); those phases report slot -1 and slot N + 1.
 :class:`SlotExecutor` combines the schedule with the :class:`~.energy_buffer.EnergyBuffer`
 and :class:`~.energy_buffer.DeliveredBits`: ``advance(t0, t1, ...)`` integrates the exact
 phase pieces of an interval, whatever the caller's tick rate.  No rclpy here.
+
+:class:`Schedule`, :class:`Mode` and :class:`Command` are the package's one definition of
+these concepts; :mod:`uavbc_ros.nodes.conversions` converts them to and from messages (and
+re-exports them).  ``num_slots`` is N everywhere, as ``Scenario.num_slots``; the N + 1
+entries of ``tau`` and ``eta`` are ``num_points``.
 """
 
 from __future__ import annotations
@@ -26,35 +31,67 @@ from .stamped import ConstantHold
 
 
 class Mode(enum.IntEnum):
-    """Operating mode of the UB, as sent on ``backscatter/command`` (its ``mode``)."""
+    """Operating mode of the UB within a slot, as sent on ``backscatter/command`` (``mode``)."""
 
     HARVEST = 0
     BACKSCATTER = 1
 
 
+def slot_index_at(t_s: float, start_time_s: float, slot_s: float, num_slots: int
+                  ) -> int | None:
+    """Slot n with start + n slot_s <= t < start + (n + 1) slot_s, or None outside 0..N.
+
+    ``num_slots`` is N: the executed slots are 0..N (slot N is the final hover).
+    """
+    if not math.isfinite(t_s):
+        return None
+    offset = (t_s - start_time_s) / slot_s
+    # A tiny tolerance so that t = start + n slot_s (float round-off) falls in slot n.
+    index = int(math.floor(offset + 1e-9))
+    if index < 0 or index > num_slots:
+        return None
+    return index
+
+
 @dataclasses.dataclass(frozen=True)
 class Schedule:
-    """Per-slot time split and reflection coefficient of one plan.
+    """Per-slot time split and reflection coefficient of one plan (``schedule`` topic).
 
-    ``tau`` and ``eta`` have shape (N + 1,).  ``start_time_s`` is the mission start t_0 on
-    the ROS clock (seconds), ``slot_s`` is delta_t, ``plan_id`` counts replans.
+    ``tau`` and ``eta`` have shape (N + 1,): one entry per executed slot 0..N.
+    ``start_time_s`` is the mission start t_0 on the ROS clock (seconds), ``slot_s`` is
+    delta_t and ``plan_id`` counts replans.  ``stamp_ns`` is the plan stamp (ROS time in
+    ns, equal to the ``header.stamp`` of the plan's nav_msgs/Path; None when unknown, as in
+    the legacy Float64MultiArray layout) and ``frame_id`` the plan's frame.
     """
 
     start_time_s: float
     slot_s: float
+    plan_id: int
     tau: np.ndarray
     eta: np.ndarray
-    plan_id: int = 0
+    stamp_ns: int | None = None
+    frame_id: str = ''
+
+    def __post_init__(self):
+        """Refuse an array as ``plan_id`` (fields are start, slot, plan_id, tau, eta)."""
+        if np.ndim(self.plan_id) != 0:
+            raise TypeError('Schedule(start_time_s, slot_s, plan_id, tau, eta, ...): plan_id '
+                            'must be a whole number, got an array')
 
     @property
     def num_slots(self) -> int:
-        """N + 1, the number of executed slots (including the final hover slot N)."""
-        return int(len(self.tau))
+        """N = T / delta_t, as ``Scenario.num_slots`` (the arrays have N + 1 entries)."""
+        return int(np.shape(self.tau)[0]) - 1
+
+    @property
+    def num_points(self) -> int:
+        """N + 1: the entries of ``tau`` and ``eta``, i.e. the executed slots 0..N."""
+        return int(np.shape(self.tau)[0])
 
     @property
     def end_time_s(self) -> float:
-        """t_0 + (N + 1) delta_t, when the last slot ends."""
-        return self.start_time_s + self.num_slots * self.slot_s
+        """t_0 + (N + 1) delta_t, when the last (hover) slot N ends."""
+        return self.start_time_s + self.num_points * self.slot_s
 
     def slot_start_s(self, n: int) -> float:
         """Start time of slot n."""
@@ -64,6 +101,10 @@ class Schedule:
         """Start of the backscatter phase of slot n: t_0 + (n + 1 - tau_n) delta_t."""
         return self.start_time_s + (n + 1.0 - float(self.tau[n])) * self.slot_s
 
+    def slot_index(self, t_s: float) -> int | None:
+        """Slot n containing ROS time ``t_s``; None before the start or after the end."""
+        return slot_index_at(t_s, self.start_time_s, self.slot_s, self.num_slots)
+
 
 def validate_schedule(schedule: Schedule, eta_max: float,
                       expected_slots: int | None = None) -> Schedule:
@@ -71,7 +112,7 @@ def validate_schedule(schedule: Schedule, eta_max: float,
 
     Checks: finite start time, slot_s > 0, tau and eta 1-D of equal length >= 1, no NaN or
     infinity, 0 <= tau_n <= 1 (P1:g), 0 <= eta_n <= eta_max (P1:h), and, when
-    ``expected_slots`` is given (the N + 1 poses of the plan), the length.
+    ``expected_slots`` (N, as ``num_slots``) is given, N + 1 entries.
     """
     tau = np.asarray(schedule.tau, dtype=float)
     eta = np.asarray(schedule.eta, dtype=float)
@@ -82,9 +123,9 @@ def validate_schedule(schedule: Schedule, eta_max: float,
     if tau.ndim != 1 or eta.ndim != 1 or tau.size == 0 or tau.size != eta.size:
         raise ScheduleError('tau and eta must be two 1-D arrays of the same length >= 1, '
                             'got shapes {} and {}'.format(tau.shape, eta.shape))
-    if expected_slots is not None and tau.size != expected_slots:
-        raise ScheduleError('schedule has {} slots but the plan has {} poses'.format(
-            tau.size, expected_slots))
+    if expected_slots is not None and tau.size != expected_slots + 1:
+        raise ScheduleError('schedule has {} entries but a plan of N = {} slots needs '
+                            'N + 1 = {}'.format(tau.size, expected_slots, expected_slots + 1))
     for name, values in (('tau', tau), ('eta', eta)):
         bad = np.flatnonzero(~np.isfinite(values))
         if bad.size:
@@ -124,8 +165,8 @@ def phase_at(schedule: Schedule | None, t_s: float) -> Phase:
     if t_s < schedule.start_time_s:
         return Phase(-1, Mode.HARVEST, 0.0, -math.inf, schedule.start_time_s)
     if t_s >= schedule.end_time_s:
-        return Phase(schedule.num_slots, Mode.HARVEST, 0.0, schedule.end_time_s, math.inf)
-    n = min(schedule.num_slots - 1,
+        return Phase(schedule.num_points, Mode.HARVEST, 0.0, schedule.end_time_s, math.inf)
+    n = min(schedule.num_slots,
             int(math.floor((t_s - schedule.start_time_s) / schedule.slot_s)))
     slot_start = schedule.slot_start_s(n)
     slot_end = schedule.slot_start_s(n + 1)
@@ -150,7 +191,7 @@ def segments(schedule: Schedule | None, t0_s: float, t1_s: float) -> list[Phase]
     if t0_s < start:
         out.append(Phase(-1, Mode.HARVEST, 0.0, t0_s, min(t1_s, start)))
     if t1_s > start and t0_s < end:
-        last = schedule.num_slots - 1
+        last = schedule.num_slots
         n_first = min(last, max(0, int(math.floor((t0_s - start) / schedule.slot_s))))
         n_last = min(last, max(0, int(math.floor((t1_s - start) / schedule.slot_s))))
         for n in range(n_first, n_last + 1):
@@ -164,17 +205,30 @@ def segments(schedule: Schedule | None, t0_s: float, t1_s: float) -> list[Phase]
                 if hi > lo:
                     out.append(Phase(n, mode, eta, lo, hi))
     if t1_s > end:
-        out.append(Phase(schedule.num_slots, Mode.HARVEST, 0.0, max(t0_s, end), t1_s))
+        out.append(Phase(schedule.num_points, Mode.HARVEST, 0.0, max(t0_s, end), t1_s))
     return out
 
 
 @dataclasses.dataclass(frozen=True)
 class Command:
-    """What the UB does now: ``mode``, ``eta`` (0 when harvesting) and ``slot``."""
+    """What the UB does now (``backscatter/command``): ``mode``, ``eta`` and ``slot``.
+
+    ``eta`` is 0 when harvesting; ``slot`` is n (-1 before the mission, N + 1 after it, as
+    :class:`Phase`; the message carries max(0, slot)).  ``stamp_s`` is the ROS time from
+    which the command holds and ``plan_id`` the plan it executes (None / 0 when unknown,
+    as in the legacy Float64MultiArray layout).
+    """
 
     mode: Mode
     eta: float
     slot: int
+    stamp_s: float | None = None
+    plan_id: int = 0
+
+    @property
+    def slot_index(self) -> int:
+        """Return ``slot`` (the name the message conversions used)."""
+        return self.slot
 
 
 @dataclasses.dataclass(frozen=True)

@@ -49,6 +49,7 @@ both missions have ended, and the values ``foreign_schedules`` / ``last_foreign_
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -64,7 +65,7 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .plan_intake import PlanIntake
+from .plan_intake import PlanIntakeNode
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
                   POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
@@ -106,7 +107,7 @@ NODE_PARAMETERS = {
 }
 
 
-class BackscatterController(PoseRejections, Node):
+class BackscatterController(PoseRejections, PlanIntakeNode, Node):
     """Executes the latest valid schedule against the energy buffer (module docstring)."""
 
     def __init__(self, **kwargs):
@@ -173,8 +174,7 @@ class BackscatterController(PoseRejections, Node):
         self._active_stamp_ns: int | None = None
         # a plan of N + 1 poses is deserialized and converted off the executor thread, so
         # the control loop keeps its rate at any N (issue 20 D7; plan_intake)
-        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['frame_id'],
-                                       self._on_plan, self._on_bad_plan)
+        self.start_plan_intake(self._p['frame_id'])
         self.create_subscription(ScheduleMsg, 'schedule', self._on_schedule, latched_qos())
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
@@ -224,41 +224,26 @@ class BackscatterController(PoseRejections, Node):
             else 'harvest-only mode (no valid schedule yet)'))
 
     def _on_bad_plan(self, err: ValueError) -> None:
+        self._count_plan_rejection(err)
         self._reject('plan', str(err))
         if self._schedule_waits:
             self._try_adopt()   # the schedule held for this plan, against the last good one
-        if self.lockstep is not None:
-            self.lockstep.poll()
 
     def _on_plan(self, plan: cv.PathPlan, raw: bytes) -> None:
         self._candidate_plan = plan
         self._candidate_plan_msg = raw   # re-published as it came, on plan/active
         self._try_adopt()
-        if self.lockstep is not None:
-            self.lockstep.poll()
-
-    @property
-    def plan_intake(self) -> PlanIntake:
-        """Return the plan intake (conversion counts, worker threads)."""
-        return self._plan_intake
-
-    def destroy_node(self) -> None:
-        """Stop the plan intake's worker, then destroy the node."""
-        self._plan_intake.close()
-        super().destroy_node()
 
     def _on_schedule(self, msg: ScheduleMsg) -> None:
         try:
-            parsed = cv.schedule_from_msg(msg, eta_max=self._eta_max)
-            schedule = validate_schedule(
-                Schedule(parsed.start_time_s, parsed.slot_s, parsed.tau, parsed.eta,
-                         parsed.plan_id), self._eta_max)
+            schedule = validate_schedule(cv.schedule_from_msg(msg, eta_max=self._eta_max),
+                                         self._eta_max)
         except (ValueError, ScheduleError) as err:
             self._reject('schedule', str(err))
             return
         self._candidate_schedule = schedule
         self._candidate_schedule_msg = msg
-        self._candidate_stamp_ns = parsed.stamp_ns
+        self._candidate_stamp_ns = schedule.stamp_ns
         self._try_adopt()
 
     @staticmethod
@@ -268,9 +253,9 @@ class BackscatterController(PoseRejections, Node):
             stamp_ns != plan.stamp_ns
 
     def _mismatch(self, schedule: Schedule, plan: cv.PathPlan) -> str | None:
-        if schedule.num_slots != plan.num_slots + 1:
-            return 'schedule has {} slots but the plan has {} poses'.format(
-                schedule.num_slots, plan.num_slots + 1)
+        if schedule.num_points != plan.num_points:
+            return 'schedule has {} tau/eta entries but the plan has {} poses'.format(
+                schedule.num_points, plan.num_points)
         tol = self._p['schedule_timing_tol_s']
         if (abs(schedule.start_time_s - plan.start_time_s) > tol
                 or abs(schedule.slot_s - plan.slot_s) > tol):
@@ -313,7 +298,7 @@ class BackscatterController(PoseRejections, Node):
         if previous is None or previous.plan_id != schedule.plan_id:
             self.get_logger().info(
                 'executing schedule plan_id {} ({} slots of {:g} s from t = {:.3f} s)'.format(
-                    schedule.plan_id, schedule.num_slots, schedule.slot_s,
+                    schedule.plan_id, schedule.num_points, schedule.slot_s,
                     schedule.start_time_s))
 
     def foreign_reason(self, previous: Schedule, schedule: Schedule, now: float) -> str | None:
@@ -442,9 +427,9 @@ class BackscatterController(PoseRejections, Node):
         schedule = self._slots.schedule
         # every value refers to this tick: the command holds from now, the energy and the
         # bit count are those integrated up to now
-        command = cv.command_to_msg(cv.Command(
-            mode=cv.Mode(int(cmd.mode)), eta=cmd.eta, slot_index=max(0, cmd.slot)),
-            stamp_s=now, plan_id=schedule.plan_id if schedule is not None else 0)
+        command = cv.command_to_msg(
+            dataclasses.replace(cmd, slot=max(0, cmd.slot)), stamp_s=now,
+            plan_id=schedule.plan_id if schedule is not None else 0)
         for pub, msg in ((self._pub_command, command),
                          (self._pub_energy, cv.stamped_msg(self._slots.buffer.energy_j, now)),
                          (self._pub_bits, cv.stamped_msg(self._slots.bits.bits, now))):

@@ -15,7 +15,6 @@ backscatters with coefficient eta_n for tau_n delta_t.
 from __future__ import annotations
 
 import dataclasses
-import enum
 import math
 from typing import Any, Mapping, Sequence
 
@@ -28,6 +27,9 @@ from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
+# The one Schedule / Mode / Command family lives in the core; imported here so that
+# ``conversions.Schedule`` etc. keep working.
+from ..core.executor_schedule import Command, Mode, Schedule, slot_index_at  # noqa: F401
 from ..core.stamped import StampedSample
 
 #: Layout constants of the legacy Float64MultiArray ``schedule`` (see docs/interfaces.md).
@@ -37,13 +39,6 @@ SCHEDULE_DIM_LABELS = ('tau_eta', 'slot')
 COMMAND_DIM_LABEL = 'mode_eta_slot'
 #: Default frame of every pose and path.
 DEFAULT_FRAME_ID = 'map'
-
-
-class Mode(enum.IntEnum):
-    """Operating mode of the backscatter front end within a slot."""
-
-    HARVEST = 0
-    BACKSCATTER = 1
 
 
 # --- time -------------------------------------------------------------------------------
@@ -92,8 +87,13 @@ class PathPlan:
 
     @property
     def num_slots(self) -> int:
-        """N (the path has N + 1 poses)."""
+        """N = T / delta_t, as ``Scenario.num_slots`` (the path has N + 1 poses)."""
         return int(self.q_xy_m.shape[0]) - 1
+
+    @property
+    def num_points(self) -> int:
+        """N + 1: the poses q_0..q_N of the path."""
+        return int(self.q_xy_m.shape[0])
 
 
 def plan_to_path(q_xy_m: np.ndarray, altitude_m: float, start_time_s: float, slot_s: float,
@@ -170,39 +170,6 @@ def plan_from_arrays(frame: str, xyz: np.ndarray, stamps: np.ndarray,
 
 
 # --- schedule <-> uavbc_interfaces/Schedule (and the legacy Float64MultiArray) --------
-@dataclasses.dataclass(frozen=True)
-class Schedule:
-    """Time-splitting ratios and reflection coefficients of a plan (``schedule`` topic).
-
-    ``tau`` and ``eta`` have shape (N + 1,); ``start_time_s`` is the mission start (ROS time,
-    s); ``plan_id`` increments on every replan.  ``stamp_ns`` is the plan stamp (ROS time in
-    ns, equal to the ``header.stamp`` of the plan's nav_msgs/Path; None when read from the
-    legacy Float64MultiArray layout, which has none) and ``frame_id`` the plan's frame.
-    """
-
-    start_time_s: float
-    slot_s: float
-    plan_id: int
-    tau: np.ndarray
-    eta: np.ndarray
-    stamp_ns: int | None = None
-    frame_id: str = ''
-
-    @property
-    def num_slots(self) -> int:
-        """N (the schedule has N + 1 entries per array)."""
-        return int(self.tau.shape[0]) - 1
-
-    @property
-    def end_time_s(self) -> float:
-        """ROS time when the executed mission ends: start + (N + 1) slot_s."""
-        return self.start_time_s + (self.num_slots + 1) * self.slot_s
-
-    def slot_index(self, t_s: float) -> int | None:
-        """Slot n containing ROS time ``t_s``; None before the start or after the end."""
-        return slot_index_at(t_s, self.start_time_s, self.slot_s, self.num_slots)
-
-
 def _checked_schedule_arrays(schedule: Schedule) -> tuple[np.ndarray, np.ndarray]:
     tau = _check_ratio_array(schedule.tau, 'tau', 1.0)
     eta = _check_ratio_array(schedule.eta, 'eta', 1.0, high_open=True)
@@ -323,21 +290,6 @@ def schedule_from_msg(msg, eta_max: float | None = None,
 
 
 # --- backscatter/command ----------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class Command:
-    """Current command of the backscatter front end: mode, eta and slot index.
-
-    ``stamp_s`` is the ROS time from which it holds and ``plan_id`` the plan it executes
-    (None / 0 when read from the legacy Float64MultiArray layout, which has neither).
-    """
-
-    mode: Mode
-    eta: float
-    slot_index: int
-    stamp_s: float | None = None
-    plan_id: int = 0
-
-
 def _check_command(mode_value: float, eta: float, slot: float) -> None:
     if mode_value not in (0.0, 1.0):
         raise ValueError('command mode must be 0 (harvest) or 1 (backscatter), got {!r}'.format(
@@ -358,15 +310,14 @@ def command_to_msg(command: Command, stamp_s: float | None = None,
     eta = float(command.eta)
     if not (0.0 <= eta < 1.0):
         raise ValueError('command eta must be in [0, 1), got {!r}'.format(command.eta))
-    if int(command.slot_index) < 0:
-        raise ValueError('command slot_index must be >= 0, got {!r}'.format(
-            command.slot_index))
+    if int(command.slot) < 0:
+        raise ValueError('command slot must be >= 0, got {!r}'.format(command.slot))
     stamp = command.stamp_s if stamp_s is None else stamp_s
     msg = BackscatterCommand()
     msg.header.stamp = time_to_msg(0.0 if stamp is None else max(0.0, float(stamp)))
     msg.mode = int(Mode(command.mode))
     msg.eta = eta
-    msg.slot = int(command.slot_index)
+    msg.slot = int(command.slot)
     msg.plan_id = int(command.plan_id if plan_id is None else plan_id) & 0xFFFFFFFF
     return msg
 
@@ -379,7 +330,7 @@ def command_to_array_msg(command: Command) -> Float64MultiArray:
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=COMMAND_DIM_LABEL, size=3, stride=3)]
     msg.layout.data_offset = 0
-    msg.data = [float(int(Mode(command.mode))), eta, float(int(command.slot_index))]
+    msg.data = [float(int(Mode(command.mode))), eta, float(int(command.slot))]
     return msg
 
 
@@ -392,7 +343,7 @@ def command_from_msg(msg) -> Command:
     if hasattr(msg, 'mode'):
         mode_value, eta, slot = float(msg.mode), float(msg.eta), float(msg.slot)
         _check_command(mode_value, eta, slot)
-        return Command(mode=Mode(int(mode_value)), eta=eta, slot_index=int(slot),
+        return Command(mode=Mode(int(mode_value)), eta=eta, slot=int(slot),
                        stamp_s=time_from_msg(msg.header.stamp), plan_id=int(msg.plan_id))
     dims = list(msg.layout.dim)
     if len(dims) != 1 or dims[0].label != COMMAND_DIM_LABEL or dims[0].size != 3:
@@ -404,7 +355,7 @@ def command_from_msg(msg) -> Command:
             list(msg.data)[:8]))
     mode_value, eta, slot = (float(v) for v in data)
     _check_command(mode_value, eta, slot)
-    return Command(mode=Mode(int(mode_value)), eta=float(eta), slot_index=int(slot))
+    return Command(mode=Mode(int(mode_value)), eta=float(eta), slot=int(slot))
 
 
 # --- pose and scalars -------------------------------------------------------------------
@@ -484,19 +435,6 @@ def lockstep_ack_from_msg(msg: Header) -> tuple[str, float]:
 
 
 # --- timeline helpers -------------------------------------------------------------------
-def slot_index_at(t_s: float, start_time_s: float, slot_s: float, num_slots: int
-                  ) -> int | None:
-    """Slot n with start + n slot_s <= t < start + (n + 1) slot_s, or None outside 0..N."""
-    if not math.isfinite(t_s):
-        return None
-    offset = (t_s - start_time_s) / slot_s
-    # A tiny tolerance so that t = start + n slot_s (float round-off) falls in slot n.
-    index = int(math.floor(offset + 1e-9))
-    if index < 0 or index > num_slots:
-        return None
-    return index
-
-
 def planned_xy_at(q_xy_m: np.ndarray, slot_s: float, mission_time_s: float) -> np.ndarray:
     """Return the reference horizontal position at mission time t (s since start), (2,).
 

@@ -27,7 +27,8 @@ import functools
 import importlib
 from typing import Any, Iterable, Sequence
 
-from ..core.config import ConfigError, SCHEMA
+from ..core.config import SCHEMA
+from ..core.errors import UnknownParameterError  # noqa: F401  (defined there, re-exported)
 
 #: Parameters rclpy / rcl define for every node.
 STANDARD_PARAMETERS = frozenset({'use_sim_time', 'start_type_description_service'})
@@ -46,10 +47,6 @@ NODE_PARAMETER_MODULES = (
 )
 #: Parameters declared outside ``NODE_PARAMETERS`` (pose_input, lockstep).
 SHARED_NODE_PARAMETERS = ('pose_frame_id', 'lockstep')
-
-
-class UnknownParameterError(ConfigError):
-    """An override names a parameter that the node (or no uavbc_ros node) has."""
 
 
 def is_standard_parameter(name: str) -> bool:

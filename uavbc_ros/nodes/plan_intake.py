@@ -23,6 +23,11 @@ N = 100 000, during which numpy holds the interpreter lock only briefly.  Anythi
 deserialization and :func:`~uavbc_ros.nodes.conversions.path_to_plan`, with its exact
 error messages; on the worker thread that still leaves the executor the interpreter lock
 at every switch interval.  ``scripts/control_loop_stall.py`` prints the loop gaps.
+
+:class:`PlanIntakeNode` is the wiring the plan-following nodes share (``vehicle_sim``,
+``setpoint_bridge``, ``backscatter_controller``): the latched ``plan`` subscription through
+a :class:`PlanIntake`, the rejection count, the lockstep poll after each plan and the
+worker's shutdown in ``destroy_node``.
 """
 
 from __future__ import annotations
@@ -39,6 +44,8 @@ from rclpy.serialization import deserialize_message
 
 from . import conversions as cv
 from .log_throttle import bounded
+from .qos import latched_qos
+from ..core.kinematics import TimedPath
 
 #: CDR encapsulation of little-endian XCDR1 (plain CDR), as rmw_fastrtps writes it.
 CDR_LE = b'\x00\x01'
@@ -252,3 +259,82 @@ class PlanIntake:
         self._wake.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout=timeout_s)
+
+
+def plan_and_timed_path(plan: cv.PathPlan) -> tuple[cv.PathPlan, TimedPath]:
+    """Convert a plan to (plan, its :class:`~uavbc_ros.core.kinematics.TimedPath`).
+
+    A ``convert`` for :class:`PlanIntake`, run on its worker thread.
+    """
+    return plan, TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
+                                      plan.altitude_m)
+
+
+class PlanIntakeNode:
+    """Mixin of a :class:`~rclpy.node.Node` that takes ``plan`` through a :class:`PlanIntake`.
+
+    The node calls :meth:`start_plan_intake` in its ``__init__`` and defines
+    ``_on_plan(result, raw)`` (executor thread: adopt the converted plan).  The default
+    ``_on_bad_plan(err)`` counts and logs the rejection and keeps the previous plan; a node
+    may override it.  After either, the node's lockstep stepper (``self.lockstep``, when it
+    has one) is polled.  ``destroy_node`` stops the intake's worker first.
+    """
+
+    _plan_intake: PlanIntake | None = None
+    _plan_rejections = 0
+    _last_plan_rejection = ''
+
+    def start_plan_intake(self, expected_frame: str | None,
+                          convert: Callable[[cv.PathPlan], Any] | None = None,
+                          topic: str = 'plan') -> PlanIntake:
+        """Subscribe to the latched ``topic`` through a :class:`PlanIntake`; return it."""
+        self._plan_intake = PlanIntake(self, topic, latched_qos(), expected_frame,
+                                       self._plan_received, self._plan_refused, convert)
+        return self._plan_intake
+
+    @property
+    def plan_intake(self) -> PlanIntake:
+        """Return the plan intake (conversion counts, worker threads)."""
+        return self._plan_intake
+
+    @property
+    def plan_rejections(self) -> int:
+        """Return the number of rejected plan messages."""
+        return self._plan_rejections
+
+    @property
+    def last_plan_rejection(self) -> str:
+        """Reason of the last rejected plan ('' if none)."""
+        return self._last_plan_rejection
+
+    def _count_plan_rejection(self, err: ValueError) -> str:
+        """Count a rejected plan; return its bounded reason."""
+        self._plan_rejections += 1
+        self._last_plan_rejection = bounded(err)
+        return self._last_plan_rejection
+
+    def _on_plan(self, result: Any, raw: bytes) -> None:
+        raise NotImplementedError
+
+    def _on_bad_plan(self, err: ValueError) -> None:
+        self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
+            self._count_plan_rejection(err)))
+
+    def _poll_lockstep(self) -> None:
+        lockstep = getattr(self, 'lockstep', None)
+        if lockstep is not None:
+            lockstep.poll()
+
+    def _plan_received(self, result: Any, raw: bytes) -> None:
+        self._on_plan(result, raw)
+        self._poll_lockstep()
+
+    def _plan_refused(self, err: ValueError) -> None:
+        self._on_bad_plan(err)
+        self._poll_lockstep()
+
+    def destroy_node(self) -> None:
+        """Stop the plan intake's worker, then destroy the node."""
+        if self._plan_intake is not None:
+            self._plan_intake.close()
+        super().destroy_node()

@@ -68,6 +68,7 @@ from ..analysis.bag_writer import ChunkedWriter
 from ..analysis.mission import CONFIG_CUSTOM_KEY
 from ..analysis.topics import MISSION_TOPICS, QosSpec, spec_for, TopicSpec
 from ..core.config import ConfigError, load_config, SCHEMA
+from ..core.errors import RecorderError  # noqa: F401  (defined there, re-exported)
 
 #: Custom-data key saying where the stored configuration came from.
 CONFIG_ORIGIN_KEY = 'uavbc_ros.config_origin'
@@ -86,10 +87,6 @@ MAX_CHUNK_PERIOD_S = 1.0
 #: Period of the WARN diagnostics after a write failure [s] (steady clock).
 FAILURE_DIAGNOSTICS_PERIOD_S = 1.0
 _STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
-
-
-class RecorderError(Exception):
-    """The recorder cannot start (bad ``bag_dir``, storage or config); one line."""
 
 
 def rosbags_time(duration: Duration) -> QosTime:

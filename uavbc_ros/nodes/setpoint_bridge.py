@@ -38,13 +38,12 @@ import numpy as np
 from rclpy.node import Node
 
 from . import conversions as cv
-from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .plan_intake import PlanIntake
+from .plan_intake import plan_and_timed_path, PlanIntakeNode
 from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
-from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
-                  POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, POSE_QOS_CHOICES,
+                  pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Field
 from ..core.frames import (enu_to_ned, quaternion_xyzw_is_rotation, quaternion_xyzw_to_yaw,
@@ -83,7 +82,7 @@ NODE_PARAMETERS = {
 }
 
 
-class SetpointBridge(PoseRejections, Node):
+class SetpointBridge(PoseRejections, PlanIntakeNode, Node):
     """Plan -> setpoint/pose and setpoint/velocity stream (module docstring)."""
 
     def __init__(self, **kwargs):
@@ -93,8 +92,6 @@ class SetpointBridge(PoseRejections, Node):
         self._max_speed_mps = float(config_from_node(self).scenario.max_speed_mps)
         self._p = declare_node_parameters(self, NODE_PARAMETERS)
         self._path: TimedPath | None = None
-        self._plan_rejections = 0
-        self._last_plan_rejection = ''
         self._pose_xyz: np.ndarray | None = None
         self._pose_rx_s: float | None = None
         self._yaw = SetpointYaw(self._p['yaw_mode'], self._p['yaw_rad'],
@@ -114,9 +111,7 @@ class SetpointBridge(PoseRejections, Node):
                                                diagnostics_qos())
         # a plan of N + 1 poses is deserialized and converted off the executor thread, so
         # the loop keeps its rate at any N (issue 20 D7; plan_intake)
-        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['plan_frame_id'],
-                                       self._on_plan, self._on_bad_plan,
-                                       convert=self._timed_path)
+        self.start_plan_intake(self._p['plan_frame_id'], convert=plan_and_timed_path)
         self.create_subscription(PoseStamped, 'pose', self._on_pose,
                                  pose_subscription_qos(self._p['pose_qos']))
         self.create_timer(1.0 / self._p['rate_hz'], self._tick)
@@ -124,42 +119,10 @@ class SetpointBridge(PoseRejections, Node):
         self.get_logger().info('setpoint stream ({}, {}) at {:g} Hz once a plan arrives'.format(
             output, self._p['frame_convention'], self._p['rate_hz']))
 
-    @property
-    def plan_rejections(self) -> int:
-        """Return the number of rejected plan messages."""
-        return self._plan_rejections
-
-    @property
-    def last_plan_rejection(self) -> str:
-        """Reason of the last rejected plan ('' if none)."""
-        return self._last_plan_rejection
-
-    @staticmethod
-    def _timed_path(plan: cv.PathPlan) -> tuple[cv.PathPlan, TimedPath]:
-        """Worker thread of the plan intake: the plan as a timed path."""
-        return plan, TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
-                                          plan.altitude_m)
-
-    def _on_bad_plan(self, err: ValueError) -> None:
-        self._plan_rejections += 1
-        self._last_plan_rejection = bounded(err)
-        self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
-            self._last_plan_rejection))
-
     def _on_plan(self, converted: tuple[cv.PathPlan, TimedPath], raw: bytes) -> None:
         plan, self._path = converted
         self.get_logger().info('streaming setpoints of a plan with {} poses'.format(
-            plan.num_slots + 1))
-
-    @property
-    def plan_intake(self) -> PlanIntake:
-        """Return the plan intake (conversion counts, worker threads)."""
-        return self._plan_intake
-
-    def destroy_node(self) -> None:
-        """Stop the plan intake's worker, then destroy the node."""
-        self._plan_intake.close()
-        super().destroy_node()
+            plan.num_points))
 
     def _on_pose(self, msg: PoseStamped) -> None:
         now = now_s(self)

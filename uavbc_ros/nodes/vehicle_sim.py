@@ -24,12 +24,11 @@ from rclpy.node import Node
 
 from . import conversions as cv
 from .lockstep import LOCKSTEP_FIELD, LockstepStepper
-from .log_throttle import bounded
 from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
-from .plan_intake import PlanIntake
-from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
-                  reliable_pose_qos, sensor_qos)
+from .plan_intake import plan_and_timed_path, PlanIntakeNode
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, reliable_pose_qos,
+                  sensor_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
 from ..core.kinematics import KinematicVehicle, TimedPath, VehicleParams
@@ -61,7 +60,7 @@ NODE_PARAMETERS = {
 }
 
 
-class VehicleSim(Node):
+class VehicleSim(PlanIntakeNode, Node):
     """SIMULATED kinematic UB following the plan (module docstring)."""
 
     def __init__(self, **kwargs):
@@ -85,8 +84,6 @@ class VehicleSim(Node):
         self.vehicle = KinematicVehicle(params, np.asarray(cfg.scenario.start_xy_m),
                                         np.random.default_rng(self._p['vehicle.seed']))
         self._plan_start_s: float | None = None
-        self._plan_rejections = 0
-        self._last_plan_rejection = ''
         self._last_t: float | None = None
         self._max_speed_seen = 0.0
         # In lockstep every pose is awaited by the channel: reliable (a reliable writer also
@@ -97,9 +94,7 @@ class VehicleSim(Node):
                                                diagnostics_qos())
         # a plan of N + 1 poses is deserialized and converted off the executor thread, so
         # the loop keeps its rate at any N (issue 20 D7; plan_intake)
-        self._plan_intake = PlanIntake(self, 'plan', latched_qos(), self._p['frame_id'],
-                                       self._on_plan, self._on_bad_plan,
-                                       convert=self._timed_path)
+        self.start_plan_intake(self._p['frame_id'], convert=plan_and_timed_path)
         self.lockstep: LockstepStepper | None = None
         if self._p['lockstep']:
             self.lockstep = LockstepStepper(self, NODE_NAME, self._lockstep_step)
@@ -113,49 +108,13 @@ class VehicleSim(Node):
                 '{:g} m/s^2,'.format(params.max_accel_mps2) if params.max_accel_mps2 > 0
                 else 'unlimited,', list(params.wind_mps), params.gust_std_mps))
 
-    @property
-    def plan_rejections(self) -> int:
-        """Return the number of rejected plan messages."""
-        return self._plan_rejections
-
-    @property
-    def last_plan_rejection(self) -> str:
-        """Reason of the last rejected plan ('' if none)."""
-        return self._last_plan_rejection
-
-    @staticmethod
-    def _timed_path(plan: cv.PathPlan) -> tuple[cv.PathPlan, TimedPath]:
-        """Worker thread of the plan intake: the plan as a timed path."""
-        return plan, TimedPath.from_slots(plan.start_time_s, plan.slot_s, plan.q_xy_m,
-                                          plan.altitude_m)
-
-    def _on_bad_plan(self, err: ValueError) -> None:
-        self._plan_rejections += 1
-        self._last_plan_rejection = bounded(err)
-        self.get_logger().error('rejected plan ({}); keeping the previous one'.format(
-            self._last_plan_rejection))
-        if self.lockstep is not None:
-            self.lockstep.poll()
-
     def _on_plan(self, converted: tuple[cv.PathPlan, TimedPath], raw: bytes) -> None:
         plan, path = converted
         self.vehicle.set_path(path)
         self._altitude_m = plan.altitude_m
         self._plan_start_s = plan.start_time_s
         self.get_logger().info('SIMULATED vehicle following a plan of {} poses from t = '
-                               '{:.3f} s'.format(plan.num_slots + 1, plan.start_time_s))
-        if self.lockstep is not None:
-            self.lockstep.poll()
-
-    @property
-    def plan_intake(self) -> PlanIntake:
-        """Return the plan intake (conversion counts, worker threads)."""
-        return self._plan_intake
-
-    def destroy_node(self) -> None:
-        """Stop the plan intake's worker, then destroy the node."""
-        self._plan_intake.close()
-        super().destroy_node()
+                               '{:.3f} s'.format(plan.num_points, plan.start_time_s))
 
     def _lockstep_step(self, t_s: float) -> bool:
         if self._plan_intake.busy:
