@@ -76,6 +76,16 @@ class ScheduleRecord:
     eta: np.ndarray
     stamp_ns: int | None = None
 
+    @property
+    def num_slots(self) -> int:
+        """N, as ``Schedule.num_slots`` (``tau`` and ``eta`` have N + 1 entries)."""
+        return int(self.tau.size) - 1
+
+    @property
+    def num_points(self) -> int:
+        """N + 1: the entries of ``tau`` and ``eta``."""
+        return int(self.tau.size)
+
 
 @dataclasses.dataclass
 class MissionData:
@@ -443,7 +453,7 @@ def scenario_for(data: MissionData, cfg: Config) -> tuple[Scenario, str]:
     sched = data.final_schedule
     if sched is not None:
         changes['slot_s'] = sched.slot_s
-        changes['num_slots'] = int(sched.tau.size) - 1
+        changes['num_slots'] = sched.num_slots
     return sc.replace(**changes), source
 
 
@@ -548,7 +558,7 @@ def summarize(data: MissionData, cfg: Config, config_source: str) -> dict[str, A
         'destination_xy_m': sc.destination_xy_m,
         'mission_start_s': data.mission_start_s,
         'slot_s': sched.slot_s if sched is not None else None,
-        'num_slots': int(sched.tau.size) - 1 if sched is not None else None,
+        'num_slots': sched.num_slots if sched is not None else None,
         'bag_duration_s': (data.info.end_ns - data.info.start_ns) * 1e-9,
         'message_counts': {t: i.message_count for t, i in sorted(data.info.topics.items())},
     }
@@ -562,7 +572,7 @@ def summarize(data: MissionData, cfg: Config, config_source: str) -> dict[str, A
     summary['delivered_fraction'] = (delivered / planned if planned and delivered is not None
                                      else None)
     window = None if sched is None else mission_window_s(sched.start_s, sched.slot_s,
-                                                         int(sched.tau.size) - 1)
+                                                         sched.num_slots)
     summary['mission_end_s'] = None if window is None else window[1]
     if 'energy_j' in data.series:
         summary.update(energy_stats(data.series_stamp_s['energy_j'],
