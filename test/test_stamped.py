@@ -59,7 +59,7 @@ def _executor(pc_w=1e-6, energy_j=1.0, max_pending_s=math.inf):
 def test_executor_integrates_the_sample_valid_at_each_instant():
     # one slot of 1 s, backscatter over [10.4, 11.0); rate samples stamped inside it
     ex = _executor()
-    ex.set_schedule(Schedule(10.0, 1.0, np.array([0.6]), np.array([0.3])))
+    ex.set_schedule(Schedule(10.0, 1.0, 0, np.array([0.6]), np.array([0.3])))
     rate = _hold([(10.0, 0.0), (10.5, 100.0), (10.8, 300.0)])
     harvest = _hold([(10.0, 1e-3)])
     ex.advance(9.9, 11.2, harvest, rate)
@@ -77,7 +77,7 @@ def test_executor_integrates_the_sample_valid_at_each_instant():
 def test_d5_outage_is_never_credited_and_the_channel_counts_as_stale():
     # 20 slots of 1 s, all backscatter; the channel stops after 3 s and returns at 13 s
     ex = _executor(max_pending_s=1.0)
-    ex.set_schedule(Schedule(0.0, 1.0, np.ones(20), np.full(20, 0.2)))
+    ex.set_schedule(Schedule(0.0, 1.0, 0, np.ones(20), np.full(20, 0.2)))
     rate = SampleHold(1.0)
     harvest = SampleHold(1.0)
     t = 0.0
