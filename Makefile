@@ -23,8 +23,7 @@ export ROS_DOMAIN_ID ?= 42
 venv: $(STAMP)
 
 $(RUNTIME_STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml \
-		package.xml uavbc_ros/core/_slot_ipm.c uavbc_ros/core/_plan_candidate.c \
-		uavbc_ros/core/slot_ipm.h uavbc_ros/core/plan_candidate.h \
+		package.xml $(wildcard uavbc_ros/core/solvers/*.c uavbc_ros/core/solvers/*.h) \
 		scripts/build_interfaces.py scripts/dedupe_venv.py $(wildcard interfaces/*/msg/*.msg) \
 		$(wildcard interfaces/*/CMakeLists.txt interfaces/*/package.xml)
 	@test -x $(BIN)/python || { \

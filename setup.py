@@ -46,13 +46,15 @@ EXTRAS_REQUIRE = {'ros': ROS_WHEELS, 'reference': REFERENCE, 'dask': DASK, 'test
                   'dev': TEST + ['setuptools', 'wheel']}
 
 # The structured interior-point solver of the SCA steps and the evaluation of line-search
-# candidates (uavbc_ros/core/slot_ipm.py and candidate.py load it with ctypes; plain C99,
-# the Python API only for an empty module init; the C API is in slot_ipm.h and
-# plan_candidate.h).  Without a C compiler the build still succeeds: the planner then
-# falls back to Clarabel and to numpy (optional).
-SLOT_IPM = Extension('uavbc_ros.core._slot_ipm',
-                     sources=['uavbc_ros/core/_slot_ipm.c', 'uavbc_ros/core/_plan_candidate.c'],
-                     depends=['uavbc_ros/core/slot_ipm.h', 'uavbc_ros/core/plan_candidate.h'],
+# candidates (uavbc_ros/core/solvers/slot_ipm.py and candidate.py load it with ctypes, from
+# the directory of slot_ipm.py; plain C99, the Python API only for an empty module init; the
+# C API is in slot_ipm.h and plan_candidate.h).  Without a C compiler the build still
+# succeeds: the planner then falls back to Clarabel and to numpy (optional).
+SLOT_IPM = Extension('uavbc_ros.core.solvers._slot_ipm',
+                     sources=['uavbc_ros/core/solvers/_slot_ipm.c',
+                              'uavbc_ros/core/solvers/_plan_candidate.c'],
+                     depends=['uavbc_ros/core/solvers/slot_ipm.h',
+                              'uavbc_ros/core/solvers/plan_candidate.h'],
                      define_macros=[('SLOT_IPM_PYTHON_MODULE', '1')],
                      # -O3 without vectorisation: the fastest plans of -O2 / -O3 with and
                      # without it; no -ffast-math or -march: both change the rounding, hence

@@ -11,7 +11,7 @@ same parameters file format, optional ``recorder``) minus the /clock source: wit
 ``use_sim_time:=true`` another process must publish /clock, otherwise the mission runs in
 real time.  The other profiles replace ``vehicle_sim`` by the bridge node(s) of that
 autopilot and give every node that reads ``pose`` the autopilot's pose topic, frame and
-QoS; the table is :mod:`uavbc_ros.core.vehicle_profiles` (also used by ``uavbc mission
+QoS; the table is :mod:`uavbc_ros.core.execution.vehicle_profiles` (also used by ``uavbc mission
 --vehicle``), the step-by-step use is in ``docs/autopilots.md``.  An unknown profile stops
 the launch with the list of the allowed ones.  ``launch`` and ``launch_ros`` are not
 installable in this project's environment, so this file cannot be run here; the tests only
@@ -25,7 +25,7 @@ from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, Pyth
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from launch_ros.substitutions import FindPackageShare
-from uavbc_ros.core.vehicle_profiles import get_profile, VEHICLES
+from uavbc_ros.core.execution.vehicle_profiles import get_profile, VEHICLES
 
 PACKAGE = 'uavbc_ros'
 #: The nodes of vehicle:=sim, the process set of ``uavbc mission``.

@@ -31,9 +31,9 @@ import time
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from uavbc_ros.core.acceleration import peak_accel_mps2  # noqa: E402
 from uavbc_ros.core.config import load_config  # noqa: E402
-from uavbc_ros.core.planner import plan_mission, Planner  # noqa: E402
+from uavbc_ros.core.model.acceleration import peak_accel_mps2  # noqa: E402
+from uavbc_ros.core.planning.planner import plan_mission, Planner  # noqa: E402
 
 DEFAULT_VEHICLE_ACCEL_MPS2 = 5.0
 

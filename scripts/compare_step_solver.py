@@ -40,6 +40,7 @@ sys.path.insert(0, str(REPO / 'test'))
 
 from c_build import build_library  # noqa: E402  (test/c_build.py)
 
+# The child runs in both revisions: the module paths of the flat core, which both have.
 CHILD = r"""
 import json, sys, time
 import numpy as np
@@ -50,11 +51,17 @@ task, arg = sys.argv[1], sys.argv[2]
 assert slot_ipm.available(), 'library not loaded'
 if task == 'solver':
     # the step programs of two default plans (LEH, NLEH), solved by both libraries here
-    import copy, importlib.util
-    spec = importlib.util.spec_from_file_location('ref_slot_ipm', arg)
-    ref = importlib.util.module_from_spec(spec)
-    sys.modules['ref_slot_ipm'] = ref
-    spec.loader.exec_module(ref)
+    import copy, importlib, importlib.util, pathlib
+    # the other revision's slot_ipm.py, as a module of its package (relative imports) under
+    # another top-level name: ref_uavbc_ros.core.slot_ipm, or .core.solvers.slot_ipm
+    path = pathlib.Path(arg).resolve()
+    top = next(p for p in path.parents if p.name == 'uavbc_ros')
+    spec = importlib.util.spec_from_file_location('ref_uavbc_ros', top / '__init__.py',
+                                                  submodule_search_locations=[str(top)])
+    sys.modules['ref_uavbc_ros'] = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sys.modules['ref_uavbc_ros'])
+    ref = importlib.import_module('.'.join(('ref_uavbc_ros',)
+                                           + path.relative_to(top).with_suffix('').parts))
     assert ref.available(), 'reference library not loaded'
     progs, real = [], slot_ipm.solve
 
@@ -123,6 +130,12 @@ def _export_tree(dest: Path) -> None:
     shutil.copy2(REPO / 'setup.py', dest / 'setup.py')
 
 
+def _solver_dir(root: Path) -> Path:
+    """Return the directory of slot_ipm.py in ``root`` (core/ before the subpackages)."""
+    core = root / 'uavbc_ros' / 'core'
+    return core / 'solvers' if (core / 'solvers' / 'slot_ipm.py').is_file() else core
+
+
 def _child(root: Path, *args: str) -> object:
     env = dict(os.environ, PYTHONPATH=str(root), PYTHONDONTWRITEBYTECODE='1')
     out = subprocess.run([sys.executable, '-c', CHILD, *args], cwd=root, env=env,
@@ -172,7 +185,7 @@ def main(argv=None) -> int:
             _export_ref(args.ref, roots[args.ref])
             _export_tree(roots['this tree'])
             for label, root in roots.items():
-                _, seconds = build_library(root / 'uavbc_ros' / 'core', root)
+                _, seconds = build_library(_solver_dir(root), root)
                 for src, (wall, cpu) in seconds.items():
                     print('compile {:<12} {:<34} {:7.1f} s CPU {:7.1f} s wall'.format(
                         label, src, cpu, wall), flush=True)
@@ -193,7 +206,7 @@ def main(argv=None) -> int:
                 args.ref, medians['this tree'][0] / medians[args.ref][0],
                 medians['this tree'][1] / medians[args.ref][1]), flush=True)
             result = _child(roots['this tree'], 'solver',
-                            str(roots[args.ref] / 'uavbc_ros' / 'core' / 'slot_ipm.py'),
+                            str(_solver_dir(roots[args.ref]) / 'slot_ipm.py'),
                             str(args.repeats))
             ref_cpu = statistics.median(result['cpu']['ref'])
             tree_cpu = statistics.median(result['cpu']['tree'])

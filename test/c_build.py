@@ -2,7 +2,7 @@
 
 The tests build a second copy with floating-point contraction (``-ffp-contract=fast``, and
 ``-mfma`` on x86-64 CPUs that have FMA, so that contraction really happens) into a
-temporary directory and load it with :class:`uavbc_ros.core.slot_ipm.Library`;
+temporary directory and load it with :class:`uavbc_ros.core.solvers.slot_ipm.Library`;
 scripts/compare_step_solver.py builds the library of another revision the same way.  The
 compile command is the one setuptools runs for the Extension of setup.py: the compiler and
 flags Python was built with (sysconfig), the Extension's macros and extra_compile_args
@@ -25,7 +25,7 @@ import tempfile
 import time
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
-SOURCES = ('uavbc_ros/core/_slot_ipm.c', 'uavbc_ros/core/_plan_candidate.c')
+SOURCES = ('uavbc_ros/core/solvers/_slot_ipm.c', 'uavbc_ros/core/solvers/_plan_candidate.c')
 
 
 def extension_arguments(setup_py: Path = REPO_ROOT / 'setup.py') -> dict:
@@ -128,6 +128,6 @@ def contraction_build() -> Path:
 
 @functools.lru_cache(maxsize=None)
 def contraction_library():
-    """Load :func:`contraction_build` as a :class:`uavbc_ros.core.slot_ipm.Library`."""
-    from uavbc_ros.core.slot_ipm import Library
+    """Load :func:`contraction_build` as a :class:`uavbc_ros.core.solvers.slot_ipm.Library`."""
+    from uavbc_ros.core.solvers.slot_ipm import Library
     return Library(contraction_build())

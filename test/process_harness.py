@@ -24,7 +24,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 
-from uavbc_ros.core.stamped import lockstep_next_s
+from uavbc_ros.core.execution.stamped import lockstep_next_s
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.lockstep import ack_qos, ACK_TOPIC, clock_qos
 

@@ -19,15 +19,15 @@ import numpy as np
 from process_harness import NodeProcess
 import pytest
 
-from uavbc_ros.core import acceleration
 from uavbc_ros.core.config import Config, ConfigError
 from uavbc_ros.core.evaluate import evaluate_plan, POSITION_TOL_M
-from uavbc_ros.core.kinematics import (blended_reference_at, KinematicVehicle, reference_at,
-                                       TimedPath, VehicleParams)
+from uavbc_ros.core.model import acceleration
 from uavbc_ros.core.model import Scenario
-from uavbc_ros.core.planner import plan_mission, Planner, replan
-from uavbc_ros.core.reference_ipopt import best_reference
-from uavbc_ros.core.result import PlanStatus
+from uavbc_ros.core.model.kinematics import (blended_reference_at, KinematicVehicle, reference_at,
+                                             TimedPath, VehicleParams)
+from uavbc_ros.core.planning.planner import plan_mission, Planner, replan
+from uavbc_ros.core.planning.result import PlanStatus
+from uavbc_ros.core.reference.reference_ipopt import best_reference
 
 pytestmark = pytest.mark.ros
 
@@ -99,7 +99,7 @@ def test_default_mission_plan_is_limited_and_costs_a_little(planner):
 @pytest.mark.parametrize('name', json.loads(FIXTURE.read_text())['plans'])
 def test_zero_acceleration_gives_the_plans_of_before_bit_for_bit(planner, name):
     case = json.loads(FIXTURE.read_text())['plans'][name]
-    from uavbc_ros.core import slot_ipm
+    from uavbc_ros.core.solvers import slot_ipm
     if not slot_ipm.available():     # (its candidate kernel serves every backend)
         pytest.skip('the fixture was computed with the compiled library built')
     cfg = Config.from_flat({**case['overrides'], 'scenario.max_accel_mps2': 0.0})

@@ -15,8 +15,8 @@ import pytest
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario
-from uavbc_ros.core.planner import plan_mission, Planner
-from uavbc_ros.core.reference_ipopt import best_reference
+from uavbc_ros.core.planning.planner import plan_mission, Planner
+from uavbc_ros.core.reference.reference_ipopt import best_reference
 
 pytestmark = pytest.mark.slow
 

@@ -1,4 +1,4 @@
-"""The compiled evaluation of line-search candidates (uavbc_ros/core/candidate.py).
+"""The compiled evaluation of line-search candidates (uavbc_ros/core/solvers/candidate.py).
 
 ``_plan_candidate.c`` replaces, for each candidate path of the planner, the exact tau step,
 the exact eta step (one or two rounds of Planner.polish) and evaluate_plan.  It must agree
@@ -20,14 +20,16 @@ import c_build
 import numpy as np
 import pytest
 
-from uavbc_ros.core import candidate, model, slot_ipm, tau_step
+from uavbc_ros.core import model
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario, squared_distances
-from uavbc_ros.core.planner import plan_mission, Planner, SolverOptions
+from uavbc_ros.core.planning import tau_step
+from uavbc_ros.core.planning.planner import plan_mission, Planner, SolverOptions
+from uavbc_ros.core.solvers import candidate, slot_ipm
 
-NOT_BUILT = ('the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
-             'build_ext --inplace, or pip install -e . with a C compiler)')
+NOT_BUILT = ('the compiled solver uavbc_ros/core/solvers/_slot_ipm is not built (run python '
+             'setup.py build_ext --inplace, or pip install -e . with a C compiler)')
 pytestmark = pytest.mark.skipif(not slot_ipm.available(), reason=NOT_BUILT)
 #: relative agreement of the kernel with the numpy code
 RTOL = 1e-9
@@ -212,10 +214,10 @@ def test_plans_are_the_same_without_the_compiled_candidates(sets, monkeypatch):
     def counting(*args):
         calls.append(1)
         return real(*args)
-    monkeypatch.setattr('uavbc_ros.core.bcd_run.evaluate_candidate', counting)
+    monkeypatch.setattr('uavbc_ros.core.planning.bcd_run.evaluate_candidate', counting)
     again = plan_mission(cfg)
     assert calls                                 # the planner does use it
-    monkeypatch.setattr('uavbc_ros.core.bcd_run.scenario_parameters', lambda *a: None)
+    monkeypatch.setattr('uavbc_ros.core.planning.bcd_run.scenario_parameters', lambda *a: None)
     plain = plan_mission(cfg)
     assert np.array_equal(compiled.q_xy_m, again.q_xy_m)
     assert dataclasses.astuple(compiled.evaluation) == dataclasses.astuple(again.evaluation)

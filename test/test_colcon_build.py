@@ -121,7 +121,7 @@ def test_sourced_workspace_uses_installed_package(workspace):
     script = (
         'source "{}/setup.bash" && "{}" -c "'
         'import uavbc_ros, uavbc_ros.core.config; '
-        'from uavbc_ros.core import slot_ipm; '
+        'from uavbc_ros.core.solvers import slot_ipm; '
         'from ament_index_python.packages import get_package_share_directory as share; '
         'print(slot_ipm.available() and slot_ipm.PLAN_CANDIDATE is not None); '
         'from uavbc_interfaces.msg import Float64Stamped; '

@@ -10,7 +10,7 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
-from uavbc_ros.core.stamped import StampedSample
+from uavbc_ros.core.execution.stamped import StampedSample
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.plan_intake import path_arrays_from_cdr, plan_from_cdr
 

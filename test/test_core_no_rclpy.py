@@ -78,13 +78,22 @@ def test_every_core_module_imports_without_rclpy():
         report['attempts'])
     assert report['loaded'] == []
     core = REPO_ROOT / 'uavbc_ros' / 'core'
-    # Python modules, and the compiled solver when it is built (setup.py, slot_ipm.py)
-    stems = {p.stem for p in core.glob('*.py') if p.stem != '__init__'}
-    for p in core.iterdir():
+    # Python modules and subpackages, and the compiled solver when it is built (setup.py,
+    # solvers/slot_ipm.py), at every depth
+    names = set()
+    for p in core.rglob('*'):
+        if '__pycache__' in p.parts or not p.is_file():
+            continue
         suffix = next((x for x in importlib.machinery.EXTENSION_SUFFIXES
                        if p.name.endswith(x)), None)   # the longest suffix comes first
-        if suffix:
-            stems.add(p.name[:-len(suffix)])
-    expected = sorted('uavbc_ros.core.' + stem for stem in stems)
-    assert sorted(m for m in report['imported'] if m.count('.') == 2) == expected
+        if p.suffix == '.py':
+            parts = p.relative_to(core).with_suffix('').parts
+            parts = parts[:-1] if parts[-1] == '__init__' else parts
+        elif suffix:
+            parts = p.relative_to(core).parent.parts + (p.name[:-len(suffix)],)
+        else:
+            continue
+        if parts:
+            names.add('.'.join(('uavbc_ros', 'core') + parts))
+    assert sorted(report['imported']) == sorted(names)
     assert report['core_file'].startswith(str(REPO_ROOT))

@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 import scipy.sparse
 
-from uavbc_ros.core import conic
 from uavbc_ros.core.config import Config
-from uavbc_ros.core.cvxpy_steps import JointStep, TrajectoryStep
 from uavbc_ros.core.evaluate import evaluate_plan
-from uavbc_ros.core.joint_step import DirectJointStep
 from uavbc_ros.core.model import midpoint, Scenario, squared_distance_m2, via_point
-from uavbc_ros.core.planner import Planner, SolverOptions
-from uavbc_ros.core.trajectory_step import (caching_implied, DirectTrajectoryStep,
-                                            trajectory_data)
+from uavbc_ros.core.planning.joint_step import DirectJointStep
+from uavbc_ros.core.planning.planner import Planner, SolverOptions
+from uavbc_ros.core.planning.trajectory_step import (caching_implied, DirectTrajectoryStep,
+                                                     trajectory_data)
+from uavbc_ros.core.reference.cvxpy_steps import JointStep, TrajectoryStep
+from uavbc_ros.core.solvers import conic
 
 CASES = {
     'leh': {'scenario.duration_s': 20.0},

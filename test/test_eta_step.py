@@ -4,7 +4,7 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from uavbc_ros.core.eta_step import delivered_bits, eta_closed_form, eta_exact
+from uavbc_ros.core.planning.eta_step import delivered_bits, eta_closed_form, eta_exact
 
 
 def cvxpy_eta(weights, phi1, cap, eta_max):

@@ -13,7 +13,7 @@ import pytest
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import ENERGY_EPS_TOL, ENERGY_TOL_J, evaluate_plan
 from uavbc_ros.core.model import harvest_power_at, Scenario, straight_line
-from uavbc_ros.core.planner import plan_mission
+from uavbc_ros.core.planning.planner import plan_mission
 
 EPS = np.finfo(float).eps
 MICRO = ['scenario.altitude_m=1e-6', 'scenario.start_xy_m=[5,0]', 'scenario.duration_s=10']

@@ -27,9 +27,9 @@ from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import load_config
+from uavbc_ros.core.execution.stamped import as_flown_bits, phase_boundaries_s
 from uavbc_ros.core.model import downlink_rate_bps, Scenario
-from uavbc_ros.core.planner import plan_mission
-from uavbc_ros.core.stamped import as_flown_bits, phase_boundaries_s
+from uavbc_ros.core.planning.planner import plan_mission
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import (diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, sensor_qos,
                                  stream_qos)

@@ -12,17 +12,18 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 
-from uavbc_ros.core.channel import sample_channel
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.energy_buffer import BufferParams, DeliveredBits, EnergyBuffer
-from uavbc_ros.core.executor_schedule import (Mode, phase_at, Schedule, ScheduleError,
-                                              segments, SlotExecutor, validate_schedule)
-from uavbc_ros.core.frames import (enu_to_ned, ned_to_enu, quaternion_xyzw_to_yaw,
-                                   yaw_enu_to_ned, yaw_ned_to_enu, yaw_to_quaternion_xyzw)
-from uavbc_ros.core.kinematics import (KinematicVehicle, limit_speed, reference_at, TimedPath,
-                                       tracking_velocity, VehicleParams)
-from uavbc_ros.core.model import (downlink_rate_bps, downlink_snr, EULER_GAMMA,
-                                  harvest_power_w, Scenario, uplink_rate_bps)
+from uavbc_ros.core.execution.energy_buffer import BufferParams, DeliveredBits, EnergyBuffer
+from uavbc_ros.core.execution.executor_schedule import (Mode, phase_at, Schedule, ScheduleError,
+                                                        segments, SlotExecutor, validate_schedule)
+from uavbc_ros.core.execution.frames import (enu_to_ned, ned_to_enu, quaternion_xyzw_to_yaw,
+                                             yaw_enu_to_ned, yaw_ned_to_enu,
+                                             yaw_to_quaternion_xyzw)
+from uavbc_ros.core.model import (downlink_rate_bps, downlink_snr, EULER_GAMMA, harvest_power_w,
+                                  Scenario, uplink_rate_bps)
+from uavbc_ros.core.model.channel import sample_channel
+from uavbc_ros.core.model.kinematics import (KinematicVehicle, limit_speed, reference_at,
+                                             TimedPath, tracking_velocity, VehicleParams)
 
 PROPERTY = settings(max_examples=60, deadline=None, derandomize=True)
 

@@ -34,8 +34,8 @@ from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
+from uavbc_ros.core.execution.stamped import phase_boundaries_s
 from uavbc_ros.core.model import Scenario
-from uavbc_ros.core.stamped import phase_boundaries_s
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import (diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, sensor_qos,
                                  stream_qos)

@@ -12,7 +12,7 @@ import pytest
 
 from uavbc_ros.core.config import Config, ConfigError
 from uavbc_ros.core.model import fixed_trajectory, midpoint, Scenario, via_point
-from uavbc_ros.core.planner import plan_mission, Planner
+from uavbc_ros.core.planning.planner import plan_mission, Planner
 
 
 def _scenario(**overrides):

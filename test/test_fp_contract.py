@@ -16,14 +16,14 @@ import subprocess
 import c_build
 import numpy as np
 import pytest
-from uavbc_ros.core import slot_ipm
 from uavbc_ros.core.config import Config
-from uavbc_ros.core.planner import plan_mission, Planner
+from uavbc_ros.core.planning.planner import plan_mission, Planner
+from uavbc_ros.core.solvers import slot_ipm
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(
     not slot_ipm.available(),
-    reason='the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
-           'build_ext --inplace, or pip install -e . with a C compiler)')]
+    reason='the compiled solver uavbc_ros/core/solvers/_slot_ipm is not built (run python '
+           'setup.py build_ext --inplace, or pip install -e . with a C compiler)')]
 
 
 def test_the_contracted_build_has_fused_multiply_adds():

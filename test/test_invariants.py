@@ -18,11 +18,11 @@ import numpy as np
 import pytest
 
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.energy_buffer import BufferParams, EnergyBuffer
-from uavbc_ros.core.executor_schedule import (Mode, Schedule, ScheduleError, segments,
-                                              SlotExecutor, validate_schedule)
-from uavbc_ros.core.planner import plan_mission, Planner
-from uavbc_ros.core.result import PlanStatus
+from uavbc_ros.core.execution.energy_buffer import BufferParams, EnergyBuffer
+from uavbc_ros.core.execution.executor_schedule import (Mode, Schedule, ScheduleError, segments,
+                                                        SlotExecutor, validate_schedule)
+from uavbc_ros.core.planning.planner import plan_mission, Planner
+from uavbc_ros.core.planning.result import PlanStatus
 
 FAST = settings(derandomize=True, max_examples=200, deadline=None, database=None)
 PLANS = settings(derandomize=True, max_examples=24, deadline=None, database=None,

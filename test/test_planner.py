@@ -5,13 +5,13 @@ import threading
 import numpy as np
 import pytest
 
-from uavbc_ros.core.cancel import CancelToken
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.cvxpy_steps import JointStep, TrajectoryStep
 from uavbc_ros.core.model import energy_margin_j, Scenario
-from uavbc_ros.core.planner import plan_mission, Planner, replan, SCHEMES, SolverOptions
-from uavbc_ros.core.result import PlanStatus
-from uavbc_ros.core.trajectory_step import caching_implied
+from uavbc_ros.core.planning.cancel import CancelToken
+from uavbc_ros.core.planning.planner import plan_mission, Planner, replan, SCHEMES, SolverOptions
+from uavbc_ros.core.planning.result import PlanStatus
+from uavbc_ros.core.planning.trajectory_step import caching_implied
+from uavbc_ros.core.reference.cvxpy_steps import JointStep, TrajectoryStep
 
 PLANNER = Planner()
 
@@ -206,7 +206,7 @@ def test_warm_start_survives_solver_round_off_in_the_previous_plan():
     the straight line just enough to fly.
     """
     from uavbc_ros.core.model import straight_line
-    from uavbc_ros.core.replanning import _feasible_warm_start
+    from uavbc_ros.core.planning.replanning import _feasible_warm_start
     cfg = cfg_with(**SHORT)
     sc = Scenario.from_config(cfg)
     planned = plan_mission(cfg, planner=PLANNER).q_xy_m.copy()
@@ -295,7 +295,7 @@ def test_repeated_initial_paths_are_run_once():
     D <= 2 H.)  The default scenario (D = 10 m, H = 10 m) has three distinct starts; with
     H = 3 m the best-rate point moves towards the source and all four are distinct.
     """
-    from uavbc_ros.core.starts import distinct_paths, initial_paths
+    from uavbc_ros.core.planning.starts import distinct_paths, initial_paths
     sc = Scenario.from_config(cfg_with())
     paths = initial_paths(sc, 'multi_start')
     assert len(paths) == 4 and len(distinct_paths(paths)) == 3

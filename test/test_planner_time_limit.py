@@ -18,10 +18,10 @@ import sys
 import numpy as np
 import pytest
 
-from uavbc_ros.core.bcd_run import BcdRun
 from uavbc_ros.core.config import ConfigError, load_config
-from uavbc_ros.core.planner import check_time_limit, plan_mission, Planner
-from uavbc_ros.core.result import PlanStatus
+from uavbc_ros.core.planning.bcd_run import BcdRun
+from uavbc_ros.core.planning.planner import check_time_limit, plan_mission, Planner
+from uavbc_ros.core.planning.result import PlanStatus
 
 BIN = Path(sys.executable).parent
 # N = 300 (> 200: coarse multi-start on 200 slots, then the fine runs); one thread, so the

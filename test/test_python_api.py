@@ -18,11 +18,11 @@ import pytest
 
 import uavbc_ros
 from uavbc_ros import cli
-from uavbc_ros.core import schemes
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.model import EULER_GAMMA, straight_line
-from uavbc_ros.core.planner import plan_mission, Planner, replan
-from uavbc_ros.core.schemes import register_scheme, Scheme, unregister_scheme
+from uavbc_ros.core.planning import schemes
+from uavbc_ros.core.planning.planner import plan_mission, Planner, replan
+from uavbc_ros.core.planning.schemes import register_scheme, Scheme, unregister_scheme
 
 VENV_BIN = Path(sys.executable).parent
 DOC = REPO_ROOT / 'docs' / 'python_api.md'

@@ -1,4 +1,4 @@
-"""Tests of the IPOPT reference solver of the full P1 / P2 (uavbc_ros.core.reference_ipopt).
+"""Tests of the IPOPT reference solver of the full P1 / P2 (core/reference/reference_ipopt.py).
 
 Small horizons only (N <= 40): each solve takes well under a second.
 """
@@ -10,8 +10,9 @@ from scipy.optimize import minimize
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import energy_margin_j, Scenario, straight_line
-from uavbc_ros.core.reference_ipopt import (best_reference, energy_neutral_tau, repair_energy,
-                                            solve_reference, start_plan, symbolic_terms)
+from uavbc_ros.core.reference.reference_ipopt import (best_reference, energy_neutral_tau,
+                                                      repair_energy, solve_reference, start_plan,
+                                                      symbolic_terms)
 
 pytestmark = pytest.mark.slow
 

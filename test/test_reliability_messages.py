@@ -18,7 +18,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
-from uavbc_ros.core.pose_gate import PoseGate
+from uavbc_ros.core.execution.pose_gate import PoseGate
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.backscatter_controller import BackscatterController
 from uavbc_ros.nodes.channel_sim import ChannelSim

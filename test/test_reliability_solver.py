@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from uavbc_ros.cli import main
-from uavbc_ros.core import bcd_run
-from uavbc_ros.core import planner as planner_module
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.planner import plan_mission, Planner
-from uavbc_ros.core.result import PlanStatus
-from uavbc_ros.core.tau_step import SubproblemError
+from uavbc_ros.core.planning import bcd_run
+from uavbc_ros.core.planning import planner as planner_module
+from uavbc_ros.core.planning.planner import plan_mission, Planner
+from uavbc_ros.core.planning.result import PlanStatus
+from uavbc_ros.core.planning.tau_step import SubproblemError
 
 SHORT = {'scenario.duration_s': 20.0}
 

@@ -1,4 +1,4 @@
-"""The compiled slot-structured interior-point solver (uavbc_ros/core/slot_ipm.py).
+"""The compiled slot-structured interior-point solver (uavbc_ros/core/solvers/slot_ipm.py).
 
 It must solve the same SCA steps as the Clarabel programs and the readable cvxpy models,
 within tolerances: same subproblem optimum on the trajectory step (whose q is not unique in
@@ -21,17 +21,18 @@ import numpy as np
 import pytest
 
 from test_direct_steps import CASES, model_value, polished_bits, start_plan
-from uavbc_ros.core import slot_ipm, tau_step
 from uavbc_ros.core.config import Config
-from uavbc_ros.core.cvxpy_steps import JointStep, TrajectoryStep
 from uavbc_ros.core.evaluate import evaluate_plan
-from uavbc_ros.core.joint_step import DirectJointStep
 from uavbc_ros.core.model import Scenario
-from uavbc_ros.core.trajectory_step import DirectTrajectoryStep, trajectory_data
+from uavbc_ros.core.planning import tau_step
+from uavbc_ros.core.planning.joint_step import DirectJointStep
+from uavbc_ros.core.planning.trajectory_step import DirectTrajectoryStep, trajectory_data
+from uavbc_ros.core.reference.cvxpy_steps import JointStep, TrajectoryStep
+from uavbc_ros.core.solvers import slot_ipm
 
 
-NOT_BUILT = ('the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
-             'build_ext --inplace, or pip install -e . with a C compiler)')
+NOT_BUILT = ('the compiled solver uavbc_ros/core/solvers/_slot_ipm is not built (run python '
+             'setup.py build_ext --inplace, or pip install -e . with a C compiler)')
 needs_library = pytest.mark.skipif(not slot_ipm.available(), reason=NOT_BUILT)
 
 
@@ -75,7 +76,7 @@ def test_the_compiled_solver_is_built_in_ci():
 @needs_library
 def test_the_c_enums_and_the_python_enums_agree():
     """slot_qcqp_status / slot_qcqp_start of slot_ipm.h: same names, same values."""
-    header = (c_build.REPO_ROOT / 'uavbc_ros/core/slot_ipm.h').read_text()
+    header = (c_build.REPO_ROOT / 'uavbc_ros/core/solvers/slot_ipm.h').read_text()
     for enum_name, py_enum in (('slot_qcqp_status', slot_ipm.Status),
                                ('slot_qcqp_start', slot_ipm.Start)):
         body = re.search(r'typedef enum \{([^}]*)\} ' + enum_name, header).group(1)
@@ -301,7 +302,7 @@ def test_compiled_tau_greedy_is_the_python_loop(build):
 
 def test_without_the_compiled_library_the_steps_use_clarabel(monkeypatch):
     """No C compiler at install time: solver.backend = slot_ipm plans exactly as clarabel."""
-    from uavbc_ros.core.planner import plan_mission, Planner
+    from uavbc_ros.core.planning.planner import plan_mission, Planner
     monkeypatch.setattr(slot_ipm, '_LIB', None)
     assert 'not built' in slot_ipm.describe_backend('slot_ipm')
     cfg = Config.from_flat({'scenario.duration_s': 15.0})
@@ -370,7 +371,7 @@ def test_the_planner_warm_starts_joint_steps_only_when_configured(monkeypatch):
     settings reach the same plan value.
     """
     from uavbc_ros.core.config import load_config
-    from uavbc_ros.core.planner import plan_mission
+    from uavbc_ros.core.planning.planner import plan_mission
     starts = []
     real = slot_ipm.solve
 

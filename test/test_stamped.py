@@ -1,4 +1,4 @@
-"""Accounting by stamps (uavbc_ros.core.stamped) and its use by the slot executor (no rclpy).
+"""Accounting by stamps (core.execution.stamped) and its use by the slot executor (no rclpy).
 
 * :class:`SampleHold`: zero-order hold on the stamps, freshness bound, order;
 * :class:`SlotExecutor` over stamped intervals: the bits are the rate of the sample valid at
@@ -15,11 +15,11 @@ import numpy as np
 import pytest
 
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.energy_buffer import BufferParams, DeliveredBits
-from uavbc_ros.core.executor_schedule import Schedule, SlotExecutor
+from uavbc_ros.core.execution.energy_buffer import BufferParams, DeliveredBits
+from uavbc_ros.core.execution.executor_schedule import Schedule, SlotExecutor
+from uavbc_ros.core.execution.stamped import (as_flown_bits, lockstep_next_s, phase_boundaries_s,
+                                              SampleHold, StampedSample)
 from uavbc_ros.core.model import downlink_rate_bps, Scenario
-from uavbc_ros.core.stamped import (as_flown_bits, lockstep_next_s, phase_boundaries_s,
-                                    SampleHold, StampedSample)
 
 
 def _hold(samples, timeout_s=1.0):

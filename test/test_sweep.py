@@ -13,7 +13,7 @@ import pytest
 from uavbc_ros import cli
 from uavbc_ros.commands.sweep import CSV_COLUMNS, parse_values, SpecError, sweep_grid
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.planner import plan_mission, Planner
+from uavbc_ros.core.planning.planner import plan_mission, Planner
 
 pytestmark = pytest.mark.slow
 

@@ -7,9 +7,9 @@ import pytest
 
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.model import Scenario, straight_line
-from uavbc_ros.core.planner import Planner
-from uavbc_ros.core.tau_step import (tau_closed_form, tau_exact, tau_greedy, tau_lp,
-                                     TauProblem)
+from uavbc_ros.core.planning.planner import Planner
+from uavbc_ros.core.planning.tau_step import (tau_closed_form, tau_exact, tau_greedy, tau_lp,
+                                              TauProblem)
 
 
 def random_problem(rng, n1, caching_slack=True, initial_j=0.0):

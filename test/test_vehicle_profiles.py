@@ -28,8 +28,8 @@ from rclpy.qos import qos_profile_sensor_data
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
-from uavbc_ros.core.frames import SetpointYaw, YAW_MODES
-from uavbc_ros.core.vehicle_profiles import get_profile, PROFILES, VEHICLES
+from uavbc_ros.core.execution.frames import SetpointYaw, YAW_MODES
+from uavbc_ros.core.execution.vehicle_profiles import get_profile, PROFILES, VEHICLES
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos, stream_qos
 

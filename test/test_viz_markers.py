@@ -17,7 +17,7 @@ import pytest
 from rosbags.typesys import get_typestore, Stores
 
 from uavbc_ros.core.config import load_config
-from uavbc_ros.core.planner import plan_mission
+from uavbc_ros.core.planning.planner import plan_mission
 from uavbc_ros.nodes import markers as mk
 
 VALID_TYPES = {mk.ARROW, mk.CUBE, mk.SPHERE, mk.CYLINDER, mk.LINE_STRIP, mk.LINE_LIST,

@@ -5,7 +5,7 @@ One run measures, on the configured scenario (default: Sec. V, LEH, N = 200):
 * the full BCD plan (``solve_time_s``, median over repeats, first call reported apart
   because it builds the cvxpy subproblem), and NLEH against LEH;
 * IPOPT (CasADi) on the full non-convex P1 from the same start, with a time cap
-  (:mod:`uavbc_ros.core.reference_ipopt`), in its sparse stored-energy form and (not with
+  (:mod:`uavbc_ros.core.reference.reference_ipopt`), in its sparse stored-energy form and (not with
   ``--quick``) in the literal cumulative form; the speed-up and the objective gap;
 * a warm replan (core ``replan``) after a 2 m deviation with 150 slots left, both at a
   horizon length the planner has not seen yet (builds the subproblem) and at one it has;
@@ -38,7 +38,7 @@ import numpy as np
 from uavbc_ros.commands.common import add_config_arguments, config_from_args, ConfigError, fail
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.model import energy_margin_j, Scenario
-from uavbc_ros.core.slot_ipm import describe_backend
+from uavbc_ros.core.solvers.slot_ipm import describe_backend
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
@@ -95,7 +95,7 @@ def _median(values):
 
 def measure_bcd(cfg: Config, planner, repeats: int) -> dict[str, Any]:
     """First (building) call and ``repeats`` further calls of ``plan_mission``."""
-    from uavbc_ros.core.planner import plan_mission
+    from uavbc_ros.core.planning.planner import plan_mission
     first = plan_mission(cfg, planner=planner)
     runs = [plan_mission(cfg, planner=planner) for _ in range(repeats)]
     times = [r.solve_time_s for r in runs]
@@ -113,7 +113,7 @@ def measure_bcd(cfg: Config, planner, repeats: int) -> dict[str, Any]:
 
 def measure_ipopt(cfg: Config, start: str, cap_s: float, energy_form: str) -> dict[str, Any]:
     """IPOPT on the full P1 / P2 from ``start`` with wall-time cap ``cap_s``."""
-    from uavbc_ros.core.reference_ipopt import solve_reference
+    from uavbc_ros.core.reference.reference_ipopt import solve_reference
     res = solve_reference(cfg, start, max_wall_time_s=cap_s, energy_form=energy_form)
     out = res.summary()
     out.update({'energy_form': energy_form, 'time_cap_s': cap_s,
@@ -128,7 +128,7 @@ def measure_replan(cfg: Config, planner, previous, repeats: int, slots_left: int
     The UB is at its planned position of slot k = N + 1 - slots_left, moved by
     ``deviation_m`` across its direction of travel, with the energy the plan stored by then.
     """
-    from uavbc_ros.core.replanning import replan
+    from uavbc_ros.core.planning.replanning import replan
     sc = Scenario.from_config(cfg)
     n = sc.num_slots
     k = max(1, min(n - 1, n + 1 - slots_left))
@@ -178,7 +178,7 @@ def peak_rss_mb() -> float:
 def _child_main() -> None:
     """Child process of the time-versus-N sweep: plan once cold, then ``repeats`` warm."""
     spec = json.loads(sys.argv[1])
-    from uavbc_ros.core.planner import plan_mission, Planner
+    from uavbc_ros.core.planning.planner import plan_mission, Planner
     cfg = Config.from_flat(spec['flat'])
     base_mb = peak_rss_mb()
     planner = Planner()
@@ -288,8 +288,8 @@ def _cvxpy_tau_solver(prob, solver: str):
 
 def measure_tau_methods(cfg: Config, plan, repeats: int) -> list[dict[str, Any]]:
     """All tau-step methods on the trajectory and eta of ``plan``."""
-    from uavbc_ros.core import tau_step
-    from uavbc_ros.core.planner import Planner
+    from uavbc_ros.core.planning import tau_step
+    from uavbc_ros.core.planning.planner import Planner
     sc = Scenario.from_config(cfg)
     prob = Planner.tau_problem(sc, plan.q_xy_m, plan.eta)
     methods = [
@@ -668,7 +668,7 @@ def collect(cfg: Config, quick: bool, repeats: int | None = None,
     """Run every measurement and return the report dictionary (see module docstring)."""
     import casadi
     import cvxpy
-    from uavbc_ros.core.planner import Planner
+    from uavbc_ros.core.planning.planner import Planner
     mode = dict(QUICK if quick else FULL)
     repeats = mode['repeats'] if repeats is None else max(1, repeats)
     cap = mode['ipopt_cap_s'] if ipopt_cap_s is None else ipopt_cap_s

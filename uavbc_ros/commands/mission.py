@@ -66,8 +66,8 @@ from typing import Any
 
 from uavbc_ros.commands.common import (add_config_arguments, config_from_args, emit, fail,
                                        output_path_error, write_output)
-from uavbc_ros.core import vehicle_profiles
 from uavbc_ros.core.config import Config, ConfigError, Field, parse_set_options, SCHEMA
+from uavbc_ros.core.execution import vehicle_profiles
 from uavbc_ros.nodes.lockstep import ACK_TOPIC
 import yaml
 
@@ -755,7 +755,7 @@ class MissionRunner:
 
     def _fly_lockstep(self, observer, clock: 'LockstepClock') -> str:
         """Lockstep: step /clock until the mission end; '' or the failure."""
-        from uavbc_ros.core.stamped import lockstep_next_s, phase_boundaries_s
+        from uavbc_ros.core.execution.stamped import lockstep_next_s, phase_boundaries_s
         end_s = observer.mission_end_s()
         stop_s = end_s + 2.0 * self.cfg.scenario.slot_s
         progress = Progress(self.options.progress, end_s - observer.mission_start_s())

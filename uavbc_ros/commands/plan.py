@@ -17,7 +17,7 @@ import sys
 
 from uavbc_ros.commands.common import (add_config_arguments, collected_warnings,
                                        config_from_args, ConfigError, fail, output_path_error)
-from uavbc_ros.core.schemes import SCHEMES
+from uavbc_ros.core.planning.schemes import SCHEMES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INFEASIBLE = 0, 1, 2, 3
 
@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def summary_lines(result, cfg) -> list[str]:
     """Short human summary of a plan."""
-    from uavbc_ros.core.slot_ipm import describe_backend
+    from uavbc_ros.core.solvers.slot_ipm import describe_backend
     model = 'LEH (P1, Algorithm 1)' if cfg.harvest.model == 'linear' else \
         'NLEH (P2, Algorithm 2)'
     lines = [
@@ -56,8 +56,8 @@ def summary_lines(result, cfg) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     """Plan, print the summary, write JSON; return the exit status."""
-    from uavbc_ros.core.planner import plan_mission
-    from uavbc_ros.core.result import PlanStatus
+    from uavbc_ros.core.planning.planner import plan_mission
+    from uavbc_ros.core.planning.result import PlanStatus
     from uavbc_ros.core.errors import SubproblemError
 
     try:

@@ -29,7 +29,7 @@ import sys
 from typing import Any
 
 from uavbc_ros.commands.common import add_config_arguments, ConfigError, fail
-from uavbc_ros.core.schemes import SCHEMES
+from uavbc_ros.core.planning.schemes import SCHEMES
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 #: Version of the layout of sweep.json.

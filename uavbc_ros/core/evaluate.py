@@ -13,9 +13,9 @@ import typing
 
 import numpy as np
 
-from .acceleration import excess_m as accel_excess_m
 from .model import (downlink_rate_bps, energy_margin_j, harvest_power_at, Scenario,
                     SlotDistances, uplink_rate_at)
+from .model.acceleration import excess_m as accel_excess_m
 
 #: Absolute tolerances of the true-constraint checks, in the constraint's own unit.
 POSITION_TOL_M = 1e-6

@@ -5,8 +5,8 @@ coefficient eta_n for tau_n delta_t (Sec. II-B; docs/model.md D3).  An energy bu
 (``buffer.capacity_j``, ``buffer.initial_energy_j``, ``backscatter.circuit_power_w``)
 integrates harvested power minus the circuit consumption and never goes below 0 J: a
 backscatter phase it cannot pay for is shortened and the shortened time is reported.  The
-logic is :class:`uavbc_ros.core.executor_schedule.SlotExecutor` (no rclpy); this node feeds it
-ROS time and messages.
+logic is :class:`uavbc_ros.core.execution.executor_schedule.SlotExecutor` (no rclpy); this
+node feeds it ROS time and messages.
 
 Subscribes: ``plan`` (nav_msgs/Path) and ``schedule`` (uavbc_interfaces/Schedule), both
 reliable transient_local; ``pose`` (geometry_msgs/PoseStamped, QoS ``pose_qos``);
@@ -26,7 +26,7 @@ falls back to harvest-only, with a warning and a WARN diagnostic, when they stop
 another frame, with a NaN position, or stamped stale (older than ``pose_timeout_s``), in the
 future (by more than ``pose_timeout_s``) or out of order are ignored with a throttled
 warning (diagnostics ``rejected_poses``, ``last_pose_rejection``); see
-:class:`uavbc_ros.core.pose_gate.PoseGate`.
+:class:`uavbc_ros.core.execution.pose_gate.PoseGate`.
 Malformed schedules or paths (layout, NaN, tau outside [0, 1], eta outside [0, eta_max],
 schedule length or timing different from the plan's) are rejected with a logged reason and
 the last good schedule stays in force.  A schedule whose plan has not arrived yet is
@@ -70,10 +70,10 @@ from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_q
                   POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
-from ..core.energy_buffer import BufferParams
-from ..core.executor_schedule import (Mode, Schedule, ScheduleError, SlotExecutor,
-                                      validate_schedule)
-from ..core.stamped import SampleHold
+from ..core.execution.energy_buffer import BufferParams
+from ..core.execution.executor_schedule import (Mode, Schedule, ScheduleError, SlotExecutor,
+                                                validate_schedule)
+from ..core.execution.stamped import SampleHold
 
 NODE_NAME = 'backscatter_controller'
 #: Largest accepted harvested_power_w (W) or rate_bps (bit/s) sample: far above any physical

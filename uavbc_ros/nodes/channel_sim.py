@@ -15,7 +15,7 @@ they refer to, reliable volatile depth 10:
 
 ``channel.fading: none`` gives exactly the Lemma 1 rates and mean-power harvest the planner
 assumes; ``rician`` draws |h|^2 of both hops per update (``channel.rician_k_db``, seeded by
-``channel.seed``) and reports instantaneous values (:mod:`uavbc_ros.core.channel`).  The
+``channel.seed``) and reports instantaneous values (:mod:`uavbc_ros.core.model.channel`).  The
 altitude is the pose's z when ``use_pose_altitude`` is true and z > 0, else
 ``scenario.altitude_m``.  Nothing is published before the first pose; poses in another
 frame, with a NaN position or stamped before the last accepted one are ignored (logged,
@@ -44,10 +44,10 @@ from .pose_input import declare_pose_frame_id, PoseInput, PoseRejections
 from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, POSE_QOS_CHOICES,
                   pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters, install_config_validator
-from ..core.channel import ChannelSample, sample_channel
 from ..core.config import Config, Field
+from ..core.execution.stamped import STAMP_EPS_S
 from ..core.model import Scenario
-from ..core.stamped import STAMP_EPS_S
+from ..core.model.channel import ChannelSample, sample_channel
 
 NODE_NAME = 'channel_sim'
 NODE_PARAMETERS = {

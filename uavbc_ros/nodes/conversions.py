@@ -28,7 +28,7 @@ from std_msgs.msg import Float64, Float64MultiArray, Header, MultiArrayDimension
 from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
-from ..core.stamped import StampedSample
+from ..core.execution.stamped import StampedSample
 
 #: Layout constants of the legacy Float64MultiArray ``schedule`` (see docs/interfaces.md).
 SCHEDULE_HEADER_LEN = 3

@@ -26,7 +26,7 @@ from std_msgs.msg import Header
 
 from . import conversions as cv
 from ..core.config import Field
-from ..core.stamped import STAMP_EPS_S
+from ..core.execution.stamped import STAMP_EPS_S
 
 #: Topic of the lockstep reports.
 ACK_TOPIC = 'lockstep/ack'

@@ -25,7 +25,7 @@ The summary uses the key names and definitions of ``uavbc report``
 (:mod:`uavbc_ros.analysis.vocabulary`), with the older names as aliases.
 The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
 evaluated with the model on the positions actually flown
-(:func:`uavbc_ros.core.stamped.as_flown_bits`).
+(:func:`uavbc_ros.core.execution.stamped.as_flown_bits`).
 """
 
 from __future__ import annotations
@@ -53,11 +53,11 @@ from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from .qos import DIAGNOSTICS_TOPIC
 from ..analysis.vocabulary import (energy_stats, mission_window_s, replans_from_plan_ids,
                                    with_mission_aliases)
-from ..core.acceleration import peak_accel_mps2
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
+from ..core.execution.stamped import as_flown_bits
 from ..core.model import downlink_rate_bps, Scenario
-from ..core.stamped import as_flown_bits
+from ..core.model.acceleration import peak_accel_mps2
 
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)

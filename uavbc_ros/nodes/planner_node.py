@@ -75,10 +75,10 @@ from .ros_params import (config_from_node, declare_config_parameters,
 from ..core.config import Config, ConfigError, load_config
 from ..core.evaluate import delivered_bits_per_slot, evaluate_plan
 from ..core.model import energy_margin_j, Scenario
-from ..core.planner import plan_mission, Planner
-from ..core.replanning import replan
-from ..core.result import PlanResult, PlanStatus
-from ..core.slot_ipm import describe_backend
+from ..core.planning.planner import plan_mission, Planner
+from ..core.planning.replanning import replan
+from ..core.planning.result import PlanResult, PlanStatus
+from ..core.solvers.slot_ipm import describe_backend
 
 #: QoS of the latched topics plan and schedule.
 LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,

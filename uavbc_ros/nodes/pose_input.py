@@ -2,9 +2,9 @@
 
 A pose is accepted when it is in the expected frame with a finite position
 (:func:`.conversions.pose_from_msg`) and its stamp passes the node's
-:class:`uavbc_ros.core.pose_gate.PoseGate` (stale, future, out of order).  A rejected pose
-is counted, its reason kept for the diagnostics, and logged (throttled); the node keeps
-its last good pose.
+:class:`uavbc_ros.core.execution.pose_gate.PoseGate` (stale, future, out of order).  A
+rejected pose is counted, its reason kept for the diagnostics, and logged (throttled); the
+node keeps its last good pose.
 
 The expected frame is the node's ``pose_frame_id`` parameter (:func:`declare_pose_frame_id`,
 default ``map``), separate from the frame of the plan: ArduPilot's DDS client labels its
@@ -21,7 +21,7 @@ from . import conversions as cv
 from .log_throttle import bounded
 from .node_params import declare_node_parameters
 from ..core.config import ConfigError, Field
-from ..core.pose_gate import PoseGate
+from ..core.execution.pose_gate import PoseGate
 
 #: Shortest interval between two "ignored pose" warnings of one node [s].
 REJECTION_LOG_PERIOD_S = 5.0

@@ -2,7 +2,7 @@
 
 PX4's DDS topics are in a local **NED** frame (x north, y east, z down) with microsecond
 timestamps; the uavbc nodes work in ENU ``map`` (REP 103).  This node converts both ways
-with :mod:`uavbc_ros.core.frames` and adds the offboard heartbeat PX4 requires:
+with :mod:`uavbc_ros.core.execution.frames` and adds the offboard heartbeat PX4 requires:
 
 * in: ``setpoint/pose`` (geometry_msgs/PoseStamped) and ``setpoint/velocity``
   (geometry_msgs/TwistStamped) from ``setpoint_bridge`` in ENU, frame ``frame_id``
@@ -44,9 +44,9 @@ from .node_main import run_node
 from .node_params import declare_node_parameters, now_s
 from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, sensor_qos, stream_qos
 from ..core.config import ConfigError, Field
-from ..core.frames import (enu_to_ned, ned_to_enu, quaternion_xyzw_is_rotation,
-                           quaternion_xyzw_to_yaw, yaw_enu_to_ned, yaw_ned_to_enu,
-                           yaw_to_quaternion_xyzw)
+from ..core.execution.frames import (enu_to_ned, ned_to_enu, quaternion_xyzw_is_rotation,
+                                     quaternion_xyzw_to_yaw, yaw_enu_to_ned, yaw_ned_to_enu,
+                                     yaw_to_quaternion_xyzw)
 
 NODE_NAME = 'px4_bridge'
 TRAJECTORY_SETPOINT_TOPIC = '/fmu/in/trajectory_setpoint'

@@ -11,7 +11,7 @@ ROS time (``use_sim_time`` honoured), reliable volatile depth 10:
   ``pose_timeout_s`` is known), limited to ``scenario.max_speed_mps``.
 
 ``output: pose | velocity | both`` selects the topics.  ``yaw_mode`` sets the yaw of the
-pose setpoints (:class:`uavbc_ros.core.frames.SetpointYaw`): ``fixed`` (``yaw_rad``, ENU;
+pose setpoints (:class:`uavbc_ros.core.execution.frames.SetpointYaw`): ``fixed`` (``yaw_rad``, ENU;
 the default, 0 = east), ``hold`` (the yaw of the first pose received: the vehicle keeps its
 heading) or ``velocity`` (face the plan's direction of flight).  With
 ``yaw_rate_gain_per_s`` > 0 the velocity setpoints carry the yaw-rate command towards that
@@ -19,7 +19,7 @@ yaw in ``twist.angular.z`` (for ArduPilot ``cmd_vel``, which takes no yaw angle)
 
 ``frame_convention: enu`` (default) publishes in the ROS ``map`` frame (REP 103: x east,
 y north, z up) for MAVROS, ArduPilot DDS and ``px4_bridge``; ``ned`` publishes x north,
-y east, z down (positions, velocities and yaw converted by :mod:`uavbc_ros.core.frames`).
+y east, z down (positions, velocities and yaw converted by :mod:`uavbc_ros.core.execution.frames`).
 ``pose`` input is always ENU with the plan's origin, labelled ``pose_frame_id`` (default:
 ``plan_frame_id``, i.e. ``map``; ArduPilot DDS: ``base_link``); poses in another frame,
 with a NaN position, stale or in the future by more than ``pose_timeout_s``, or out of
@@ -47,9 +47,10 @@ from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_q
                   POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Field
-from ..core.frames import (enu_to_ned, quaternion_xyzw_is_rotation, quaternion_xyzw_to_yaw,
-                           SetpointYaw, yaw_enu_to_ned, YAW_MODES, yaw_to_quaternion_xyzw)
-from ..core.kinematics import limit_speed, reference_at, TimedPath
+from ..core.execution.frames import (enu_to_ned, quaternion_xyzw_is_rotation,
+                                     quaternion_xyzw_to_yaw, SetpointYaw, yaw_enu_to_ned,
+                                     YAW_MODES, yaw_to_quaternion_xyzw)
+from ..core.model.kinematics import limit_speed, reference_at, TimedPath
 
 NODE_NAME = 'setpoint_bridge'
 CONFIG_KEYS = ('scenario.max_speed_mps',)

@@ -6,7 +6,7 @@ the position q_n to reach at its stamp) with a ground speed of at most
 [vx, vy] (m/s, ENU) and an optional seeded gust (``vehicle.gust_std_mps``,
 ``vehicle.gust_time_constant_s``, ``vehicle.seed``), with position-error feedback
 ``vehicle.position_gain_per_s`` and acceleration saturation ``vehicle.max_accel_mps2``
-(default 5 m/s^2, 0 unlimited); see :mod:`uavbc_ros.core.kinematics`.  Before a plan
+(default 5 m/s^2, 0 unlimited); see :mod:`uavbc_ros.core.model.kinematics`.  Before a plan
 arrives it holds at ``scenario.start_xy_m``.  It publishes ``pose`` (geometry_msgs/
 PoseStamped, frame ``frame_id`` = ``map``, ENU, z = the plan altitude or
 ``scenario.altitude_m``) at ``rate_hz`` on ROS time with sensor-data QoS, and
@@ -32,7 +32,7 @@ from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_q
                   reliable_pose_qos, sensor_qos)
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import ConfigError, Field
-from ..core.kinematics import KinematicVehicle, TimedPath, VehicleParams
+from ..core.model.kinematics import KinematicVehicle, TimedPath, VehicleParams
 
 NODE_NAME = 'vehicle_sim'
 CONFIG_KEYS = ('scenario.start_xy_m', 'scenario.altitude_m', 'scenario.max_speed_mps')

@@ -95,7 +95,7 @@ def served_bits(cfg: Config, scheme: str, delivered_bits: float) -> float:
 
 def compute_point(task: PointTask) -> dict[str, Any]:
     """Plan one point and summarise it (runs in a worker process)."""
-    from ..core.planner import plan_mission  # imported here: the planner is heavy
+    from ..core.planning.planner import plan_mission  # imported here: the planner is heavy
 
     cfg = task.config()
     start_s = time.monotonic()

@@ -21,8 +21,8 @@ import math
 import numpy as np
 
 from .energy_buffer import BufferParams, DeliveredBits, EnergyBuffer
-from .errors import ScheduleError  # noqa: F401  (defined there, re-exported)
 from .stamped import ConstantHold
+from ..errors import ScheduleError  # noqa: F401  (defined there, re-exported)
 
 
 class Mode(enum.IntEnum):

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from .config import Config
+from ..config import Config
 
 #: Euler-Mascheroni constant E of Lemma 1 / eq. (A5).
 EULER_GAMMA = 0.5772156649015329

@@ -32,8 +32,8 @@ import math
 import numpy as np
 import scipy.sparse
 
-from .errors import SubproblemError
-from .model import Scenario
+from ..errors import SubproblemError
+from ..model import Scenario
 
 #: Relative tightening of the speed and acceleration bounds in :func:`project_path`, so
 #: that the interior-point answer meets them in :func:`.evaluate.evaluate_plan` too.
@@ -193,7 +193,7 @@ def project_path(sc: Scenario, q_xy_m: np.ndarray) -> np.ndarray | None:
     by :data:`PROJECTION_MARGIN`.  Returns None when no path meets them (the problem is
     infeasible: a_max too small for the distance in time, or a replan's start velocity).
     """
-    from .conic import ConeProgram
+    from ..solvers.conic import ConeProgram
     q0 = np.asarray(q_xy_m, dtype=float)
     n1 = q0.shape[0]
     num = 2 * n1

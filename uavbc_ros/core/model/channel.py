@@ -19,9 +19,8 @@ import dataclasses
 
 import numpy as np
 
-from .model import (downlink_rate_bps, harvest_power_from_input_w, harvest_power_w,
-                    path_gain, received_power_w, rician_power_gain, Scenario,
-                    uplink_rate_bps)
+from ..model import (downlink_rate_bps, harvest_power_from_input_w, harvest_power_w, path_gain,
+                     received_power_w, rician_power_gain, Scenario, uplink_rate_bps)
 
 #: Accepted values of ``channel.fading``.
 FADING_CHOICES = ('none', 'rician')

@@ -15,15 +15,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import slot_ipm
-from .acceleration import mode as accel_mode
 from .cancel import CancelToken
-from .candidate import evaluate_candidate, scenario_parameters
-from .errors import SubproblemError
-from .evaluate import evaluate_plan
-from .model import Scenario, squared_distances
 from .result import PlanStatus
 from .trajectory_step import caching_implied
+from ..errors import SubproblemError
+from ..evaluate import evaluate_plan
+from ..model import Scenario, squared_distances
+from ..model.acceleration import mode as accel_mode
+from ..solvers import slot_ipm
+from ..solvers.candidate import evaluate_candidate, scenario_parameters
 
 if TYPE_CHECKING:   # annotations only: the planner imports this module
     from .planner import Planner, SolverOptions

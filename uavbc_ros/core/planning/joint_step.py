@@ -29,11 +29,11 @@ import math
 
 import numpy as np
 
-from . import slot_ipm
-from .conic import add_geometry, add_prefix_sums, ConeProgram
-from .model import Scenario, squared_distance_m2
-from .slot_ipm import SlotQcqp
 from .trajectory_step import harvest_power_and_slope
+from ..model import Scenario, squared_distance_m2
+from ..solvers import slot_ipm
+from ..solvers.conic import add_geometry, add_prefix_sums, ConeProgram
+from ..solvers.slot_ipm import SlotQcqp
 
 
 @dataclasses.dataclass(frozen=True)

@@ -28,20 +28,20 @@ import time
 
 import numpy as np
 
-from .acceleration import max_reach_m, min_accel_mps2, mode as accel_mode, project_path
 from .bcd_run import BcdRun, FIXED_TAU  # noqa: F401  (FIXED_TAU re-exported)
 from .cancel import CancelToken
-from .config import Config, ConfigError, SCHEMA
-from .errors import SubproblemError
 from .eta_step import eta_closed_form, eta_exact
-from .evaluate import evaluate_plan, PlanEvaluation
 from .joint_step import DirectJointStep
-from .model import downlink_snr_at, harvest_power_at, Scenario, straight_line, uplink_rate_at
 from .result import PlanResult, PlanStatus
 from .schemes import get_scheme, SCHEMES  # noqa: F401  (SCHEMES: the registry, re-exported)
 from .starts import best_rate_point, distinct_paths, initial_paths  # noqa: F401
 from .tau_step import tau_closed_form, tau_exact, tau_lp_capped, TauProblem
 from .trajectory_step import caching_implied, DirectTrajectoryStep
+from ..config import Config, ConfigError, SCHEMA
+from ..errors import SubproblemError
+from ..evaluate import evaluate_plan, PlanEvaluation
+from ..model import downlink_snr_at, harvest_power_at, Scenario, straight_line, uplink_rate_at
+from ..model.acceleration import max_reach_m, min_accel_mps2, mode as accel_mode, project_path
 
 #: Backends that assemble the steps directly (thread-safe, GIL released while solving):
 #: the slot-structured solver (with Clarabel as its fallback) and Clarabel alone.
@@ -100,7 +100,7 @@ class _StepCache:
                 if backend in DIRECT_BACKENDS:
                     self._joint[key] = DirectJointStep(num_slots, backend == 'slot_ipm')
                 else:
-                    from .cvxpy_steps import JointStep
+                    from ..reference.cvxpy_steps import JointStep
                     self._joint[key] = JointStep(num_slots, backend, accel)
             return self._joint[key]
 
@@ -115,7 +115,7 @@ class _StepCache:
                     self._steps[key] = DirectTrajectoryStep(num_slots, trust, capped,
                                                             backend == 'slot_ipm')
                 else:
-                    from .cvxpy_steps import TrajectoryStep   # imports cvxpy only when asked
+                    from ..reference.cvxpy_steps import TrajectoryStep   # cvxpy only if asked
                     self._steps[key] = TrajectoryStep(num_slots, backend, trust, capped,
                                                       accel)
             return self._steps[key]

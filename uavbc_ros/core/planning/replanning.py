@@ -12,11 +12,11 @@ import math
 
 import numpy as np
 
-from .config import Config
-from .model import downlink_snr, Scenario, straight_line, uplink_rate_bps
 from .planner import Planner, SolverOptions
 from .result import PlanResult
 from .trajectory_step import enforce_speed
+from ..config import Config
+from ..model import downlink_snr, Scenario, straight_line, uplink_rate_bps
 
 
 def remaining_scenario(sc: Scenario, previous: PlanResult, slot_index: int,

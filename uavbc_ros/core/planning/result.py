@@ -8,11 +8,11 @@ import typing
 
 import numpy as np
 
-from .evaluate import delivered_bits_per_slot, PlanEvaluation
-from .model import downlink_rate_bps, energy_margin_j, harvested_energy_j
+from ..evaluate import delivered_bits_per_slot, PlanEvaluation
+from ..model import downlink_rate_bps, energy_margin_j, harvested_energy_j
 
 if typing.TYPE_CHECKING:   # pragma: no cover
-    from .model import Scenario
+    from ..model import Scenario
 
 #: Version of the ``uavbc plan --out`` JSON layout (:meth:`PlanResult.to_json_dict`).
 #: 2 added ``schema_version``, ``slot_start_s`` and the per-slot arrays ``harvested_energy_j``,

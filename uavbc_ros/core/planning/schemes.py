@@ -55,7 +55,7 @@ def _midpoint_path(sc, fixed_path: str = 'vmax_hover'):
     ``vmax_hover`` flies at V_max and hovers at the midpoint, ``evenly_spaced`` spaces the
     points evenly on both legs.
     """
-    from .model import fixed_trajectory
+    from ..model import fixed_trajectory
     return fixed_trajectory(sc, fixed_path)
 
 

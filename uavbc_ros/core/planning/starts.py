@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .model import midpoint, Scenario, straight_line, via_point
+from ..model import midpoint, Scenario, straight_line, via_point
 
 
 def best_rate_point(sc: Scenario) -> np.ndarray:

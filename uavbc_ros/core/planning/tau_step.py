@@ -27,8 +27,8 @@ import dataclasses
 
 import numpy as np
 
-from . import slot_ipm
-from .errors import SubproblemError
+from ..errors import SubproblemError
+from ..solvers import slot_ipm
 
 
 @dataclasses.dataclass(frozen=True)

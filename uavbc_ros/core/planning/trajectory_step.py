@@ -31,10 +31,10 @@ import math
 
 import numpy as np
 
-from . import slot_ipm
-from .conic import add_geometry, add_prefix_sums, ConeProgram
-from .model import harvest_power_from_input_w, Scenario, squared_distance_m2
-from .slot_ipm import SlotQcqp
+from ..model import harvest_power_from_input_w, Scenario, squared_distance_m2
+from ..solvers import slot_ipm
+from ..solvers.conic import add_geometry, add_prefix_sums, ConeProgram
+from ..solvers.slot_ipm import SlotQcqp
 
 
 def caching_implied(sc: Scenario) -> bool:

@@ -13,11 +13,11 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 
-from .acceleration import mode as accel_mode
-from .errors import SubproblemError
-from .joint_step import joint_data
-from .model import Scenario
-from .trajectory_step import enforce_speed, trajectory_data
+from ..errors import SubproblemError
+from ..model import Scenario
+from ..model.acceleration import mode as accel_mode
+from ..planning.joint_step import joint_data
+from ..planning.trajectory_step import enforce_speed, trajectory_data
 
 SOLVERS = {'cvxpy_clarabel': cp.CLARABEL, 'cvxpy_ecos': cp.ECOS}
 

@@ -47,11 +47,10 @@ from typing import Any, Iterable
 import casadi as ca
 import numpy as np
 
-from .acceleration import project_path, rest_pairs
-from .config import Config
-from .evaluate import evaluate_plan, PlanEvaluation
-from .model import (energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line,
-                    via_point)
+from ..config import Config
+from ..evaluate import evaluate_plan, PlanEvaluation
+from ..model import energy_margin_j, harvest_power_w, midpoint, Scenario, straight_line, via_point
+from ..model.acceleration import project_path, rest_pairs
 
 #: Scale factors of the NLP (docs/model.md D8).
 BITS_PER_MBIT = 1.0e6

@@ -24,11 +24,11 @@ import warnings
 import numpy as np
 
 from . import slot_ipm
-from .acceleration import excess_m
-from .errors import CandidateKernelError  # noqa: F401  (defined there, re-exported)
-from .evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
-from .model import Scenario
-from .trajectory_step import caching_implied
+from ..errors import CandidateKernelError  # noqa: F401  (defined there, re-exported)
+from ..evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
+from ..model import Scenario
+from ..model.acceleration import excess_m
+from ..planning.trajectory_step import caching_implied
 
 #: Harvest models (``harvest.model``) the kernel implements, and their codes there
 #: (PLAN_CANDIDATE_HARVEST_* of plan_candidate.h): linear eq. 7a, sigmoid eq. 7b.

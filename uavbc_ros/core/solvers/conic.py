@@ -23,9 +23,9 @@ import threading
 
 import numpy as np
 
-from .acceleration import add_acceleration
-from .errors import SubproblemError
-from .model import Scenario
+from ..errors import SubproblemError
+from ..model import Scenario
+from ..model.acceleration import add_acceleration
 
 
 class ConeProgram:

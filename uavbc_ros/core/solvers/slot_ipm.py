@@ -37,7 +37,7 @@ import threading
 
 import numpy as np
 
-from .errors import SlotSolveError  # noqa: F401  (defined there, re-exported)
+from ..errors import SlotSolveError  # noqa: F401  (defined there, re-exported)
 
 #: Iteration limit and tolerances (on the scaled programs of the step builders).
 MAX_ITERATIONS = 80
@@ -250,7 +250,7 @@ def describe_backend(backend: str) -> str:
         return backend
     if available():
         return 'slot_ipm (compiled, Clarabel as its fallback)'
-    return ('slot_ipm requested, but uavbc_ros/core/_slot_ipm is not built (no C compiler '
+    return ('slot_ipm requested, but core/solvers/_slot_ipm is not built (no C compiler '
             'at install time?): Clarabel, about 3x slower')
 
 
