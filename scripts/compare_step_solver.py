@@ -103,6 +103,28 @@ elif task == 'time':
         times.append((wall, time.process_time() - cpu))
     print(json.dumps(times))
 else:
+    import importlib, importlib.abc, importlib.machinery, importlib.util, types
+    if importlib.util.find_spec('uavbc_ros.core.planning') is None:
+        # a revision before the core's subpackages: the test module's imports of
+        # uavbc_ros.core.planning.planner etc. are given the flat modules
+        class Flat(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+            SUBS = ('planning', 'solvers', 'execution', 'reference')
+
+            def find_spec(self, name, path=None, target=None):
+                parts = name.split('.')
+                if parts[:2] == ['uavbc_ros', 'core'] and parts[2:3] in ([s] for s in self.SUBS):
+                    return importlib.machinery.ModuleSpec(name, self, is_package=len(parts) == 3)
+                return None
+
+            def create_module(self, spec):
+                parts = spec.name.split('.')
+                if len(parts) == 3:
+                    return types.ModuleType(spec.name)
+                return importlib.import_module('uavbc_ros.core.' + parts[3])
+
+            def exec_module(self, module):
+                pass
+        sys.meta_path.append(Flat())
     sys.path.insert(0, sys.argv[3])
     from test_bcd_vs_ipopt import CASES
     out = {}

@@ -15,7 +15,7 @@ from .core.config import Config
 from .core.evaluate import evaluate_plan as _evaluate
 from .core.evaluate import PlanEvaluation
 from .core.model import Scenario
-from .core.result import PlanResult
+from .core.planning.result import PlanResult
 
 
 def evaluate_plan(config: Config | Scenario, q_xy_m, tau, eta,

@@ -23,7 +23,6 @@ loads nothing more.
 """
 
 import importlib
-import importlib.abc
 import importlib.machinery
 import sys
 
@@ -46,8 +45,11 @@ def moved_name(old: str) -> str:
     return '{}.{}.{}'.format(__name__, MOVED[old.rsplit('.', 1)[1]], old.rsplit('.', 1)[1])
 
 
-class _Alias(importlib.abc.Loader):
-    """Load a former name as the module of its new name (the same object)."""
+class _Alias:
+    """Load a former name as the module of its new name (the same object).
+
+    A loader by protocol: importlib.abc is not imported, it costs tens of ms at start-up.
+    """
 
     def create_module(self, spec):
         module = importlib.import_module(moved_name(spec.name))
@@ -58,7 +60,7 @@ class _Alias(importlib.abc.Loader):
         module.__spec__ = self._spec    # executed already, under its new name
 
 
-class _MovedFinder(importlib.abc.MetaPathFinder):
+class _MovedFinder:
     """Find ``uavbc_ros.core.X`` for every X of :data:`MOVED`."""
 
     def find_spec(self, fullname, path=None, target=None):

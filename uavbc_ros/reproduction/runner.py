@@ -37,13 +37,13 @@ def code_version() -> str:
     do not.  The set of files is fixed (not the modules a process happens to have imported),
     so every process, a test run or a dask worker, computes the same key.
     """
-    core = Path(__file__).resolve().parents[1] / 'core'
+    package = Path(__file__).resolve().parents[1]
     paths = {Path(__file__).resolve()}
-    paths.update(p.resolve() for p in core.iterdir()
+    paths.update(p.resolve() for p in (package / 'core').rglob('*')     # and its subpackages
                  if p.is_file() and p.suffix in ('.py', '.c', '.h'))
     digest = hashlib.sha256(str(SUMMARY_VERSION).encode())
     for path in sorted(paths):
-        digest.update(path.name.encode())
+        digest.update(path.relative_to(package).as_posix().encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()[:16]
 
