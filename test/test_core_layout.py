@@ -79,3 +79,14 @@ def test_core_import_is_cheap():
     assert schemes == ['uavbc_ros', 'uavbc_ros.core', 'uavbc_ros.core.planning',
                        'uavbc_ros.core.planning.schemes', 'uavbc_ros.core.schemes']
     assert not numpy    # the command line lists the schemes without numpy
+
+
+def test_no_module_left_at_a_former_path():
+    """No file sits at a former path: the alias would hide it (or it the alias)."""
+    from uavbc_ros.core import MOVED
+    core = REPO_ROOT / 'uavbc_ros' / 'core'
+    assert sorted(MOVED) == sorted(name for name in FORMER if FORMER[name] != name)
+    left = sorted(p.name for p in core.iterdir() if p.suffix in ('.py', '.c', '.h')
+                  and (p.stem in MOVED or p.stem in ('_slot_ipm', '_plan_candidate',
+                                                     'plan_candidate')))
+    assert left == []
