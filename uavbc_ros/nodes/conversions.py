@@ -29,8 +29,8 @@ from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 # The one Schedule / Mode / Command family lives in the core; imported here so that
 # ``conversions.Schedule`` etc. keep working.
-from ..core.executor_schedule import Command, Mode, Schedule, slot_index_at  # noqa: F401
-from ..core.stamped import StampedSample
+from ..core.execution.executor_schedule import Command, Mode, Schedule, slot_index_at  # noqa: F401
+from ..core.execution.stamped import StampedSample
 
 #: Layout constants of the legacy Float64MultiArray ``schedule`` (see docs/interfaces.md).
 SCHEDULE_HEADER_LEN = 3
