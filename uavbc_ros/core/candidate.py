@@ -7,14 +7,17 @@ polymatroid greedy of :func:`.tau_step.tau_greedy`), the exact eta step (P1^eta,
 decides, then :func:`.evaluate.evaluate_plan`.  ``_plan_candidate.c`` does all of it in one
 call with the operations of that Python code (test_candidate.py holds it against them with
 tolerances), about 60 instead of 250 microseconds per candidate at N = 200.  Its API is
-``plan_candidate.h``; the scenario parameters are passed by the names the kernel reports.
+``plan_candidate.h``; the scenario parameters are one named array whose layout is
+defined once, in :mod:`.physics.kernel_layout` (the header's part is generated from it,
+and the names the library reports are checked against it).
 
 It covers the planner's default case only: (P1:b) implied (:func:`.trajectory_step.
 caching_implied`), ``solver.tau_method`` and ``solver.eta_method`` both ``exact``, tau
-free (not the fixed-tau benchmark), a harvest model of :data:`KERNEL_HARVEST_MODELS`.
-:func:`scenario_parameters` returns None otherwise (with a warning for a harvest model the
-kernel lacks), and :func:`evaluate_candidate` returns None when the compiled greedy's tau
-breaks (P1:b) (the LP is then needed); the caller then runs the Python code.
+free (not the fixed-tau benchmark), a harvest model the kernel implements (one whose
+:class:`.physics.HarvestModel` has a ``kernel_code``, :data:`KERNEL_HARVEST_MODELS`).
+:func:`scenario_parameters` returns None otherwise (with a RuntimeWarning naming a harvest
+model the kernel lacks), and :func:`evaluate_candidate` returns None when the compiled
+greedy's tau breaks (P1:b) (the LP is then needed); the caller then runs the Python code.
 """
 
 from __future__ import annotations
@@ -28,56 +31,32 @@ from .acceleration import excess_m
 from .errors import CandidateKernelError  # noqa: F401  (defined there, re-exported)
 from .evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
 from .model import Scenario
+from .physics import kernel_layout
 from .trajectory_step import caching_implied
 
 #: Harvest models (``harvest.model``) the kernel implements, and their codes there
-#: (PLAN_CANDIDATE_HARVEST_* of plan_candidate.h): linear eq. 7a, sigmoid eq. 7b.
-KERNEL_HARVEST_MODELS = {'linear': 0.0, 'nonlinear': 1.0}
+#: (PLAN_CANDIDATE_HARVEST_* of plan_candidate.h): linear eq. 7a, sigmoid eq. 7b.  Each is
+#: a HarvestModel with a kernel_code (physics/harvest.py); this is a snapshot at import.
+KERNEL_HARVEST_MODELS = kernel_layout.kernel_models()
 #: Return codes of plan_candidate (plan_candidate.h).
 _OK, _DECLINED, _NO_MEMORY, _BAD_PARAMETERS = 0, 1, 2, 3
 
 
 def _parameter_values(sc: Scenario) -> dict[str, float]:
-    """Return the scalars the kernel may read, by name (plan_candidate.h).
-
-    Each is computed with the Python expression the numpy code evaluates, so that the
-    compiled arithmetic starts from the same values.
-    """
-    sigmoid = sc.harvest_model == 'nonlinear'
-    phi = sc.sigmoid_phi if sigmoid else 0.0
-    return {
-        'altitude_m2': sc.altitude_m ** 2,
-        'source_x_m': sc.source_xy_m[0], 'source_y_m': sc.source_xy_m[1],
-        'destination_x_m': sc.destination_xy_m[0], 'destination_y_m': sc.destination_xy_m[1],
-        'half_alpha': sc.path_loss_exponent / 2.0,
-        'neg_half_alpha': -sc.path_loss_exponent / 2.0,
-        'ref_gain': sc.ref_gain, 'source_power_w': sc.source_power_w,
-        'uplink_noise_w': sc.uplink_noise_w, 'bandwidth_hz': sc.bandwidth_hz,
-        'slot_s': sc.slot_s, 'slot_bandwidth': sc.slot_s * sc.bandwidth_hz,
-        'harvest_model': KERNEL_HARVEST_MODELS[sc.harvest_model],
-        'efficiency': sc.efficiency, 'neg_beta_per_w': -sc.beta_per_w,
-        'beta_nu': sc.beta_per_w * sc.nu_w,
-        'harvest_scale_w': sc.max_harvest_w / (1.0 - phi) if sigmoid else 0.0,
-        'sigmoid_phi': phi,
-        'slot_circuit_j': sc.slot_s * sc.circuit_power_w,
-        'circuit_power_w': sc.circuit_power_w, 'initial_energy_j': sc.initial_energy_j,
-        'cache_budget_bits': sc.cache_budget_bits, 'theta': sc.theta,
-        'theta_source_power_w': sc.theta * 1.0 * sc.source_power_w, 'eta_max': sc.eta_max,
-        'step_m': sc.step_m, 'start_x_m': sc.start_xy_m[0], 'start_y_m': sc.start_xy_m[1],
-        'end_x_m': sc.end_xy_m[0], 'end_y_m': sc.end_xy_m[1]}
+    """Return the scalars the kernel may read, by name (physics/kernel_layout.py)."""
+    return kernel_layout.parameter_values(sc)
 
 
 def kernel_parameters(sc: Scenario, lib: slot_ipm.Library) -> np.ndarray:
     """Return the parameter array of ``lib``'s kernel for ``sc``, in its order.
 
-    CandidateKernelError when the kernel reads a parameter this module does not know.
+    CandidateKernelError when the kernel's parameters are not those of
+    :data:`.physics.kernel_layout.CANDIDATE_PARAMETERS` (a library of another revision).
     """
-    values = _parameter_values(sc)
-    missing = [name for name in lib.candidate_parameters if name not in values]
-    if missing:
-        raise CandidateKernelError('{}: the candidate kernel reads parameters {} that '
-                                   'candidate.py does not provide'.format(lib.path, missing))
-    return np.array([values[name] for name in lib.candidate_parameters], dtype=np.float64)
+    try:
+        return kernel_layout.parameter_array(sc, lib.candidate_parameters)
+    except ValueError as err:
+        raise CandidateKernelError('{}: {}'.format(lib.path, err)) from None
 
 
 def scenario_parameters(sc: Scenario, tau_method: str = 'exact', eta_method: str = 'exact',
@@ -92,19 +71,27 @@ def scenario_parameters(sc: Scenario, tau_method: str = 'exact', eta_method: str
     if (lib is None or fixed_tau or tau_method != 'exact' or eta_method != 'exact'
             or not caching_implied(sc)):
         return None
-    if sc.harvest_model not in KERNEL_HARVEST_MODELS:
+    supported = kernel_layout.kernel_models()
+    if sc.harvest_model not in supported:
         warnings.warn('harvest.model {!r}: the compiled candidate kernel implements only {}; '
                       'line-search candidates are evaluated in numpy'
-                      .format(sc.harvest_model, ', '.join(KERNEL_HARVEST_MODELS)),
+                      .format(sc.harvest_model, ', '.join(supported)),
                       RuntimeWarning, stacklevel=2)
         return None
     return kernel_parameters(sc, lib)
 
 
-def _status(status: int, lib: slot_ipm.Library) -> None:
+def _status(status: int, lib: slot_ipm.Library, params: np.ndarray | None = None) -> None:
     if status == _BAD_PARAMETERS:
-        raise CandidateKernelError('{}: the candidate kernel refused its parameters (count or '
-                                   'harvest model code)'.format(lib.path))
+        code = 'unknown'
+        if params is not None and params.size == len(kernel_layout.PARAMETER_NAMES):
+            code = params[kernel_layout.PARAMETER_NAMES.index('harvest_model')]
+        models = {c: n for n, c in kernel_layout.kernel_models().items()}
+        raise CandidateKernelError('{}: the candidate kernel refused its parameters (count {} '
+                                   'of {}, or harvest model code {} ({}) that it does not '
+                                   'implement)'.format(lib.path, getattr(params, 'size', '?'),
+                                                       len(lib.candidate_parameters), code,
+                                                       models.get(code, 'no model')))
     if status == _NO_MEMORY:
         raise MemoryError('the candidate kernel could not allocate its buffers')
 
@@ -124,7 +111,7 @@ def slot_terms(sc: Scenario, params: np.ndarray, q: np.ndarray
     ru, ph, path = np.empty(n1), np.empty(n1), np.empty(n1)
     params = slot_ipm._contiguous(params, np.float64)
     _status(lib.slot_terms(n1, params.size, params.ctypes.data, q.ctypes.data,
-                           ru.ctypes.data, ph.ctypes.data, path.ctypes.data), lib)
+                           ru.ctypes.data, ph.ctypes.data, path.ctypes.data), lib, params)
     return ru, ph, path
 
 
@@ -151,7 +138,7 @@ def evaluate_candidate(sc: Scenario, params: np.ndarray, q: np.ndarray, eta: np.
                            out.ctypes.data)
     if status == _DECLINED:
         return None
-    _status(status, lib)
+    _status(status, lib, params)
     numbers = PlanNumbers(*out.tolist())
     if sc.max_accel_mps2 > 0.0:      # the kernel has no acceleration term (D11): numpy
         numbers = numbers._replace(acceleration_m=excess_m(sc, q))

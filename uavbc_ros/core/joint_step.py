@@ -25,11 +25,10 @@ used only when (P1:b) is implied (noise-normalised uplink, see
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
-from . import slot_ipm
+from . import physics, slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import Scenario, squared_distance_m2
 from .slot_ipm import SlotQcqp
@@ -71,9 +70,9 @@ def joint_data(sc: Scenario, q_prev: np.ndarray, tau_prev: np.ndarray, eta: np.n
     ud0 = squared_distance_m2(q_prev, sc.destination_xy_m, sc.altitude_m)
     # rate per unit tau R_n (bits) and its tangent slopes in u (Lemma 2, eq. 49)
     w_bits = sc.bandwidth_hz * sc.slot_s
-    snr = sc.theta * np.asarray(eta, dtype=float) * sc.source_power_w / (us0 * ud0) ** k
+    snr = physics.downlink_snr(sc, eta, physics.path_loss_product(sc, us0, ud0, lumped=True))
     rate0 = w_bits * np.log2(1.0 + snr)
-    common = w_bits * k * snr / ((1.0 + snr) * math.log(2.0))
+    common = physics.rate_log_slope(snr, w_bits * k)
     bits = max(float(np.max(rate0)), 1e-300)
     r0 = rate0 / bits
     cs = common / us0 / bits

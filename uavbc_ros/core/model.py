@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from . import physics
 from .config import Config
 
 #: Euler-Mascheroni constant E of Lemma 1 / eq. (A5).
@@ -139,11 +140,9 @@ class Scenario:
 
 
 # --- geometry (eq. 3) and large-scale fading (eq. 5) -------------------------------------
-def squared_distance_m2(q_xy_m: np.ndarray, w_xy_m: np.ndarray, altitude_m: float
-                        ) -> np.ndarray:
-    """(d_iu^n)^2 = H^2 + ||q_n - w_i||^2 (eq. 3); ``q_xy_m`` shape (..., 2)."""
-    diff = np.asarray(q_xy_m, dtype=float) - np.asarray(w_xy_m, dtype=float)
-    return altitude_m ** 2 + np.add.reduce(diff * diff, axis=-1)     # np.sum without dispatch
+# The formulas are those of :mod:`uavbc_ros.core.physics`; these functions apply them to a
+# trajectory and keep the names the rest of the package (and its users) call.
+squared_distance_m2 = physics.squared_distance_m2
 
 
 class SlotDistances(tuple):
@@ -225,7 +224,7 @@ def path_gain(sc: Scenario, q_xy_m: np.ndarray, w_xy_m: np.ndarray) -> np.ndarra
 
 
 def _gain(sc: Scenario, d2: np.ndarray) -> np.ndarray:
-    return sc.ref_gain * d2 ** (-sc.path_loss_exponent / 2.0)
+    return physics.path_gain(sc, d2)
 
 
 def _d2s(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None) -> np.ndarray:
@@ -235,7 +234,7 @@ def _d2s(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None) -> np.ndarray
 def received_power_w(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
                      ) -> np.ndarray:
     """RF power at the UB, P_s E[|h_su|^2] = P_s omega_0 d_su^-alpha (eq. 9)."""
-    return sc.source_power_w * _gain(sc, _d2s(sc, q_xy_m, d2s))
+    return physics.received_power_w(sc, _d2s(sc, q_xy_m, d2s))
 
 
 # --- rates (Lemma 1) ----------------------------------------------------------------------
@@ -246,7 +245,7 @@ def uplink_snr(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
     omega_0 P_s / d_su^alpha, divided by sigma_d^2 when ``radio.uplink_noise_normalised``
     (docs/model.md D1) and taken literally otherwise.
     """
-    return received_power_w(sc, q_xy_m, d2s) / sc.uplink_noise_w
+    return physics.uplink_snr(sc, _d2s(sc, q_xy_m, d2s))
 
 
 def downlink_snr(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float,
@@ -260,40 +259,36 @@ def downlink_snr(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float,
 
 def _path_product(sc: Scenario, d2s: np.ndarray, d2d: np.ndarray) -> np.ndarray:
     """d_su^alpha d_ud^alpha from the squared distances."""
-    a = sc.path_loss_exponent / 2.0
-    return d2s ** a * d2d ** a
+    return physics.path_loss_product(sc, d2s, d2d)
 
 
 def _snr_from_path(sc: Scenario, eta: np.ndarray | float, path: np.ndarray) -> np.ndarray:
-    return sc.theta * np.asarray(eta, dtype=float) * sc.source_power_w / path
+    return physics.downlink_snr(sc, eta, path)
 
 
 def uplink_rate_bps(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None
                     ) -> np.ndarray:
     """R_u^n = B log2(1 + omega_0 P_s / d_su^alpha [/ sigma_d^2]) (Lemma 1)."""
-    return sc.bandwidth_hz * np.log2(1.0 + uplink_snr(sc, q_xy_m, d2s))
+    return physics.rate_bps(sc, uplink_snr(sc, q_xy_m, d2s))
 
 
 def downlink_rate_bps(sc: Scenario, q_xy_m: np.ndarray, eta: np.ndarray | float,
                       d2s: np.ndarray | None = None, d2d: np.ndarray | None = None
                       ) -> np.ndarray:
     """R_d^n = B log2(1 + Theta eta P_s / (d_su^alpha d_ud^alpha)) (Lemma 1)."""
-    return sc.bandwidth_hz * np.log2(1.0 + downlink_snr(sc, q_xy_m, eta, d2s, d2d))
+    return physics.rate_bps(sc, downlink_snr(sc, q_xy_m, eta, d2s, d2d))
 
 
 # --- energy harvesting (eq. 7) ------------------------------------------------------------
 def harvest_power_from_input_w(sc: Scenario, input_power_w: np.ndarray) -> np.ndarray:
-    """DC power harvested from RF input power, LEH (eq. 7a) or sigmoid NLEH (eq. 7b).
+    """DC power harvested from RF input power by the model of ``harvest.model`` (eq. 7).
 
-    Linear: mu P_in.  Non-linear: Xi / (1 - phi) (1 / (1 + exp(-beta P_in + beta nu)) - phi),
-    which is 0 at P_in = 0 and tends to Xi.
+    Linear: mu P_in (eq. 7a, :class:`.physics.LinearHarvest`).  Non-linear:
+    Xi / (1 - phi) (1 / (1 + exp(-beta P_in + beta nu)) - phi), which is 0 at P_in = 0 and
+    tends to Xi (eq. 7b, :class:`.physics.SigmoidHarvest`).  Any other registered
+    :class:`.physics.HarvestModel` likewise.
     """
-    p_in = np.asarray(input_power_w, dtype=float)
-    if sc.harvest_model == 'linear':
-        return sc.efficiency * p_in
-    phi = sc.sigmoid_phi
-    logistic = 1.0 / (1.0 + np.exp(-sc.beta_per_w * p_in + sc.beta_per_w * sc.nu_w))
-    return sc.max_harvest_w / (1.0 - phi) * (logistic - phi)
+    return physics.harvest_model(sc.harvest_model).power_w(sc, input_power_w)
 
 
 def harvest_power_w(sc: Scenario, q_xy_m: np.ndarray, d2s: np.ndarray | None = None

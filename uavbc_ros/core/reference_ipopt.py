@@ -40,13 +40,13 @@ exactly the missing amount (never more) and the result says so in ``repaired``.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from typing import Any, Iterable
 
 import casadi as ca
 import numpy as np
 
+from . import physics
 from .acceleration import project_path, rest_pairs
 from .config import Config
 from .evaluate import evaluate_plan, PlanEvaluation
@@ -111,20 +111,17 @@ class ReferenceResult:
                 'failed_constraints': self.evaluation.failed()}
 
 
-# --- symbolic model (mirrors uavbc_ros.core.model) ----------------------------------------
+# --- symbolic model: the formulas of uavbc_ros.core.physics on CasADi expressions -------
 def _squared_distance(sc: Scenario, qx, qy, w_xy_m: np.ndarray):
     """H^2 + ||q_n - w||^2 (eq. 3), element-wise on CasADi vectors."""
-    return sc.altitude_m ** 2 + (qx - float(w_xy_m[0])) ** 2 + (qy - float(w_xy_m[1])) ** 2
+    return physics.squared_distance_xy_m2(qx, qy, w_xy_m, sc.altitude_m)
 
 
 def _harvest_power_uw(sc: Scenario, d2s):
-    """Harvested power in microwatts at squared source distance d2s (eqs. 7a / 7b, 9)."""
-    p_in_w = sc.source_power_w * sc.ref_gain * d2s ** (-sc.path_loss_exponent / 2.0)
-    if sc.harvest_model == 'linear':
-        return UJ_PER_J * sc.efficiency * p_in_w
-    phi = sc.sigmoid_phi
-    logistic = 1.0 / (1.0 + ca.exp(-sc.beta_per_w * p_in_w + sc.beta_per_w * sc.nu_w))
-    return UJ_PER_J * sc.max_harvest_w / (1.0 - phi) * (logistic - phi)
+    """Harvested power in microwatts at squared source distance d2s (eq. 7 of eq. 9)."""
+    p_in_w = physics.received_power_w(sc, d2s)
+    model = physics.harvest_model(sc.harvest_model)
+    return UJ_PER_J * model.power_w(sc, p_in_w, xp=physics.CASADI)
 
 
 def symbolic_terms(sc: Scenario) -> ca.Function:
@@ -147,14 +144,14 @@ def symbolic_terms(sc: Scenario) -> ca.Function:
 
 
 def _terms(sc: Scenario, qx, qy, tau, eta):
-    a = sc.path_loss_exponent / 2.0
     d2s = _squared_distance(sc, qx, qy, sc.source_xy_m)
     d2d = _squared_distance(sc, qx, qy, sc.destination_xy_m)
-    snr_d = sc.theta * sc.source_power_w * eta / (d2s ** a * d2d ** a)
-    snr_u = sc.ref_gain * sc.source_power_w / sc.uplink_noise_w * d2s ** (-a)
-    scale = sc.bandwidth_hz * sc.slot_s / BITS_PER_MBIT / math.log(2.0)
-    delivered = scale * ca.sum1(tau * ca.log1p(snr_d))
-    uplink = scale * ca.sum1(tau * ca.log1p(snr_u))
+    snr_d = physics.downlink_snr(sc, eta, physics.path_loss_product(sc, d2s, d2d),
+                                 xp=physics.CASADI)
+    snr_u = physics.uplink_snr(sc, d2s)
+    scale = sc.slot_s / BITS_PER_MBIT
+    delivered = scale * ca.sum1(tau * physics.rate_bps(sc, snr_d, xp=physics.CASADI))
+    uplink = scale * ca.sum1(tau * physics.rate_bps(sc, snr_u, xp=physics.CASADI))
     p_c_uw = UJ_PER_J * sc.circuit_power_w
     slot_energy = sc.slot_s * ((1.0 - tau) * _harvest_power_uw(sc, d2s) - tau * p_c_uw)
     return delivered, uplink, slot_energy

@@ -27,13 +27,12 @@ assembled directly for Clarabel (:class:`DirectTrajectoryStep`); the cvxpy model
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
-from . import slot_ipm
+from . import physics, slot_ipm
 from .conic import add_geometry, add_prefix_sums, ConeProgram
-from .model import harvest_power_from_input_w, Scenario, squared_distance_m2
+from .model import Scenario, squared_distance_m2
 from .slot_ipm import SlotQcqp
 
 
@@ -50,18 +49,12 @@ def caching_implied(sc: Scenario) -> bool:
 
 def harvest_power_and_slope(sc: Scenario, u_s_m2: np.ndarray) -> tuple[np.ndarray,
                                                                        np.ndarray]:
-    """g(u_s) and dg/du_s, harvested power as a function of the squared distance to w_s."""
-    k = sc.path_loss_exponent / 2.0
-    p_in = sc.source_power_w * sc.ref_gain * u_s_m2 ** (-k)
-    g = harvest_power_from_input_w(sc, p_in)
-    dpin_du = -k * p_in / u_s_m2
-    if sc.harvest_model == 'linear':
-        dg_dpin = np.full_like(p_in, sc.efficiency)
-    else:
-        logistic = 1.0 / (1.0 + np.exp(-sc.beta_per_w * (p_in - sc.nu_w)))
-        dg_dpin = (sc.max_harvest_w / (1.0 - sc.sigmoid_phi) * sc.beta_per_w
-                   * logistic * (1.0 - logistic))
-    return g, dg_dpin * dpin_du
+    """g(u_s) and dg/du_s, harvested power as a function of the squared distance to w_s.
+
+    :func:`.physics.harvest_power_and_slope`: the model's value and slope (eq. 7) through
+    the received power (eq. 9).
+    """
+    return physics.harvest_power_and_slope(sc, u_s_m2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,9 +89,9 @@ def trajectory_data(sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.n
     weights = sc.bandwidth_hz * tau * sc.slot_s
     if capped:
         eta = np.full_like(tau, sc.eta_max)
-    snr = (sc.theta * np.asarray(eta, dtype=float) * sc.source_power_w) / (u_s0 * u_d0) ** k
+    snr = physics.downlink_snr(sc, eta, physics.path_loss_product(sc, u_s0, u_d0, lumped=True))
     # gradient magnitude of log2(1 + snr(u_s, u_d)) wrt u_s and u_d (Theta_2, eq. 49)
-    common = weights * k * snr / ((1.0 + snr) * math.log(2.0))
+    common = physics.rate_log_slope(snr, weights * k)
     c_s = common / u_s0
     c_d = common / u_d0
     scale = max(float(np.max(c_s)), float(np.max(c_d)), 1e-300)
@@ -110,8 +103,8 @@ def trajectory_data(sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.n
     e_scale = max(float(np.max(harvest_s * g)), sc.slot_s * sc.circuit_power_w, 1e-300)
     extra = {}
     if capped:
-        snr_u = sc.source_power_w * sc.ref_gain * u_s0 ** (-k) / sc.uplink_noise_w
-        c_u = weights * k * snr_u / ((1.0 + snr_u) * math.log(2.0)) / u_s0
+        snr_u = physics.uplink_snr(sc, u_s0, lumped=True)
+        c_u = physics.rate_log_slope(snr_u, weights * k) / u_s0
         f_prev = float(np.sum(weights * np.log2(1.0 + snr)))
         g_prev = float(np.sum(weights * np.log2(1.0 + snr_u))) + sc.cache_budget_bits
         bits = max(min(f_prev, g_prev), 1.0)      # the binding side is O(1) after scaling
