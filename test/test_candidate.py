@@ -24,6 +24,7 @@ from uavbc_ros.core import candidate, model, slot_ipm, tau_step
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario, squared_distances
+from uavbc_ros.core.physics import kernel_layout
 from uavbc_ros.core.planner import plan_mission, Planner, SolverOptions
 
 NOT_BUILT = ('the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
@@ -239,15 +240,19 @@ def _wide_paths(sc, rng):
 
 
 @pytest.mark.parametrize('sets', [
-    [], ['harvest.model=nonlinear'], ['radio.path_loss_exponent=2.5'],
+    # every harvest model the kernel implements (physics.HarvestModel.kernel_code)
+    *(['harvest.model=' + name] for name in kernel_layout.kernel_models()),
+    ['radio.path_loss_exponent=2.5'],
     ['radio.path_loss_exponent=3', 'harvest.model=nonlinear', 'scenario.altitude_m=0.5'],
     ['radio.path_loss_exponent=4', 'scenario.altitude_m=100', 'radio.source_power_w=20'],
     ['harvest.model=nonlinear', 'radio.source_power_w=0.01', 'radio.path_loss_exponent=2.2'],
     ['radio.uplink_noise_normalised=false']])
 def test_kernel_physics_matches_the_python_definitions(sets, build):
-    """R_u (Lemma 1), P_h (eq. 7a / 7b) and d_su^a d_ud^a (eq. 3) as model.py computes them.
+    """R_u (Lemma 1), P_h (eq. 7) and d_su^a d_ud^a (eq. 3) as core/physics defines them.
 
-    Over distances from the altitude alone to 10 km, for both harvest models and several
+    model.py evaluates the physics package's formulas; the kernel evaluates its own copy for
+    speed, and this is the test that holds that copy to the one Python definition.
+    Over distances from the altitude alone to 10 km, for every kernel harvest model and several
     exponents, altitudes and powers: relative 1e-12 (the sigmoid near P_in = 0 is a
     difference of two terms near phi, so its tolerance is relative to Xi there).
     """
