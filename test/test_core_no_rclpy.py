@@ -78,8 +78,10 @@ def test_every_core_module_imports_without_rclpy():
         report['attempts'])
     assert report['loaded'] == []
     core = REPO_ROOT / 'uavbc_ros' / 'core'
-    # Python modules, and the compiled solver when it is built (setup.py, slot_ipm.py)
+    # Python modules and subpackages, and the compiled solver when it is built (setup.py,
+    # slot_ipm.py)
     stems = {p.stem for p in core.glob('*.py') if p.stem != '__init__'}
+    stems |= {p.parent.name for p in core.glob('*/__init__.py')}
     for p in core.iterdir():
         suffix = next((x for x in importlib.machinery.EXTENSION_SUFFIXES
                        if p.name.endswith(x)), None)   # the longest suffix comes first

@@ -19,6 +19,7 @@ import dataclasses
 
 import numpy as np
 
+from . import physics
 from .model import (downlink_rate_bps, harvest_power_from_input_w, harvest_power_w,
                     path_gain, received_power_w, rician_power_gain, Scenario,
                     uplink_rate_bps)
@@ -71,10 +72,10 @@ def sample_channel(sc: Scenario, q_xy_m: np.ndarray, backscattering: bool, eta: 
     gain_su, gain_ud = rician_power_gain(10.0 ** (rician_k_db / 10.0), 2, rng)
     p_in_w = float(received_power_w(sc, q)) * float(gain_su)
     harvest_w = float(harvest_power_from_input_w(sc, p_in_w))
-    uplink = sc.bandwidth_hz * float(np.log2(1.0 + p_in_w / sc.uplink_noise_w))
+    uplink = float(physics.rate_bps(sc, p_in_w / sc.uplink_noise_w))
     rate = 0.0
     if backscattering:
         snr = eta * p_in_w * float(path_gain(sc, q, sc.destination_xy_m)) * float(gain_ud) \
             / sc.noise_power_w
-        rate = sc.bandwidth_hz * float(np.log2(1.0 + snr))
+        rate = float(physics.rate_bps(sc, snr))
     return ChannelSample(harvest_w, rate, uplink, float(gain_su), float(gain_ud))
