@@ -50,11 +50,15 @@ task, arg = sys.argv[1], sys.argv[2]
 assert slot_ipm.available(), 'library not loaded'
 if task == 'solver':
     # the step programs of two default plans (LEH, NLEH), solved by both libraries here
-    import copy, importlib.util
-    spec = importlib.util.spec_from_file_location('ref_slot_ipm', arg)
-    ref = importlib.util.module_from_spec(spec)
-    sys.modules['ref_slot_ipm'] = ref
-    spec.loader.exec_module(ref)
+    import copy, importlib, importlib.util, os
+    # the other revision's core as package ref_core, so that its relative imports resolve
+    core_dir = os.path.dirname(arg)
+    spec = importlib.util.spec_from_file_location(
+        'ref_core', os.path.join(core_dir, '__init__.py'),
+        submodule_search_locations=[core_dir])
+    sys.modules['ref_core'] = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sys.modules['ref_core'])
+    ref = importlib.import_module('ref_core.slot_ipm')
     assert ref.available(), 'reference library not loaded'
     progs, real = [], slot_ipm.solve
 
