@@ -24,10 +24,10 @@ from uavbc_ros.core import model
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario, squared_distances
+from uavbc_ros.core.physics import kernel_layout
 from uavbc_ros.core.planning import tau_step
 from uavbc_ros.core.planning.planner import plan_mission, Planner, SolverOptions
 from uavbc_ros.core.solvers import candidate, slot_ipm
-from uavbc_ros.core.physics import kernel_layout
 
 NOT_BUILT = ('the compiled solver uavbc_ros/core/solvers/_slot_ipm is not built (run python '
              'setup.py build_ext --inplace, or pip install -e . with a C compiler)')

@@ -28,8 +28,8 @@ import dataclasses
 
 import numpy as np
 
-from .. import physics
 from .trajectory_step import harvest_power_and_slope
+from .. import physics
 from ..model import Scenario, squared_distance_m2
 from ..solvers import slot_ipm
 from ..solvers.conic import add_geometry, add_prefix_sums, ConeProgram

@@ -31,7 +31,7 @@ import dataclasses
 import numpy as np
 
 from .. import physics
-from ..model import harvest_power_from_input_w, Scenario, squared_distance_m2
+from ..model import Scenario, squared_distance_m2
 from ..solvers import slot_ipm
 from ..solvers.conic import add_geometry, add_prefix_sums, ConeProgram
 from ..solvers.slot_ipm import SlotQcqp

@@ -31,8 +31,8 @@ from ..errors import CandidateKernelError  # noqa: F401  (defined there, re-expo
 from ..evaluate import plan_verdicts, PlanEvaluation, PlanNumbers
 from ..model import Scenario
 from ..model.acceleration import excess_m
-from ..planning.trajectory_step import caching_implied
 from ..physics import kernel_layout
+from ..planning.trajectory_step import caching_implied
 
 #: Harvest models (``harvest.model``) the kernel implements, and their codes there
 #: (PLAN_CANDIDATE_HARVEST_* of plan_candidate.h): linear eq. 7a, sigmoid eq. 7b.  Each is
