@@ -7,6 +7,7 @@ and the allowed range).  Every rejection must be a ConfigError with a one-line m
 
 import array
 import copy
+import dataclasses
 import math
 import os
 from pathlib import Path
@@ -14,10 +15,12 @@ import pickle
 import re
 
 import pytest
+from uavbc_ros.core import config
 from uavbc_ros.core.config import (coerce_value, Config, ConfigError, default_values,
                                    default_yaml_text, Field, load_config, MAX_CONFIG_BYTES,
                                    MAX_YAML_VALUES, parse_set_options, read_config_file,
-                                   SCHEMA, SECTIONS, short_repr)
+                                   SCHEMA, section_class, SECTION_CLASSES, SECTIONS,
+                                   short_repr, SolverOptions)
 import yaml
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -325,9 +328,11 @@ def test_config_is_immutable_and_updated_returns_a_copy():
     cfg = Config.from_flat()
     with pytest.raises(AttributeError):
         cfg.scenario = None
-    section = cfg.scenario
-    section.values['altitude_m'] = 1.0  # a fresh view: the Config itself is unchanged
-    assert cfg.scenario.altitude_m == 10.0
+    section = cfg.scenario     # a frozen section dataclass holding copies
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        section.altitude_m = 1.0
+    section.start_xy_m[0] = 99.0
+    assert cfg.scenario.start_xy_m == [0.0, 10.0] and cfg.scenario.altitude_m == 10.0
     new = cfg.updated({'scenario.altitude_m': 8})
     assert new.scenario.altitude_m == 8.0 and cfg.scenario.altitude_m == 10.0
     assert cfg.replace(scenario__altitude_m=8) == new
@@ -560,3 +565,76 @@ def test_ros_param_set_of_a_double_array_is_accepted():
     assert isinstance(param.value, array.array)
     cfg = config_with_parameters(Config.from_flat(), [param])
     assert cfg.get('scenario.end_xy_m') == [20.0, 12.0]
+
+
+# --- section dataclasses generated from the schema ------------------------------------------
+def test_every_schema_key_is_a_field_of_its_section_class():
+    """Each section class has one field per key, with the schema default and the dotted key."""
+    for section, cls in SECTION_CLASSES.items():
+        assert cls.section == section and getattr(config, cls.__name__) is cls
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        own = [k for k in SCHEMA if k.startswith(section + '.')]
+        assert list(fields)[:len(own)] == [k.split('.', 1)[1] for k in own]
+        default = cls()
+        for name, field in fields.items():
+            key = field.metadata['key']
+            assert getattr(default, name) == SCHEMA[key].default
+        with pytest.raises(dataclasses.FrozenInstanceError):
+            default.__setattr__(own[0].split('.', 1)[1], None)
+
+
+def test_config_sections_are_the_section_dataclasses():
+    """cfg.<section> is an instance of its class holding the configured values."""
+    cfg = load_config(overrides={'scenario.altitude_m': 7, 'harvest.model': 'nonlinear',
+                                 'scenario.start_xy_m': [1, 2]})
+    assert isinstance(cfg.scenario, SECTION_CLASSES['scenario'])
+    assert cfg.scenario == SECTION_CLASSES['scenario'].from_config(cfg)
+    assert (cfg.scenario.altitude_m, cfg.harvest.model) == (7.0, 'nonlinear')
+    assert cfg.scenario.start_xy_m == [1.0, 2.0]
+    assert pickle.loads(pickle.dumps(cfg.harvest)) == cfg.harvest
+    with pytest.raises(AttributeError, match=r'^scenario\.altitude is not a configuration key$'):
+        cfg.scenario.altitude
+    with pytest.raises(AttributeError):
+        cfg.nosuchsection
+
+
+def test_solver_options_is_the_solver_section():
+    """The generated solver section is SolverOptions (plus benchmark.fixed_path)."""
+    assert SolverOptions is SECTION_CLASSES['solver']
+    keys = SolverOptions.keys()
+    assert list(keys.values()) == [k for k in SCHEMA if k.startswith('solver.')] + [
+        'benchmark.fixed_path']
+    assert SolverOptions() == load_config().solver
+    assert SolverOptions(method='bcd', patience=4).method == 'bcd'
+
+
+def test_a_key_added_to_the_schema_appears_in_its_section_class(monkeypatch):
+    """No hand copy: section_class() builds the fields from SCHEMA, new sections included."""
+    monkeypatch.setitem(SCHEMA, 'harvest.toy_gain', Field('float', 2.5, 'a toy key', '',
+                                                          low=0.0))
+    monkeypatch.setitem(SCHEMA, 'toy_fleet.size', Field('int', 3, 'a toy section', '',
+                                                        low=1))
+    monkeypatch.setitem(SCHEMA, 'toy_fleet.home_xy_m', Field('xy', [1.0, 2.0], 'a list', 'm'))
+    harvest = section_class('harvest')
+    assert harvest().toy_gain == 2.5 and harvest.keys()['toy_gain'] == 'harvest.toy_gain'
+    fleet = section_class('toy_fleet')
+    assert fleet.__name__ == 'ToyFleetSection' and fleet().size == 3
+    first, second = fleet(), fleet()
+    first.home_xy_m[0] = 9.0          # list defaults are fresh copies
+    assert second.home_xy_m == [1.0, 2.0] and SCHEMA['toy_fleet.home_xy_m'].default[0] == 1.0
+    monkeypatch.setitem(SCHEMA, 'toy_fleet.class', Field('int', 1, 'a keyword', ''))
+    with pytest.raises(ValueError, match='toy_fleet.class cannot be a field'):
+        section_class('toy_fleet')
+    with pytest.raises(ValueError, match='no key'):
+        section_class('nosuchsection')
+
+
+def test_a_schema_default_outside_its_range_fails_at_import(monkeypatch):
+    """A schema edit whose default does not validate is refused, naming the key."""
+    monkeypatch.setitem(SCHEMA, 'cache.sigma', Field('float', 2.0, 'bad', '', low=0.0,
+                                                     high=1.0))
+    with pytest.raises(ConfigError, match=r'cache\.sigma must be'):
+        config._check_defaults()
+    monkeypatch.setitem(SCHEMA, 'cache.sigma', Field('float', 1, 'an int', '', low=0.0))
+    with pytest.raises(ValueError, match='schema default of cache.sigma'):
+        config._check_defaults()

@@ -1,14 +1,15 @@
 """System model (Sec. II): Lemma 1 rates, harvesting (eq. 7), energy causality, fading."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from uavbc_ros.core.config import Config, load_config
-from uavbc_ros.core.model import (downlink_rate_bps, energy_margin_j, harvest_power_w,
-                                  rician_power_gain, Scenario, straight_line, uplink_rate_bps,
-                                  via_point)
+from uavbc_ros.core.config import Config, ConfigError, load_config, SCHEMA, SECTION_CLASSES
+from uavbc_ros.core.model import (downlink_rate_bps, energy_margin_j, FLAT_KEYS,
+                                  harvest_power_w, rician_power_gain, Scenario, straight_line,
+                                  uplink_rate_bps, via_point)
 
 
 def scenario(**sets):
@@ -107,3 +108,75 @@ def test_slot_distances_keep_the_module_functions_values():
             assert np.array_equal(d2.downlink_snr(eta), model.downlink_snr(sc, q, eta))
             assert np.array_equal(model.downlink_snr_at(sc, q, eta, (d2s, d2d)),
                                   model.downlink_snr(sc, q, eta))
+
+
+# --- Scenario composed of the configuration sections ----------------------------------------
+MODEL_SECTIONS = ('scenario', 'radio', 'backscatter', 'harvest', 'cache', 'buffer')
+
+
+def _other_value(key):
+    """Return a valid value of ``key`` other than its default, and the config with it."""
+    field = SCHEMA[key]
+    default = field.default
+    if field.kind == 'bool':
+        candidates = [not default]
+    elif field.choices:
+        candidates = [c for c in field.choices if c != default]
+    elif field.kind == 'xy':
+        candidates = [[default[0] + 1.0, default[1] - 2.0]]
+    else:
+        candidates = [default * 0.5, default * 2, default + 1, 0.25, 1]
+    for value in candidates:
+        try:
+            cfg = load_config(overrides={key: value})
+        except ConfigError:
+            continue
+        if cfg.get(key) != default:
+            return value, cfg
+    raise AssertionError('no other valid value for ' + key)  # pragma: no cover
+
+
+@pytest.mark.parametrize('key', [k for k in SCHEMA if k.split('.')[0] in MODEL_SECTIONS])
+def test_every_model_key_reaches_the_scenario_through_its_section(key):
+    """No hand copy: Scenario.from_config holds each key of the model sections as set."""
+    value, cfg = _other_value(key)
+    section, name = key.split('.', 1)
+    sc = Scenario.from_config(cfg)
+    assert getattr(getattr(sc, section), name) == cfg.get(key)
+    assert getattr(sc, section) == SECTION_CLASSES[section].from_config(cfg)
+    flat = [n for n, k in FLAT_KEYS.items() if k == key]
+    for attribute in flat:
+        assert np.array_equal(getattr(sc, attribute), cfg.get(key))
+
+
+def test_scenario_flat_names_and_derived_values():
+    """The flat names read their keys; the SI values are derived as in eqs. 5 and Lemma 1."""
+    assert set(FLAT_KEYS.values()) <= set(SCHEMA)
+    assert {f.name for f in dataclasses.fields(Scenario)} >= set(MODEL_SECTIONS)
+    sc = scenario(**{'radio.ref_gain_db': -40, 'radio.noise_power_dbw': -100,
+                     'scenario.duration_s': 20, 'scenario.slot_s': 0.25})
+    assert sc.num_slots == 80 and sc.duration_s == 20.0
+    assert sc.ref_gain == 10.0 ** (-40 / 10.0) and sc.noise_power_w == 10.0 ** (-100 / 10.0)
+    assert sc.uplink_noise_w == sc.noise_power_w
+    assert scenario(**{'radio.uplink_noise_normalised': False}).uplink_noise_w == 1.0
+    assert sc.source_xy_m.dtype == float and sc.source_xy_m.shape == (2,)
+    assert (sc.harvest_model, sc.max_harvest_w, sc.beta_per_w, sc.nu_w) == (
+        sc.harvest.model, sc.harvest.max_power_w, sc.harvest.beta, sc.harvest.nu)
+    assert Scenario() == Scenario.from_config(load_config())
+
+
+def test_scenario_replace_changes_the_key_of_a_flat_name():
+    """replace() takes flat names, fields and whole sections; the original is unchanged."""
+    sc = scenario()
+    moved = sc.replace(start_xy_m=np.array([1.5, -2.0]), sigma=0.0, num_slots=12,
+                       harvest_model='toy', cache_credit_bits=3.0)
+    assert moved.scenario.start_xy_m == [1.5, -2.0] and moved.start_xy_m.tolist() == [1.5, -2.0]
+    assert (moved.cache.sigma, moved.num_slots, moved.harvest.model) == (0.0, 12, 'toy')
+    assert moved.cache_credit_bits == 3.0 and moved.slot_s == sc.slot_s
+    assert (sc.cache.sigma, sc.num_slots, sc.start_xy_m.tolist()) == (0.5, 200, [0.0, 10.0])
+    radio = dataclasses.replace(sc.radio, source_power_w=1.0)
+    assert sc.replace(radio=radio).source_power_w == 1.0
+    with pytest.raises(TypeError):
+        sc.replace(radio=radio, bandwidth_hz=2.0)
+    with pytest.raises(TypeError):
+        sc.replace(ref_gain=1.0)          # derived: change radio.ref_gain_db

@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import array
 import dataclasses
+import functools
+import keyword
 import math
 import os
 from pathlib import Path
 import reprlib
 import stat
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import yaml
 
@@ -362,21 +364,112 @@ def _check_range(key: str, field: Field, number: float, raw: Any) -> None:
                                                          short_repr(raw)))
 
 
-@dataclasses.dataclass(frozen=True)
 class Section:
-    """Read-only attribute view of one config section (``cfg.scenario.altitude_m``)."""
+    """Base of the section dataclasses: one frozen dataclass per section of :data:`SCHEMA`.
 
-    name: str
-    values: Mapping[str, Any]
+    :func:`section_class` generates each subclass from the schema: one field per key of the
+    section, named as the key without its section (``altitude_m`` for
+    ``scenario.altitude_m``), with the schema default and the dotted key in the field's
+    ``metadata['key']``.  ``cfg.<section>`` is an instance (``cfg.scenario.altitude_m``),
+    :class:`SolverOptions` is the ``solver`` section and the planning problem
+    (:class:`.model.Scenario`) is composed of the model sections.  Construction does not
+    validate: a :class:`Config` validates its values, and code may build a section with
+    values outside the schema (a toy model in a test).
+    """
+
+    #: name of the section (``scenario``, ``radio``, ...)
+    section: ClassVar[str] = ''
+
+    @classmethod
+    def from_config(cls, cfg: 'Config') -> 'Section':
+        """Return the values of ``cfg`` for the keys of this section (copies)."""
+        return cls(**{f.name: cfg.get(f.metadata['key']) for f in dataclasses.fields(cls)})
+
+    @classmethod
+    def keys(cls) -> dict[str, str]:
+        """``{field name: dotted configuration key}`` of this section's fields."""
+        return {f.name: f.metadata['key'] for f in dataclasses.fields(cls)}
 
     def __getattr__(self, item: str) -> Any:
-        if item.startswith('__') or item in ('name', 'values'):
-            raise AttributeError(item)  # copy / pickle probes, or a half-built instance
-        try:
-            return self.values[item]
-        except KeyError:
-            raise AttributeError('{}.{} is not a configuration key'.format(
-                self.name, item)) from None
+        # only reached when the attribute does not exist
+        if item.startswith('__'):
+            raise AttributeError(item)      # copy / pickle probes
+        raise AttributeError('{}.{} is not a configuration key'.format(self.section, item))
+
+
+#: Python type of the values of each :attr:`Field.kind`.
+KIND_TYPES: dict[str, Any] = {'float': float, 'int': int, 'bool': bool, 'str': str,
+                              'xy': list[float]}
+#: Keys of other sections that a section class carries as well: the planner's options
+#: (:class:`SolverOptions`, the ``solver`` section) include the path of the
+#: fixed-trajectory benchmark, whose key is ``benchmark.fixed_path``.
+SECTION_EXTRA_KEYS: dict[str, tuple[str, ...]] = {'solver': ('benchmark.fixed_path',)}
+#: Class names other than ``<Section>Section``.
+SECTION_CLASS_NAMES: dict[str, str] = {'solver': 'SolverOptions'}
+
+
+def section_class(section: str) -> type:
+    """Generate the frozen dataclass of ``section`` from :data:`SCHEMA`.
+
+    One field per key of the section (in schema order), then the keys of
+    :data:`SECTION_EXTRA_KEYS`; each field has the type of its kind (:data:`KIND_TYPES`),
+    the schema default (a fresh copy for lists) and ``metadata = {'key': dotted key}``.
+
+    Raises
+    ------
+    ValueError
+        when the section has no key, or two keys would give the same field name or a name
+        that is not a Python identifier (a schema edit that cannot become a dataclass).
+
+    """
+    keys = [k for k in SCHEMA if k.split('.', 1)[0] == section]
+    if not keys:
+        raise ValueError('configuration section {!r} has no key'.format(section))
+    keys += SECTION_EXTRA_KEYS.get(section, ())
+    fields, lines = [], []
+    for key in keys:
+        name, entry = key.split('.', 1)[1], SCHEMA[key]
+        if not name.isidentifier() or keyword.iskeyword(name) or \
+                any(name == f[0] for f in fields):
+            raise ValueError('configuration key {} cannot be a field of the {} section '
+                             'class'.format(key, section))
+        meta = {'key': key}
+        if isinstance(entry.default, list):
+            spec = dataclasses.field(default_factory=functools.partial(_copy, entry.default),
+                                     metadata=meta)
+        else:
+            spec = dataclasses.field(default=entry.default, metadata=meta)
+        fields.append((name, KIND_TYPES.get(entry.kind, Any), spec))
+        lines.append('{}{}: {}'.format(name, ' [{}]'.format(entry.unit) if entry.unit else '',
+                                       entry.description))
+    name = SECTION_CLASS_NAMES.get(section,
+                                   ''.join(p.title() for p in section.split('_')) + 'Section')
+    doc = 'The ``{}`` keys of the configuration (generated from the schema).\n\n{}'.format(
+        section, '\n'.join(lines))
+    cls = dataclasses.make_dataclass(name, fields, bases=(Section,), frozen=True,
+                                     namespace={'section': section, '__doc__': doc})
+    cls.__module__ = __name__       # picklable: the class is a global of this module
+    return cls
+
+
+def _check_defaults() -> None:
+    """Every schema default is a valid value of its key, of the type validation returns."""
+    for key, entry in SCHEMA.items():
+        value = coerce_value(key, entry.default)
+        if value != entry.default or type(value) is not type(entry.default):
+            raise ValueError('schema default of {} is {!r}, validated it is {!r}'.format(
+                key, entry.default, value))
+
+
+_check_defaults()
+#: ``{section: its dataclass}`` for every section of :data:`SCHEMA`; each class is also a
+#: global of this module under its name (``ScenarioSection``, ``RadioSection``, ...).
+SECTION_CLASSES: dict[str, type] = {section: section_class(section) for section in SECTIONS}
+globals().update({cls.__name__: cls for cls in SECTION_CLASSES.values()})
+#: Options of the planner: the ``solver`` section, plus ``fixed_path``
+#: (``benchmark.fixed_path``).  Its defaults are the schema's, so ``Planner().plan(sc)``
+#: runs the same algorithm as ``uavbc plan`` on the default configuration.
+SolverOptions = SECTION_CLASSES['solver']
 
 
 class Config:
@@ -395,11 +488,10 @@ class Config:
         raise AttributeError('Config is immutable; use replace()')
 
     def __getattr__(self, section: str) -> Section:
-        if section.startswith('_') or section not in SECTIONS:
+        cls = SECTION_CLASSES.get(section)
+        if cls is None:
             raise AttributeError(section)
-        prefix = section + '.'
-        return Section(section, {k[len(prefix):]: v for k, v in self._flat.items()
-                                 if k.startswith(prefix)})
+        return cls.from_config(self)
 
     def __eq__(self, other: object) -> bool:
         return isinstance(other, Config) and self._flat == other._flat

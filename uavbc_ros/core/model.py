@@ -13,94 +13,120 @@ Conventions (see ``docs/model.md``):
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
-from .config import Config
+from .config import (BackscatterSection, BufferSection, CacheSection, Config, HarvestSection,
+                     RadioSection, ScenarioSection, SCHEMA, SECTION_CLASSES)
 
 #: Euler-Mascheroni constant E of Lemma 1 / eq. (A5).
 EULER_GAMMA = 0.5772156649015329
 
 
+#: Flat attribute names of :class:`Scenario` that read one configuration key unchanged
+#: (``sc.slot_s`` is ``sc.scenario.slot_s``).  A key added to the schema needs no entry:
+#: it is read through its section (``sc.harvest.<key>``).
+FLAT_KEYS: dict[str, str] = {
+    'source_xy_m': 'scenario.source_xy_m', 'destination_xy_m': 'scenario.destination_xy_m',
+    'start_xy_m': 'scenario.start_xy_m', 'end_xy_m': 'scenario.end_xy_m',
+    'altitude_m': 'scenario.altitude_m', 'slot_s': 'scenario.slot_s',
+    'max_speed_mps': 'scenario.max_speed_mps', 'max_accel_mps2': 'scenario.max_accel_mps2',
+    'source_power_w': 'radio.source_power_w', 'bandwidth_hz': 'radio.bandwidth_hz',
+    'path_loss_exponent': 'radio.path_loss_exponent',
+    'eta_max': 'backscatter.eta_max', 'circuit_power_w': 'backscatter.circuit_power_w',
+    'harvest_model': 'harvest.model', 'efficiency': 'harvest.efficiency',
+    'max_harvest_w': 'harvest.max_power_w', 'beta_per_w': 'harvest.beta',
+    'nu_w': 'harvest.nu',
+    'sigma': 'cache.sigma', 'demand_bits': 'cache.demand_bits',
+    'initial_energy_j': 'buffer.initial_energy_j', 'capacity_j': 'buffer.capacity_j',
+}
+
+
 @dataclasses.dataclass(frozen=True)
 class Scenario:
-    """Numeric parameters of one planning problem, derived from a :class:`Config`.
+    """Numeric parameters of one planning problem, composed of configuration sections.
 
-    Attributes carry SI units in their names.  ``theta`` is Theta = e^{-E} omega_0^2 /
-    sigma_d^2 of Lemma 1.  ``uplink_noise_w`` is the noise the uplink SNR is divided by
-    (sigma_d^2, or 1 when the paper is taken literally, docs/model.md D1).
-    ``cache_credit_bits`` replaces sigma S in (P1:b) when replanning mid-mission (None: use
-    sigma S).  ``max_accel_mps2`` is a_max (0: unlimited, the paper's problem) and
-    ``before_xy_m`` the virtual position q_{-1} one slot before q_0 that carries the
-    velocity the UB has at the start (None: at rest, q_{-1} = q_0; docs/model.md D11).
+    The fields ``scenario``, ``radio``, ``backscatter``, ``harvest``, ``cache`` and
+    ``buffer`` are the section dataclasses of :mod:`.config`, generated from its schema
+    and holding the values as configured; :meth:`from_config` takes them from a
+    :class:`Config`.  The flat names of :data:`FLAT_KEYS` read one key each (``sc.slot_s``
+    is ``sc.scenario.slot_s``, ``sc.max_accel_mps2`` is a_max with 0 unlimited as in the
+    paper; positions are float arrays of shape (2,)).  The SI values of the model are
+    derived: ``ref_gain`` omega_0, ``noise_power_w`` sigma_d^2, ``uplink_noise_w`` the
+    noise the uplink SNR is divided by (sigma_d^2, or 1 when the paper is taken literally,
+    docs/model.md D1) and ``theta`` Theta = e^{-E} omega_0^2 / sigma_d^2 of Lemma 1.  An
+    instance is frozen, so the flat and derived values are computed once, when first read.
+
+    The other fields are the state of the problem rather than configuration:
+    ``num_slots`` is the horizon N (default T / delta_t of the ``scenario`` section; a
+    replan plans fewer slots), ``cache_credit_bits`` replaces sigma S in (P1:b) when
+    replanning mid-mission (None: use sigma S), and ``before_xy_m`` the virtual position
+    q_{-1} one slot before q_0 that carries the velocity the UB has at the start (None: at
+    rest, q_{-1} = q_0; docs/model.md D11).
     """
 
-    source_xy_m: np.ndarray
-    destination_xy_m: np.ndarray
-    start_xy_m: np.ndarray
-    end_xy_m: np.ndarray
-    altitude_m: float
-    slot_s: float
-    num_slots: int
-    max_speed_mps: float
-    source_power_w: float
-    ref_gain: float
-    noise_power_w: float
-    uplink_noise_w: float
-    bandwidth_hz: float
-    path_loss_exponent: float
-    eta_max: float
-    circuit_power_w: float
-    harvest_model: str
-    efficiency: float
-    max_harvest_w: float
-    beta_per_w: float
-    nu_w: float
-    sigma: float
-    demand_bits: float
-    initial_energy_j: float
-    capacity_j: float
+    scenario: ScenarioSection = dataclasses.field(default_factory=ScenarioSection)
+    radio: RadioSection = dataclasses.field(default_factory=RadioSection)
+    backscatter: BackscatterSection = dataclasses.field(default_factory=BackscatterSection)
+    harvest: HarvestSection = dataclasses.field(default_factory=HarvestSection)
+    cache: CacheSection = dataclasses.field(default_factory=CacheSection)
+    buffer: BufferSection = dataclasses.field(default_factory=BufferSection)
+    num_slots: int | None = None
     cache_credit_bits: float | None = None
-    max_accel_mps2: float = 0.0
     before_xy_m: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.num_slots is None:
+            object.__setattr__(self, 'num_slots', int(round(
+                self.scenario.duration_s / self.scenario.slot_s)))
 
     @classmethod
     def from_config(cls, cfg: Config) -> 'Scenario':
         """Build from a validated configuration."""
-        noise_w = 10.0 ** (cfg.radio.noise_power_dbw / 10.0)
-        return cls(
-            source_xy_m=np.asarray(cfg.scenario.source_xy_m, dtype=float),
-            destination_xy_m=np.asarray(cfg.scenario.destination_xy_m, dtype=float),
-            start_xy_m=np.asarray(cfg.scenario.start_xy_m, dtype=float),
-            end_xy_m=np.asarray(cfg.scenario.end_xy_m, dtype=float),
-            altitude_m=float(cfg.scenario.altitude_m),
-            slot_s=float(cfg.scenario.slot_s),
-            num_slots=cfg.num_slots,
-            max_speed_mps=float(cfg.scenario.max_speed_mps),
-            source_power_w=float(cfg.radio.source_power_w),
-            ref_gain=10.0 ** (cfg.radio.ref_gain_db / 10.0),
-            noise_power_w=noise_w,
-            uplink_noise_w=noise_w if cfg.radio.uplink_noise_normalised else 1.0,
-            bandwidth_hz=float(cfg.radio.bandwidth_hz),
-            path_loss_exponent=float(cfg.radio.path_loss_exponent),
-            eta_max=float(cfg.backscatter.eta_max),
-            circuit_power_w=float(cfg.backscatter.circuit_power_w),
-            harvest_model=cfg.harvest.model,
-            efficiency=float(cfg.harvest.efficiency),
-            max_harvest_w=float(cfg.harvest.max_power_w),
-            beta_per_w=float(cfg.harvest.beta),
-            nu_w=float(cfg.harvest.nu),
-            sigma=float(cfg.cache.sigma),
-            demand_bits=float(cfg.cache.demand_bits),
-            initial_energy_j=float(cfg.buffer.initial_energy_j),
-            capacity_j=float(cfg.buffer.capacity_j),
-            max_accel_mps2=float(cfg.scenario.max_accel_mps2),
-        )
+        return cls(num_slots=cfg.num_slots, **{
+            name: section.from_config(cfg) for name, section in _SECTION_FIELDS.items()})
 
     def replace(self, **changes) -> 'Scenario':
-        """Copy with some fields changed (used for replanning and benchmark schemes)."""
-        return dataclasses.replace(self, **changes)
+        """Copy with some fields changed (used for replanning and benchmark schemes).
+
+        ``changes`` may name fields (``num_slots``, ``cache_credit_bits``, a whole section)
+        or the flat names of :data:`FLAT_KEYS` (``sigma=0.0``, ``start_xy_m=q``), which
+        change the key of their section.
+        """
+        fields: dict = {}
+        sections: dict[str, dict] = {}
+        for name, value in changes.items():
+            key = FLAT_KEYS.get(name)
+            if key is None:
+                fields[name] = value
+                continue
+            section, field = key.split('.', 1)
+            if SCHEMA[key].kind == 'xy':
+                value = [float(v) for v in value]
+            sections.setdefault(section, {})[field] = value
+        for section, values in sections.items():
+            if section in fields:
+                raise TypeError('replace() got the {} section and {}'.format(
+                    section, ', '.join(values)))
+            fields[section] = dataclasses.replace(getattr(self, section), **values)
+        return dataclasses.replace(self, **fields)
+
+    @functools.cached_property
+    def ref_gain(self) -> float:
+        """Channel power gain omega_0 at 1 m (``radio.ref_gain_db`` as a ratio)."""
+        return 10.0 ** (self.radio.ref_gain_db / 10.0)
+
+    @functools.cached_property
+    def noise_power_w(self) -> float:
+        """Noise power sigma_d^2 at the destination (``radio.noise_power_dbw`` in W)."""
+        return 10.0 ** (self.radio.noise_power_dbw / 10.0)
+
+    @functools.cached_property
+    def uplink_noise_w(self) -> float:
+        """Noise the uplink SNR is divided by: sigma_d^2, or 1 (docs/model.md D1)."""
+        return self.noise_power_w if self.radio.uplink_noise_normalised else 1.0
 
     @property
     def duration_s(self) -> float:
@@ -136,6 +162,32 @@ class Scenario:
     def cache_budget_bits(self) -> float:
         """Right-hand side term of (P1:b): sigma S, or the replanning credit."""
         return self.cached_bits if self.cache_credit_bits is None else self.cache_credit_bits
+
+
+#: Scenario fields that are configuration sections, with their classes.
+_SECTION_FIELDS = {f.name: SECTION_CLASSES[f.name] for f in dataclasses.fields(Scenario)
+                   if f.name in SECTION_CLASSES}
+
+
+def _flat_attribute(name: str, key: str) -> functools.cached_property:
+    """Attribute ``name`` of Scenario reading configuration key ``key`` (kept once read)."""
+    section, field = key.split('.', 1)
+    if SCHEMA[key].kind == 'xy':
+        def value(self: Scenario) -> np.ndarray:
+            return np.asarray(getattr(getattr(self, section), field), dtype=float)
+        value.__doc__ = '``{}`` as a float array of shape (2,).'.format(key)
+    else:
+        def value(self: Scenario):
+            return getattr(getattr(self, section), field)
+        value.__doc__ = '``{}``.'.format(key)
+    attribute = functools.cached_property(value)
+    attribute.__set_name__(Scenario, name)
+    return attribute
+
+
+for _name, _key in FLAT_KEYS.items():
+    setattr(Scenario, _name, _flat_attribute(_name, _key))
+del _name, _key
 
 
 # --- geometry (eq. 3) and large-scale fading (eq. 5) -------------------------------------

@@ -31,7 +31,7 @@ import numpy as np
 from .acceleration import max_reach_m, min_accel_mps2, mode as accel_mode, project_path
 from .bcd_run import BcdRun, FIXED_TAU  # noqa: F401  (FIXED_TAU re-exported)
 from .cancel import CancelToken
-from .config import Config, ConfigError, SCHEMA
+from .config import Config, ConfigError, SolverOptions  # noqa: F401  (the solver section)
 from .errors import SubproblemError
 from .eta_step import eta_closed_form, eta_exact
 from .evaluate import evaluate_plan, PlanEvaluation
@@ -46,41 +46,6 @@ from .trajectory_step import caching_implied, DirectTrajectoryStep
 #: Backends that assemble the steps directly (thread-safe, GIL released while solving):
 #: the slot-structured solver (with Clarabel as its fallback) and Clarabel alone.
 DIRECT_BACKENDS = ('slot_ipm', 'clarabel')
-
-
-def _from_schema(key: str):
-    """Dataclass field whose default is the schema default of configuration key ``key``."""
-    return dataclasses.field(default=SCHEMA[key].default, metadata={'key': key})
-
-
-@dataclasses.dataclass(frozen=True)
-class SolverOptions:
-    """Options of the BCD: the ``solver.*`` configuration keys (and ``benchmark.fixed_path``).
-
-    Each field's default *is* the schema default of its key (:data:`.config.SCHEMA`), so
-    ``Planner().plan(sc)`` runs the same algorithm as ``uavbc plan`` on the default
-    configuration; there is no second set of defaults.
-    """
-
-    tolerance: float = _from_schema('solver.tolerance')
-    max_iterations: int = _from_schema('solver.max_iterations')
-    tau_method: str = _from_schema('solver.tau_method')
-    eta_method: str = _from_schema('solver.eta_method')
-    initial_trajectory: str = _from_schema('solver.initial_trajectory')
-    method: str = _from_schema('solver.method')
-    backend: str = _from_schema('solver.backend')
-    trust_region_m: float = _from_schema('solver.trust_region_m')
-    time_limit_s: float = _from_schema('solver.time_limit_s')
-    patience: int = _from_schema('solver.patience')
-    converged_tolerance: float = _from_schema('solver.converged_tolerance')
-    threads: int = _from_schema('solver.threads')
-    warm_start: bool = _from_schema('solver.warm_start')
-    fixed_path: str = _from_schema('benchmark.fixed_path')
-
-    @classmethod
-    def from_config(cls, cfg: Config) -> 'SolverOptions':
-        """Options from the keys of ``cfg`` named in each field's metadata."""
-        return cls(**{f.name: cfg.get(f.metadata['key']) for f in dataclasses.fields(cls)})
 
 
 class _StepCache:
