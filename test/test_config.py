@@ -638,3 +638,10 @@ def test_a_schema_default_outside_its_range_fails_at_import(monkeypatch):
     monkeypatch.setitem(SCHEMA, 'cache.sigma', Field('float', 1, 'an int', '', low=0.0))
     with pytest.raises(ValueError, match='schema default of cache.sigma'):
         config._check_defaults()
+
+
+def test_a_section_named_as_a_config_attribute_is_refused(monkeypatch):
+    """cfg.<section> must reach the section: a section called ``flat`` fails at import."""
+    monkeypatch.setattr(config, 'SECTIONS', config.SECTIONS + ('flat',))
+    with pytest.raises(ValueError, match='attributes of Config: flat'):
+        config._check_section_names()

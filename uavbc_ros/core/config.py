@@ -9,6 +9,10 @@ The defaults are the values of Sec. V of the paper (Tran et al., arXiv 2011.0795
 modelling decisions of docs/model.md for what the paper leaves open (path-loss exponent 2,
 caching coefficient 0.5, demand 2 Mbit, T = 100 s).
 
+Each section of the schema becomes a frozen dataclass with one field per key
+(:func:`section_class`): ``cfg.scenario`` is a ``ScenarioSection``, :class:`SolverOptions`
+is the ``solver`` section, and :class:`.model.Scenario` is composed of the model sections.
+
 Validation never raises anything but :class:`ConfigError`, whose message names the key and
 the allowed range, e.g. ``scenario.altitude_m must be > 0, got -3``.
 """
@@ -475,7 +479,8 @@ SolverOptions = SECTION_CLASSES['solver']
 class Config:
     """A complete, validated configuration (every key of :data:`SCHEMA` present).
 
-    Build with :func:`load_config` or :meth:`Config.from_flat`.  Attribute access per section:
+    Build with :func:`load_config` or :meth:`Config.from_flat`.  ``cfg.<section>`` is the
+    section's dataclass (:data:`SECTION_CLASSES`) holding a copy of its values:
     ``cfg.scenario.altitude_m``.  Instances are immutable; :meth:`replace` returns a copy.
     """
 
@@ -577,6 +582,17 @@ class Config:
         if initial > capacity:
             raise ConfigError('buffer.initial_energy_j must be <= buffer.capacity_j = {:g} J, '
                               'got {:g}'.format(capacity, initial))
+
+
+def _check_section_names() -> None:
+    """No section is named as an attribute of Config (``cfg.<section>`` would not reach it)."""
+    shadowed = [section for section in SECTIONS if hasattr(Config, section)]
+    if shadowed:
+        raise ValueError('configuration sections named as attributes of Config: {}'.format(
+            ', '.join(shadowed)))
+
+
+_check_section_names()
 
 
 def _flatten(data: Any, source: str) -> dict[str, Any]:
