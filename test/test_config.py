@@ -606,6 +606,8 @@ def test_solver_options_is_the_solver_section():
         'benchmark.fixed_path']
     assert SolverOptions() == load_config().solver
     assert SolverOptions(method='bcd', patience=4).method == 'bcd'
+    with pytest.raises(TypeError):
+        SolverOptions(1e-3)     # keywords only: a new schema key would shift positions
 
 
 def test_a_key_added_to_the_schema_appears_in_its_section_class(monkeypatch):

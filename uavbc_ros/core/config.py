@@ -418,6 +418,7 @@ def section_class(section: str) -> type:
     One field per key of the section (in schema order), then the keys of
     :data:`SECTION_EXTRA_KEYS`; each field has the type of its kind (:data:`KIND_TYPES`),
     the schema default (a fresh copy for lists) and ``metadata = {'key': dotted key}``.
+    The constructor takes keywords only.
 
     Raises
     ------
@@ -450,7 +451,9 @@ def section_class(section: str) -> type:
                                    ''.join(p.title() for p in section.split('_')) + 'Section')
     doc = 'The ``{}`` keys of the configuration (generated from the schema).\n\n{}'.format(
         section, '\n'.join(lines))
+    # keyword-only: a key added to the schema would shift positional arguments
     cls = dataclasses.make_dataclass(name, fields, bases=(Section,), frozen=True,
+                                     kw_only=True,
                                      namespace={'section': section, '__doc__': doc})
     cls.__module__ = __name__       # picklable: the class is a global of this module
     return cls

@@ -44,7 +44,7 @@ FLAT_KEYS: dict[str, str] = {
 }
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class Scenario:
     """Numeric parameters of one planning problem, composed of configuration sections.
 
