@@ -5,14 +5,16 @@
  * quadratically constrained programs whose variables come in slots n = 0..N (k per slot)
  * and whose constraints couple at most two neighbouring slots; slot_ipm.h states the
  * program and the API (dims, settings, a workspace made once per size, solve, status,
- * info).  The speed limit is eq. 1, the fixed end points eq. 2.
+ * info).  The speed limit is eq. 1, the fixed end points eq. 2; the acceleration limit
+ * (docs/model.md D11) is the neighbour difference of per-slot velocity variables.
  *
  * Method: infeasible-start primal-dual interior point with slacks (g(x) + s = 0, s, lam > 0)
  * and Mehrotra's predictor-corrector.  The Newton system, reduced to (dx, dy), is block
- * tridiagonal with blocks [x_n, y_n] of size k + 1 and quasi-definite, so it is factorised
+ * tridiagonal with blocks [x_n, y_n] of size k + neq and quasi-definite, so it is factorised
  * by a block LDL' recursion over the slots without pivoting: O(N k^3) per iteration
  * instead of a general sparse factorisation.  The couplings between neighbouring blocks
- * only involve the speed variables and the energy state, which the recursion exploits.
+ * only involve the speed (or velocity) variables, the energy state and the variables of
+ * the equality rows, which the recursion exploits.
  *
  * Plain C99, no Python API: loaded with ctypes (uavbc_ros/core/slot_ipm.py).
  */
@@ -297,9 +299,13 @@ typedef struct {
                                          kkt_matvec_##NAME};
 
 /* joint step: k = 6 without an equality row, couplings in 3 columns and 5 rows;
- * trajectory step: k = 4 with the equality row (b = 5), 3 columns and 3 rows */
+ * trajectory step: k = 4 with the equality row (b = 5), 3 columns and 3 rows; with the
+ * acceleration limit (two slots per block): joint b = 12, 5 columns, 7 rows, trajectory
+ * k = 8 with two equality rows (b = 10), 5 columns and 6 rows */
 KKT_VARIANT(joint, 6, 6, 3, 5)
 KKT_VARIANT(trajectory, 5, 4, 3, 3)
+KKT_VARIANT(joint_accel, 12, 12, 5, 7)
+KKT_VARIANT(trajectory_accel, 10, 8, 5, 6)
 KKT_VARIANT(any, K->b, K->nx, K->ncpl, K->nrow)
 
 static const kkt_ops_t *kkt_variant(const kkt_t *K)
@@ -308,16 +314,21 @@ static const kkt_ops_t *kkt_variant(const kkt_t *K)
         return &KKT_joint;
     if (K->b == 5 && K->nx == 4 && K->ncpl == 3 && K->nrow == 3)
         return &KKT_trajectory;
+    if (K->b == 12 && K->nx == 12 && K->ncpl == 5 && K->nrow == 7)
+        return &KKT_joint_accel;
+    if (K->b == 10 && K->nx == 8 && K->ncpl == 5 && K->nrow == 6)
+        return &KKT_trajectory_accel;
     return &KKT_any;
 }
 
 /* Structural nonzeros of one program: those of each per-slot constraint (union over the
- * slots), of P and of the terms qf in the previous slot's variables. */
+ * slots), of P and of the terms qf, qg in the previous slot's variables. */
 typedef struct {
     int nzc[MAXC][MAXB], nnzc[MAXC];       /* variables of constraint i (qa or qd) */
     int nzd[MAXC][2][MAXB], nnzd[MAXC][2]; /* variables of its squares t */
     int nzp[MAXB * MAXB][2], nnzp;         /* entries of P */
-    int nzf[MAXC][MAXB], nnzf[MAXC];       /* variables of x_{n-1} in its qf */
+    int nzf[MAXC][MAXB], nnzf[MAXC];       /* variables of x_{n-1} in its qf or qg */
+    int nzg[MAXC][2][MAXB], nnzg[MAXC][2]; /* variables of x_{n-1} in its squares t (qg) */
     int nact;                              /* active constraints (at least 1) */
 } pattern_t;
 
@@ -334,7 +345,8 @@ struct slot_qcqp_ws {
     double *s, *lam, *g, *ds, *dl, *dsa, *dla, *rc;
     double *grad;     /* ncon * 4: gradients of the speed constraints (2 used) */
     double *gfull;    /* n1 * m * k: gradients of the per-slot constraints */
-    double *y, *re;   /* n1: equality multipliers and residuals */
+    double *gprev;    /* n1 * m * k: their gradients in x_{n-1} when they have qg */
+    double *y, *re;   /* n1 * neq: equality multipliers and residuals */
     double *rd;       /* n1 * k: dual residual */
     double *xbest;    /* n1 * k: the best iterate */
     double *xstart;   /* n1 * k: the start point, for the cold retry of a warm start */
@@ -348,10 +360,17 @@ struct slot_qcqp_ws {
 
 #define WS_ALIGN 64
 
+/* Gradients of the per-slot constraints in the previous slot's x: qf, or with squares in
+ * x_{n-1} (qg) those eval_constraints computed. */
+static const double *prev_gradients(const slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
+{
+    return qp->qg ? ws->gprev : qp->qf;
+}
+
 static int dims_valid(const slot_qcqp_dims *d)
 {
-    int b = d->k + (d->has_eq ? 1 : 0);
-    if (d->n1 < 1 || d->k < 1 || d->k + 1 > MAXB || d->m < 0 || d->m > MAXC || b > MAXB)
+    if (d->n1 < 1 || d->k < 1 || d->neq < 0 || d->k + d->neq > MAXB || d->m < 0
+        || d->m > MAXC)
         return 0;
     if (d->has_speed && (d->ix < 0 || d->ix >= d->k || d->iy < 0 || d->iy >= d->k
                          || d->ix == d->iy))
@@ -365,20 +384,21 @@ static size_t round_up(size_t v)
 }
 
 /* Sizes in doubles of the workspace arrays, in the order slot_qcqp_ws_create lays them out
- * (ncon 8 times, then grad, gfull, y, re, rd, xbest, xstart, rhs, sol, w, res, D, Bk, S0,
- * Mc); returns the count. */
+ * (ncon 8 times, then grad, gfull, gprev, y, re, rd, xbest, xstart, rhs, sol, w, res, D,
+ * Bk, S0, Mc); returns the count. */
 static int ws_array_sizes(const slot_qcqp_dims *d, size_t *sizes)
 {
-    int b = d->k + (d->has_eq ? 1 : 0);
-    size_t n1 = (size_t)d->n1, k = (size_t)d->k, nb = n1 * b;
+    int b = d->k + d->neq;
+    size_t n1 = (size_t)d->n1, k = (size_t)d->k, nb = n1 * b, neq = (size_t)d->neq;
     size_t ncon = n1 * d->m + (d->has_speed && d->n1 > 1 ? n1 - 1 : 0);
     int c = 0;
     for (int i = 0; i < 8; i++)
         sizes[c++] = ncon;
     sizes[c++] = ncon * 4;
     sizes[c++] = n1 * d->m * k;
-    sizes[c++] = n1;
-    sizes[c++] = n1;
+    sizes[c++] = n1 * d->m * k;
+    sizes[c++] = n1 * neq;
+    sizes[c++] = n1 * neq;
     for (int i = 0; i < 3; i++)
         sizes[c++] = n1 * k;
     for (int i = 0; i < 4; i++)
@@ -422,13 +442,13 @@ slot_qcqp_ws *slot_qcqp_ws_create(const slot_qcqp_dims *dims, void *mem, size_t 
     memset(ws, 0, sizeof(*ws));
     p += round_up(sizeof(*ws));
     ws->dims = *dims;
-    ws->b = dims->k + (dims->has_eq ? 1 : 0);
+    ws->b = dims->k + dims->neq;
     ws->nsp = dims->has_speed && dims->n1 > 1 ? dims->n1 - 1 : 0;
     ws->ncon = dims->n1 * dims->m + ws->nsp;
     ws->nb = (size_t)dims->n1 * ws->b;
     double **arrays[WS_ARRAYS] = {
         &ws->s, &ws->lam, &ws->g, &ws->ds, &ws->dl, &ws->dsa, &ws->dla, &ws->rc,
-        &ws->grad, &ws->gfull, &ws->y, &ws->re, &ws->rd, &ws->xbest, &ws->xstart,
+        &ws->grad, &ws->gfull, &ws->gprev, &ws->y, &ws->re, &ws->rd, &ws->xbest, &ws->xstart,
         &ws->rhs, &ws->sol, &ws->w, &ws->res, &ws->D, &ws->Bk, &ws->S0, &ws->Mc};
     size_t sizes[WS_ARRAYS];
     int count = ws_array_sizes(dims, sizes);
@@ -450,8 +470,9 @@ slot_qcqp_ws *slot_qcqp_ws_create(const slot_qcqp_dims *dims, void *mem, size_t 
 static void analyse_pattern(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
 {
     const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, b = ws->b;
-    const int has_eq = ws->dims.has_eq, ix = ws->dims.ix, iy = ws->dims.iy;
-    const double *qa = qp->qa, *qd = qp->qd, *qf = qp->qf, *P = qp->P, *ef = qp->ef;
+    const int neq = ws->dims.neq, ix = ws->dims.ix, iy = ws->dims.iy;
+    const double *qa = qp->qa, *qd = qp->qd, *qf = qp->qf, *qg = qp->qg, *P = qp->P;
+    const double *ef = qp->ef;
     pattern_t *pt = &ws->pat;
     kkt_t *K = &ws->K;
     pt->nact = ws->nsp;
@@ -483,13 +504,19 @@ static void analyse_pattern(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
             if (nz) { pt->nzp[pt->nnzp][0] = a_; pt->nzp[pt->nnzp][1] = p; pt->nnzp++; }
         }
     for (int i = 0; i < m; i++) {
-        pt->nnzf[i] = 0;
-        for (int p = 0; qf && p < k; p++)
-            for (int n = 1; n < n1; n++)
-                if (qf[((size_t)n * m + i) * k + p] != 0.0) {
-                    pt->nzf[i][pt->nnzf[i]++] = p;
-                    break;
-                }
+        pt->nnzf[i] = pt->nnzg[i][0] = pt->nnzg[i][1] = 0;
+        for (int p = 0; (qf || qg) && p < k; p++) {
+            int in_f = 0, in_g[2] = {0, 0};
+            for (int n = 1; n < n1; n++) {
+                size_t j = (size_t)n * m + i;
+                in_f |= qf && qf[j * k + p] != 0.0;
+                for (int t = 0; qg && t < 2; t++)
+                    in_g[t] |= qg[(j * 2 + t) * k + p] != 0.0;
+            }
+            for (int t = 0; t < 2; t++)
+                if (in_g[t]) pt->nzg[i][t][pt->nnzg[i][t]++] = p;
+            if (in_f || in_g[0] || in_g[1]) pt->nzf[i][pt->nnzf[i]++] = p;
+        }
     }
     /* coupling columns of block n-1 in block n's rows: the speed variables, the variables
      * of x_{n-1} in the equality rows and in the constraints' terms qf */
@@ -500,17 +527,15 @@ static void analyse_pattern(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
         K->cpl[K->ncpl++] = iy;
         in_cpl[ix] = in_cpl[iy] = 1;
     }
-    if (has_eq)
-        for (int i = 0; i < k; i++) {
-            if (in_cpl[i])
-                continue;
-            for (int n = 1; n < n1; n++)
-                if (ef[(size_t)n * k + i] != 0.0) {
-                    K->cpl[K->ncpl++] = i;
-                    in_cpl[i] = 1;
-                    break;
-                }
-        }
+    for (int i = 0; i < k; i++) {
+        if (in_cpl[i])
+            continue;
+        for (size_t r = (size_t)neq; r < (size_t)n1 * neq && !in_cpl[i]; r++)
+            if (ef[r * k + i] != 0.0) {      /* row r % neq of slot r / neq >= 1 */
+                K->cpl[K->ncpl++] = i;
+                in_cpl[i] = 1;
+            }
+    }
     for (int i = 0; i < m; i++)
         for (int u = 0; u < pt->nnzf[i]; u++)
             if (!in_cpl[pt->nzf[i][u]]) {
@@ -522,8 +547,8 @@ static void analyse_pattern(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
     int in_row[MAXB] = {0};
     if (ws->nsp)
         in_row[ix] = in_row[iy] = 1;
-    if (has_eq)
-        in_row[k] = 1;
+    for (int e = 0; e < neq; e++)
+        in_row[k + e] = 1;
     for (int i = 0; i < m; i++)
         if (pt->nnzf[i])
             for (int u = 0; u < pt->nnzc[i]; u++)
@@ -542,6 +567,7 @@ static void eval_constraints(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, cons
     const int ix = ws->dims.ix, iy = ws->dims.iy;
     const pattern_t *pt = &ws->pat;
     const double *qa = qp->qa, *qb = qp->qb, *qf = qp->qf, *qd = qp->qd, *qe = qp->qe;
+    const double *qg = qp->qg;
     const unsigned char *active = qp->active;
     double *g = ws->g, *gfull = ws->gfull, *grad = ws->grad;
     for (int n = 0; n < n1; n++) {
@@ -557,18 +583,30 @@ static void eval_constraints(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, cons
                 v += a[p] * xn[p];
                 gr[p] = a[p];
             }
-            if (n > 0)   /* xn - k: the previous slot's x */
+            if (n > 0 && qf)   /* xn - k: the previous slot's x */
                 for (int u = 0; u < pt->nnzf[i]; u++)
                     v += qf[j * k + pt->nzf[i][u]] * xn[pt->nzf[i][u] - k];
+            /* with squares in x_{n-1}: its gradient gprev = qf + 2 lin qg (else qf itself) */
+            const int prev_sq = qg && n > 0;
+            double *gp = ws->gprev + j * k;
+            if (prev_sq)
+                for (int u = 0; u < pt->nnzf[i]; u++)
+                    gp[pt->nzf[i][u]] = qf ? qf[j * k + pt->nzf[i][u]] : 0.0;
             for (int t = 0; t < 2; t++) {
                 const double *d = qd + (j * 2 + t) * k;
                 const int *nz = pt->nzd[i][t], nnz = pt->nnzd[i][t];
                 double lin = qe[j * 2 + t];
                 for (int u = 0; u < nnz; u++)
                     lin += d[nz[u]] * xn[nz[u]];
+                const double *h = prev_sq ? qg + (j * 2 + t) * k : NULL;
+                const int *nzh = pt->nzg[i][t], nnzh = prev_sq ? pt->nnzg[i][t] : 0;
+                for (int u = 0; u < nnzh; u++)
+                    lin += h[nzh[u]] * xn[nzh[u] - k];
                 v += lin * lin;
                 for (int u = 0; u < nnz; u++)
                     gr[nz[u]] += 2.0 * lin * d[nz[u]];
+                for (int u = 0; u < nnzh; u++)
+                    gp[nzh[u]] += 2.0 * lin * h[nzh[u]];
             }
             g[j] = v;
         }
@@ -623,8 +661,8 @@ static void tolerance_scales(const slot_qcqp_ws *ws, const slot_qcqp_problem *qp
     double ps = 1.0, dsc = 1.0;
     for (int j = 0; j < n1 * m; j++)
         if (qp->active[j] && fabs(qp->qb[j]) + 1.0 > ps) ps = fabs(qp->qb[j]) + 1.0;
-    for (int n = 0; n < n1; n++)
-        if (fabs(qp->eh[n]) + 1.0 > ps) ps = fabs(qp->eh[n]) + 1.0;
+    for (int r = 0; r < n1 * ws->dims.neq; r++)
+        if (fabs(qp->eh[r]) + 1.0 > ps) ps = fabs(qp->eh[r]) + 1.0;
     if (qp->step2 + 1.0 > ps) ps = qp->step2 + 1.0;
     for (size_t i = 0; i < (size_t)n1 * k; i++)
         if (fabs(qp->c[i]) + 1.0 > dsc) dsc = fabs(qp->c[i]) + 1.0;
@@ -637,9 +675,10 @@ static void tolerance_scales(const slot_qcqp_ws *ws, const slot_qcqp_problem *qp
 static residuals_t residuals(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, const double *x)
 {
     const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp;
-    const int has_eq = ws->dims.has_eq, ix = ws->dims.ix, iy = ws->dims.iy;
+    const int neq = ws->dims.neq, ix = ws->dims.ix, iy = ws->dims.iy;
     const pattern_t *pt = &ws->pat;
-    const double *P = qp->P, *c = qp->c, *qf = qp->qf, *ee = qp->ee, *ef = qp->ef;
+    const double *P = qp->P, *c = qp->c, *qf = prev_gradients(ws, qp), *ee = qp->ee;
+    const double *ef = qp->ef;
     const unsigned char *active = qp->active;
     const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
     const double *g = ws->g, *y = ws->y;
@@ -668,16 +707,20 @@ static residuals_t residuals(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, cons
                 for (int u = 0; u < pt->nnzf[i]; u++)
                     r[pt->nzf[i][u] - k] += lam[j] * qf[j * k + pt->nzf[i][u]];
         }
-        if (has_eq) {
-            const double *e = ee + (size_t)n * k;
+        /* equality rows: those of slot n, then the terms of slot n + 1's in x_n */
+        for (int e = 0; e < neq; e++) {
+            const double *er = ee + ((size_t)n * neq + e) * k;
+            const double ye = y[(size_t)n * neq + e];
             for (int p = 0; p < k; p++)
-                r[p] += e[p] * y[n];
-            if (n + 1 < n1) {
-                const double *f = ef + (size_t)(n + 1) * k;
-                for (int p = 0; p < k; p++)
-                    r[p] += f[p] * y[n + 1];
-            }
+                r[p] += er[p] * ye;
         }
+        if (n + 1 < n1)
+            for (int e = 0; e < neq; e++) {
+                const double *f = ef + ((size_t)(n + 1) * neq + e) * k;
+                const double ye = y[(size_t)(n + 1) * neq + e];
+                for (int p = 0; p < k; p++)
+                    r[p] += f[p] * ye;
+            }
     }
     for (int n = 0; n < nsp; n++) {
         size_t j = (size_t)n1 * m + n;
@@ -699,14 +742,15 @@ static residuals_t residuals(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, cons
         if (v > pres) pres = v;
         sl += s[j] * lam[j];
     }
-    if (has_eq)
-        for (int n = 0; n < n1; n++) {
-            double v = -qp->eh[n];
+    for (int n = 0; n < n1; n++)
+        for (int e = 0; e < neq; e++) {
+            const size_t row = (size_t)n * neq + e;
+            double v = -qp->eh[row];
             for (int p = 0; p < k; p++) {
-                v += ee[(size_t)n * k + p] * x[(size_t)n * k + p];
-                if (n > 0) v += ef[(size_t)n * k + p] * x[(size_t)(n - 1) * k + p];
+                v += ee[row * k + p] * x[(size_t)n * k + p];
+                if (n > 0) v += ef[row * k + p] * x[(size_t)(n - 1) * k + p];
             }
-            re[n] = v;
+            re[row] = v;
             if (fabs(v) > pres) pres = fabs(v);
         }
     out.pres = pres;
@@ -718,7 +762,7 @@ static residuals_t residuals(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, cons
 }
 
 /* Add constraint j = (n, i) to the KKT blocks: sig g g' + 2 lam sum_t d_t d_t' into D_n, and
- * its terms in x_{n-1} into D_{n-1} and the coupling block B_n. */
+ * its terms in x_{n-1} (gradient and squares qg) into D_{n-1} and the coupling block B_n. */
 static void add_constraint_terms(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, int n, int i)
 {
     const int k = ws->dims.k, m = ws->dims.m, b = ws->b;
@@ -736,7 +780,7 @@ static void add_constraint_terms(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, 
             Dn[a_ * b + nzc[w_]] += ga * gr[nzc[w_]];
     }
     if (n > 0 && nnzf) {
-        const double *f = qp->qf + j * k;
+        const double *f = prev_gradients(ws, qp) + j * k;
         double *Dp = ws->D + (size_t)(n - 1) * b * b, *Bn = ws->Bk + (size_t)n * b * b;
         for (int u = 0; u < nnzf; u++) {
             int a_ = nzf[u];
@@ -759,6 +803,24 @@ static void add_constraint_terms(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, 
             double da = 2.0 * lam[j] * d[a_];
             for (int w_ = 0; w_ < nnzd; w_++)
                 Dn[a_ * b + nzd[w_]] += da * d[nzd[w_]];
+        }
+        if (n == 0 || !qp->qg)
+            continue;
+        /* the square's Hessian in (x_n, x_{n-1}): 2 lam [d; h] [d; h]' */
+        const double *h = qp->qg + (j * 2 + t) * k;
+        const int *nzh = pt->nzg[i][t], nnzh = pt->nnzg[i][t];
+        double *Dp = ws->D + (size_t)(n - 1) * b * b, *Bn = ws->Bk + (size_t)n * b * b;
+        for (int u = 0; u < nnzh; u++) {
+            int a_ = nzh[u];
+            double ha = 2.0 * lam[j] * h[a_];
+            for (int w_ = 0; w_ < nnzh; w_++)
+                Dp[a_ * b + nzh[w_]] += ha * h[nzh[w_]];
+        }
+        for (int u = 0; u < nnzd; u++) {
+            int a_ = nzd[u];
+            double da = 2.0 * lam[j] * d[a_];
+            for (int w_ = 0; w_ < nnzh; w_++)
+                Bn[a_ * b + nzh[w_]] += da * h[nzh[w_]];
         }
     }
 }
@@ -810,7 +872,7 @@ static void fix_variables(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
 static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
 {
     const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, b = ws->b;
-    const int has_eq = ws->dims.has_eq;
+    const int neq = ws->dims.neq;
     const size_t nb = ws->nb;
     const pattern_t *pt = &ws->pat;
     const double *P = qp->P, *ee = qp->ee, *ef = qp->ef;
@@ -825,16 +887,18 @@ static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
         for (int i = 0; i < m; i++)
             if (qp->active[(size_t)n * m + i])
                 add_constraint_terms(ws, qp, n, i);
-        if (has_eq) {
+        for (int e = 0; e < neq; e++) {
+            const size_t row = (size_t)n * neq + e;
+            const int ke = k + e;
             for (int p = 0; p < k; p++) {
-                Dn[k * b + p] = ee[(size_t)n * k + p];
-                Dn[p * b + k] = ee[(size_t)n * k + p];
+                Dn[ke * b + p] = ee[row * k + p];
+                Dn[p * b + ke] = ee[row * k + p];
             }
-            Dn[k * b + k] = 0.0;
+            Dn[ke * b + ke] = 0.0;
             if (n > 0) {
                 double *Bn = Bk + (size_t)n * b * b;
                 for (int p = 0; p < k; p++)
-                    Bn[k * b + p] = ef[(size_t)n * k + p];
+                    Bn[ke * b + p] = ef[row * k + p];
             }
         }
     }
@@ -845,8 +909,8 @@ static void assemble_kkt(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
         double *Sn = S0 + (size_t)n * b * b;
         for (int i = 0; i < k; i++)
             Sn[i * b + i] += STATIC_REG;
-        if (has_eq)
-            Sn[k * b + k] -= STATIC_REG;
+        for (int e = k; e < b; e++)
+            Sn[e * b + e] -= STATIC_REG;
     }
 }
 
@@ -886,7 +950,7 @@ static void newton_rhs(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
     const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp, b = ws->b;
     const int ix = ws->dims.ix, iy = ws->dims.iy;
     const pattern_t *pt = &ws->pat;
-    const double *qf = qp->qf;
+    const double *qf = prev_gradients(ws, qp);
     const unsigned char *active = qp->active;
     const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
     const double *g = ws->g, *rc = ws->rc, *rd = ws->rd, *re = ws->re;
@@ -906,8 +970,8 @@ static void newton_rhs(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
                 for (int u = 0; u < pt->nnzf[i]; u++)
                     rh[pt->nzf[i][u] - b] -= qf[j * k + pt->nzf[i][u]] * f;
         }
-        if (ws->dims.has_eq)
-            rh[k] = -re[n];
+        for (int e = 0; e < ws->dims.neq; e++)
+            rh[k + e] = -re[(size_t)n * ws->dims.neq + e];
     }
     for (int n = 0; n < nsp; n++) {
         size_t j = (size_t)n1 * m + n;
@@ -957,7 +1021,7 @@ static void slack_steps(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, double *d
     const int n1 = ws->dims.n1, k = ws->dims.k, m = ws->dims.m, nsp = ws->nsp, b = ws->b;
     const int ix = ws->dims.ix, iy = ws->dims.iy;
     const pattern_t *pt = &ws->pat;
-    const double *qf = qp->qf;
+    const double *qf = prev_gradients(ws, qp);
     const unsigned char *active = qp->active;
     const double *gfull = ws->gfull, *grad = ws->grad, *lam = ws->lam, *s = ws->s;
     const double *g = ws->g, *rc = ws->rc, *sol = ws->sol;
@@ -1027,8 +1091,8 @@ static void take_step(slot_qcqp_ws *ws, const slot_qcqp_problem *qp, double *x, 
         for (int i = 0; i < k; i++)
             if (!qp->fixed[(size_t)n * k + i])
                 x[(size_t)n * k + i] += alpha * sol[(size_t)n * b + i];
-        if (ws->dims.has_eq)
-            y[n] += alpha * sol[(size_t)n * b + k];
+        for (int e = 0; e < ws->dims.neq; e++)
+            y[(size_t)n * ws->dims.neq + e] += alpha * sol[(size_t)n * b + k + e];
     }
     for (int j = 0; j < ws->ncon; j++) {
         if (!is_active(ws, qp, j)) continue;
@@ -1047,7 +1111,7 @@ static slot_qcqp_status solve_attempt(slot_qcqp_ws *ws, const slot_qcqp_problem 
 {
     const size_t nx = (size_t)ws->dims.n1 * ws->dims.k;
     analyse_pattern(ws, qp);
-    memset(ws->y, 0, sizeof(double) * ws->dims.n1);
+    memset(ws->y, 0, sizeof(double) * ws->dims.n1 * ws->dims.neq);
     memset(ws->gfull, 0, sizeof(double) * (size_t)ws->dims.n1 * ws->dims.m * ws->dims.k);
     eval_constraints(ws, qp, x);
     start_point(ws, qp, lam_warm, set->warm_mu);

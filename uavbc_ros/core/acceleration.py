@@ -34,6 +34,7 @@ import scipy.sparse
 
 from .errors import SubproblemError
 from .model import Scenario
+from .slot_ipm import SlotQcqp
 
 #: Relative tightening of the speed and acceleration bounds in :func:`project_path`, so
 #: that the interior-point answer meets them in :func:`.evaluate.evaluate_plan` too.
@@ -151,6 +152,107 @@ def add_acceleration(prog, sc: Scenario, n1: int, qx0: int, qy0: int,
     b[2::3] = const[:, 1]
     order = np.lexsort((cols, rows))
     prog.add('soc', rows[order], cols[order], vals[order], b, soc_dim=3)
+
+
+def with_acceleration(sc: Scenario, prob: SlotQcqp) -> SlotQcqp | None:
+    """Add D11 to a slot-structured step program (:mod:`.slot_ipm`); ``prob`` without a limit.
+
+    ``prob`` is the trajectory or joint step (q_x, q_y its variables 0 and 1, the speed limit
+    of eq. 1 its neighbour difference).  The solver's constraints couple two neighbouring
+    blocks, a second difference three slots, so the program is rewritten with two slots per
+    block: block J holds x_{2J} and x_{2J+1} (a dummy slot, fixed and unconstrained, pads an
+    odd count).  Then every second difference q_{n+1} - 2 q_n + q_{n-1} lies in one block
+    and the one before, and is a constraint with squares in both (qg):
+
+    * per block, the constraints and equality rows of its two slots (the second slot's terms
+      in x_{n-1} are terms in the first slot of the same block);
+    * the speed limit between slots 2J-1, 2J and 2J, 2J+1: |q_n - q_{n-1}|^2 <= (V delta_t)^2;
+    * the acceleration limit at the centres n = 2J and 2J - 1 (rows n = 1..N-1 of
+      :func:`difference_operator`; n = 0 with ``sc.before_xy_m``), divided by its bound:
+      |(q_{n+1} - 2 q_n + q_{n-1}) / (a_max delta_t^2)|^2 <= 1;
+    * the rests of :func:`rest_pairs` as fixed positions, q_1 = q_I and q_{N-1} = q_F.
+
+    The x-part of each block stays positive definite (no equality rows are added), which the
+    block recursion needs near the optimum, where many of these constraints are active.
+    :func:`.slot_ipm.solve` returns x by slot (``slot_shape``).  Returns ``prob`` itself
+    when ``sc`` has no limit, None for fewer than two slots (then Clarabel solves the step).
+    """
+    if not limited(sc):
+        return prob
+    n1, k = prob.x0.shape
+    if n1 < 3 or prob.step2 < 0.0 or prob.qg is not None or prob.slot_shape is not None:
+        return None
+    m, neq = prob.qb.shape[1], prob.neq
+    nb = (n1 + 1) // 2
+    pad = 2 * nb - n1                  # 1: a dummy slot after q_N
+
+    def padded(a, fill=0.0):
+        a = np.asarray(a)
+        if not pad:
+            return a
+        return np.concatenate([a, np.full((pad,) + a.shape[1:], fill, dtype=a.dtype)])
+
+    kk, mm = 2 * k, 2 * m + 4
+    first, second = slice(0, k), slice(k, kk)            # the block's slots 2J and 2J + 1
+    even, odd = slice(0, None, 2), slice(1, None, 2)
+    out = SlotQcqp.empty(nb, kk, mm, 2 * neq)
+    P, qd, qe, qa, qb, qf = (padded(a) for a in (prob.P, prob.qd, prob.qe, prob.qa, prob.qb,
+                                                 prob.qf))
+    active = padded(prob.active, False)
+    out.P[:, first, first], out.P[:, second, second] = P[even], P[odd]
+    out.c = padded(prob.c).reshape(nb, kk).copy()
+    for rows, part, slots in ((slice(0, m), first, even), (slice(m, 2 * m), second, odd)):
+        out.qd[:, rows, :, part] = qd[slots]
+        out.qe[:, rows] = qe[slots]
+        out.qa[:, rows, part] = qa[slots]
+        out.qb[:, rows] = qb[slots]
+        out.active[:, rows] = active[slots]
+    out.qf[:, :m, second] = qf[even]          # slot 2J: terms in slot 2J - 1, block J - 1
+    out.qa[:, m:2 * m, first] += qf[odd]      # slot 2J + 1: terms in slot 2J, this block
+    if neq:
+        ee, ef, eh = (padded(np.reshape(a, (n1, neq) + np.shape(a)[2:]))
+                      for a in (np.reshape(prob.ee, (n1, neq, k)),
+                                np.reshape(prob.ef, (n1, neq, k)),
+                                np.reshape(prob.eh, (n1, neq))))
+        out.ee[:, :neq, first], out.ef[:, :neq, second] = ee[even], ef[even]
+        out.ee[:, neq:, second], out.ee[:, neq:, first] = ee[odd], ef[odd]
+        out.eh[:, :neq], out.eh[:, neq:] = eh[even], eh[odd]
+    fixed = padded(prob.fixed, True)
+    x0 = np.concatenate([prob.x0, prob.x0[-pad:]]) if pad else prob.x0
+    # the speed limit (eq. 1) and D11 at the centres 2J and 2J - 1
+    speed_in, speed_out, centre, centre_before = range(2 * m, 2 * m + 4)
+    qg = np.zeros((nb, mm, 2, kk))
+    inv_a = 1.0 / sc.accel_step_m
+    for t in range(2):
+        a, b = t, k + t                       # q_{2J}[t] and q_{2J+1}[t] in the block
+        out.qd[:, speed_in, t, a], qg[:, speed_in, t, b] = 1.0, -1.0
+        out.qd[:, speed_out, t, b], out.qd[:, speed_out, t, a] = 1.0, -1.0
+        out.qd[:, centre, t, b], out.qd[:, centre, t, a] = inv_a, -2.0 * inv_a
+        qg[:, centre, t, b] = inv_a
+        out.qd[:, centre_before, t, a] = inv_a
+        qg[:, centre_before, t, b], qg[:, centre_before, t, a] = -2.0 * inv_a, inv_a
+    out.qb[:, [speed_in, speed_out]] = -prob.step2
+    out.qb[:, [centre, centre_before]] = -1.0
+    blocks = np.arange(nb)
+    last = n1 - 1                             # N
+    out.active[:, speed_in] = (blocks >= 1) & (2 * blocks <= last)
+    out.active[:, speed_out] = 2 * blocks + 1 <= last
+    out.active[:, centre] = (blocks >= 1) & (2 * blocks <= last - 1)
+    out.active[:, centre_before] = (blocks >= 1) & (2 * blocks <= last)
+    if sc.before_xy_m is not None:            # centre 0: q_1 - 2 q_0 + q_{-1}
+        out.active[0, centre] = True
+        out.qe[0, centre] = np.asarray(sc.before_xy_m, dtype=float) * inv_a
+    out.fixed = fixed.reshape(nb, kk).copy()
+    out.x0 = x0.reshape(nb, kk).copy()
+    for i, j in rest_pairs(sc, n1):           # q_i = q_j, q_j the fixed end point
+        blk, half = divmod(i, 2)
+        out.fixed[blk, half * k:half * k + 2] = True
+        out.x0[blk, half * k:half * k + 2] = prob.x0[j, :2]
+    out.qg = qg
+    out.step2 = -1.0
+    out.has_eq = neq > 0
+    out.slot_shape = (n1, k)
+    return out
 
 
 def max_reach_m(sc: Scenario, max_accel_mps2: float | None = None) -> float:

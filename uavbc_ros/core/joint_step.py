@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from . import slot_ipm
+from .acceleration import with_acceleration
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import Scenario, squared_distance_m2
 from .slot_ipm import SlotQcqp
@@ -132,9 +133,10 @@ class DirectJointStep:
                 eta: np.ndarray) -> tuple[JointData, SlotQcqp | None]:
         """Minorants at the previous iterate and, when ``structured``, the QCQP to solve."""
         d = joint_data(sc, q_prev, tau_prev, eta)
-        # the acceleration limit (D11) couples three slots: Clarabel solves that step
-        structured = self.structured and not sc.accel_step_m > 0.0
-        return d, joint_qcqp(sc, d, q_prev, tau_prev) if structured else None
+        if not self.structured:
+            return d, None
+        # a_max > 0: with the velocity rows of the acceleration limit (docs/model.md D11)
+        return d, with_acceleration(sc, joint_qcqp(sc, d, q_prev, tau_prev))
 
     def complete(self, sc: Scenario, d: JointData, x: np.ndarray | None
                  ) -> tuple[np.ndarray, np.ndarray]:

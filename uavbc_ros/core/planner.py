@@ -282,8 +282,6 @@ class Planner:
                    'trajectory_s': sum(r.trajectory_s for r in all_runs)}
         final = evaluate_plan(sc, best.q, best.tau, best.eta, check_demand=True)
         status, message = self._final_status(sc, final, best.status, best.message)
-        if sc.accel_step_m > 0.0 and opts.backend == 'slot_ipm':
-            message = (message + '; ' if message else '') + ACCEL_BACKEND_INFO
         return PlanResult(status=status, q_xy_m=best.q, tau=best.tau, eta=best.eta,
                           evaluation=final, history_bits=best.history,
                           iterations=best.iterations,
@@ -474,11 +472,6 @@ class Planner:
 class _NoFlyablePath(Exception):
     """No start path can be made to meet the acceleration limit (the plan is infeasible)."""
 
-
-#: Appended to the message of a plan with a_max > 0 on the slot_ipm backend: its compiled
-#: solver has no acceleration rows (they couple three slots), Clarabel solves those steps.
-ACCEL_BACKEND_INFO = ('scenario.max_accel_mps2 > 0: trajectory steps solved by Clarabel '
-                      '(slot_ipm has no acceleration rows)')
 
 #: Longest horizon planned with the full multi-start portfolio; longer missions run it on a
 #: grid of this many slots and refine its plan at full resolution (Planner._coarse_starts).

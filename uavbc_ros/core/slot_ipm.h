@@ -4,11 +4,16 @@
  * The problem over slots n = 0..N (k variables x_n per slot, m constraints per slot):
  *
  *   min   sum_n 1/2 x_n' P_n x_n + c_n' x_n
- *   s.t.  sum_{t<2} (qd_nit' x_n + qe_nit)^2 + qa_ni' x_n + qf_ni' x_{n-1} + qb_ni <= 0
- *                                                        (where active_ni; qf_0i unused)
+ *   s.t.  sum_{t<2} (qd_nit' x_n + qg_nit' x_{n-1} + qe_nit)^2
+ *             + qa_ni' x_n + qf_ni' x_{n-1} + qb_ni <= 0   (where active_ni; qf_0i, qg_0i unused)
  *         (x_{n+1}[ix] - x_n[ix])^2 + (x_{n+1}[iy] - x_n[iy])^2 <= step2      (has_speed)
- *         ee_n' x_n + ef_n' x_{n-1} = eh_n                                      (has_eq)
+ *         ee_ne' x_n + ef_ne' x_{n-1} = eh_ne                  (e = 0..neq-1; ef_0e unused)
  *         x_n[i] = its start value where fixed_ni
+ *
+ * The neighbour difference (has_speed) is the speed limit (ix, iy: the position).  With the
+ * acceleration limit a block holds two slots, and the second differences and the speed
+ * limit are constraints with squares in x_{n-1} (uavbc_ros/core/acceleration.py,
+ * with_acceleration).
  *
  * Use, in the manner of HPIPM's ocp_qp_ipm: fill a slot_qcqp_dims, allocate
  * slot_qcqp_ws_memsize(&dims) bytes once per size, slot_qcqp_ws_create on them, then call
@@ -21,17 +26,17 @@
 
 #include <stddef.h>
 
-/* largest block k + has_eq and largest m */
+/* largest block k + neq and largest m */
 #define SLOT_QCQP_MAX_BLOCK 12
 #define SLOT_QCQP_MAX_CONSTRAINTS 16
 
 typedef struct {
     int n1;          /* slots: N + 1 >= 1 */
-    int k;           /* variables per slot, 1 <= k < SLOT_QCQP_MAX_BLOCK */
+    int k;           /* variables per slot, 1 <= k, k + neq <= SLOT_QCQP_MAX_BLOCK */
     int m;           /* constraints per slot, 0 <= m <= SLOT_QCQP_MAX_CONSTRAINTS */
-    int has_eq;      /* 1: one equality row per slot */
-    int has_speed;   /* 1: the speed constraints between neighbouring slots (step2 >= 0) */
-    int ix, iy;      /* the variables of x_n that the speed constraints take */
+    int neq;         /* equality rows per slot, k + neq <= SLOT_QCQP_MAX_BLOCK */
+    int has_speed;   /* 1: the difference constraints between neighbours (step2 >= 0) */
+    int ix, iy;      /* the variables of x_n that the difference constraints take */
 } slot_qcqp_dims;
 
 typedef struct {
@@ -42,12 +47,13 @@ typedef struct {
     const double *qa;             /* (n1, m, k) */
     const double *qb;             /* (n1, m) */
     const double *qf;             /* (n1, m, k), or NULL: no terms in x_{n-1} */
+    const double *qg;             /* (n1, m, 2, k), or NULL: no squares in x_{n-1} */
     const unsigned char *active;  /* (n1, m) */
-    const double *ee;             /* (n1, k) */
-    const double *ef;             /* (n1, k) */
-    const double *eh;             /* (n1) */
+    const double *ee;             /* (n1, neq, k) */
+    const double *ef;             /* (n1, neq, k) */
+    const double *eh;             /* (n1, neq) */
     const unsigned char *fixed;   /* (n1, k) */
-    double step2;                 /* squared step limit; < 0 without speed constraints */
+    double step2;                 /* squared difference limit; < 0 without (has_speed 0) */
 } slot_qcqp_problem;
 
 /* ncon = n1 m + (has_speed and n1 > 1 ? n1 - 1 : 0) multipliers, per-slot ones first */

@@ -11,11 +11,18 @@ with Clarabel on the same plans (variant rows ``backend=...``).
 The problem handed to :func:`solve` (arrays over slots n = 0..N, k variables per slot)::
 
     min   sum_n 1/2 x_n' P_n x_n + c_n' x_n
-    s.t.  sum_{t<2} (qd_nit . x_n + qe_nit)^2 + qa_ni . x_n + qf_ni . x_{n-1} + qb_ni <= 0
-                                                                            (active_ni)
+    s.t.  sum_{t<2} (qd_nit . x_n + qg_nit . x_{n-1} + qe_nit)^2
+              + qa_ni . x_n + qf_ni . x_{n-1} + qb_ni <= 0                  (active_ni)
           (x_{n+1}[0] - x_n[0])^2 + (x_{n+1}[1] - x_n[1])^2 <= step2     (step2 >= 0)
-          ee_n . x_n + ef_n . x_{n-1} = eh_n                                (has_eq)
+          ee_ne . x_n + ef_ne . x_{n-1} = eh_ne                   (has_eq; e < neq)
           x_n[i] fixed at x0_n[i] where fixed_ni
+
+One equality row per slot has ee, ef of shape (n1, k) and eh of shape (n1,); neq rows have
+shapes (n1, neq, k) and (n1, neq).  qg (squares in the previous slot's x) is None in the
+steps without an acceleration limit; with one, :func:`.acceleration.with_acceleration`
+writes the step with two slots per block, whose second differences couple neighbouring
+blocks only (docs/model.md D11), and ``slot_shape`` is the shape of x by slot that
+:func:`solve` returns.
 
 The C API is ``slot_ipm.h`` (dims, settings, a workspace laid out once per size,
 ``slot_qcqp_solve``, a status enum and an info struct); :class:`Dims`, :class:`Problem`,
@@ -86,15 +93,16 @@ _int, _double, _ptr = ctypes.c_int, ctypes.c_double, ctypes.c_void_p
 class Dims(ctypes.Structure):
     """``slot_qcqp_dims``: the sizes a workspace is made for."""
 
-    _fields_ = [('n1', _int), ('k', _int), ('m', _int), ('has_eq', _int),
+    _fields_ = [('n1', _int), ('k', _int), ('m', _int), ('neq', _int),
                 ('has_speed', _int), ('ix', _int), ('iy', _int)]
 
 
 class Problem(ctypes.Structure):
     """``slot_qcqp_problem``: pointers to the arrays of a SlotQcqp, and step2."""
 
-    _fields_ = [(name, _ptr) for name in ('P', 'c', 'qd', 'qe', 'qa', 'qb', 'qf', 'active',
-                                          'ee', 'ef', 'eh', 'fixed')] + [('step2', _double)]
+    _fields_ = [(name, _ptr) for name in ('P', 'c', 'qd', 'qe', 'qa', 'qb', 'qf', 'qg',
+                                          'active', 'ee', 'ef', 'eh', 'fixed')] + [
+        ('step2', _double)]
 
 
 class Solution(ctypes.Structure):
@@ -177,7 +185,7 @@ class Library:
 
     def workspace(self, dims: Dims) -> int:
         """Return the workspace for ``dims`` in this thread (made on first use)."""
-        key = (dims.n1, dims.k, dims.m, dims.has_eq, dims.has_speed, dims.ix, dims.iy)
+        key = (dims.n1, dims.k, dims.m, dims.neq, dims.has_speed, dims.ix, dims.iy)
         spaces = getattr(self._local, 'spaces', None)
         if spaces is None:
             spaces = self._local.spaces = collections.OrderedDict()
@@ -281,28 +289,44 @@ class SlotQcqp:
     qb: np.ndarray         # (n1, m)
     qf: np.ndarray         # (n1, m, k): terms in the previous slot's x (row 0 unused)
     active: np.ndarray     # (n1, m) bool
-    ee: np.ndarray         # (n1, k)
-    ef: np.ndarray         # (n1, k)
-    eh: np.ndarray         # (n1,)
+    ee: np.ndarray         # (n1, k), or (n1, neq, k) for neq equality rows per slot
+    ef: np.ndarray         # (n1, k) or (n1, neq, k): terms in the previous slot's x
+    eh: np.ndarray         # (n1,) or (n1, neq)
     fixed: np.ndarray      # (n1, k) bool
     x0: np.ndarray         # (n1, k)
     step2: float = -1.0
     has_eq: bool = True
+    qg: np.ndarray | None = None          # (n1, m, 2, k): squares' terms in x_{n-1}
+    slot_shape: tuple[int, int] | None = None   # x by slot when a block holds several
+
+    @property
+    def neq(self) -> int:
+        """Equality rows per slot (0 without ``has_eq``)."""
+        if not self.has_eq:
+            return 0
+        return 1 if np.ndim(self.eh) == 1 else int(np.shape(self.eh)[1])
 
     @classmethod
-    def empty(cls, n1: int, k: int, m: int) -> 'SlotQcqp':
-        """All-zero data with every constraint inactive and nothing fixed."""
+    def empty(cls, n1: int, k: int, m: int, neq: int | None = None) -> 'SlotQcqp':
+        """All-zero data with every constraint inactive and nothing fixed.
+
+        ``neq`` None: one equality row per slot, ee / ef / eh of shapes (n1, k) and (n1,);
+        else ``neq`` rows, shapes (n1, neq, k) and (n1, neq).
+        """
         z = np.zeros
+        rows = () if neq is None else (neq,)
         return cls(P=z((n1, k, k)), c=z((n1, k)), qd=z((n1, m, 2, k)), qe=z((n1, m, 2)),
                    qa=z((n1, m, k)), qb=z((n1, m)), qf=z((n1, m, k)),
-                   active=np.zeros((n1, m), bool),
-                   ee=z((n1, k)), ef=z((n1, k)), eh=z(n1), fixed=np.zeros((n1, k), bool),
-                   x0=z((n1, k)))
+                   active=np.zeros((n1, m), bool), ee=z((n1,) + rows + (k,)),
+                   ef=z((n1,) + rows + (k,)), eh=z((n1,) + rows),
+                   fixed=np.zeros((n1, k), bool), x0=z((n1, k)))
 
 
 def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = False,
           warm: WarmStart | None = None) -> tuple[np.ndarray, dict]:
     """Solve ``prob``; returns (x of shape (n1, k), info) or raises SlotSolveError.
+
+    x has the shape ``prob.slot_shape`` instead when that is set (blocks of several slots).
 
     ``max_iterations`` defaults to :data:`MAX_ITERATIONS`; ``verbose`` prints one line per
     iteration to stderr (residuals, step length and the constraint that limited it).
@@ -319,7 +343,7 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     n1, k = prob.x0.shape
     m = prob.qb.shape[1]
     step2 = float(prob.step2)
-    dims = Dims(n1, k, m, int(prob.has_eq), int(step2 >= 0.0), 0, 1)
+    dims = Dims(n1, k, m, prob.neq, int(step2 >= 0.0), 0, 1)
     ws = lib.workspace(dims)
     x = np.array(prob.x0, dtype=np.float64, order='C')
     ncon = n1 * m + (n1 - 1 if step2 >= 0.0 and n1 > 1 else 0)
@@ -332,10 +356,11 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
         lam_out = np.empty(ncon)
     keep = [_contiguous(a, np.float64)
             for a in (prob.P, prob.c, prob.qd, prob.qe, prob.qa, prob.qb, prob.qf)]
+    keep.append(None if prob.qg is None else _contiguous(prob.qg, np.float64))
     keep.append(_contiguous(prob.active, np.uint8))
     keep += [_contiguous(a, np.float64) for a in (prob.ee, prob.ef, prob.eh)]
     keep.append(_contiguous(prob.fixed, np.uint8))
-    problem = Problem(*[a.ctypes.data for a in keep], step2)
+    problem = Problem(*[None if a is None else a.ctypes.data for a in keep], step2)
     sol = Solution(x.ctypes.data, lam_in.ctypes.data if lam_in is not None else None,
                    lam_out.ctypes.data if lam_out is not None else None)
     settings = Settings(int(max_iterations), TOL_FEAS, TOL_GAP, WARM_MU, int(verbose))
@@ -356,6 +381,9 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
                              'dual residual {:.2e})'.format(status.value, info.iterations,
                                                             info.primal_residual,
                                                             info.dual_residual))
+    if prob.slot_shape is not None:
+        slots, width = prob.slot_shape
+        x = x.reshape(-1, width)[:slots]
     return x, out
 
 

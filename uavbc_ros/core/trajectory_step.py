@@ -32,6 +32,7 @@ import math
 import numpy as np
 
 from . import slot_ipm
+from .acceleration import with_acceleration
 from .conic import add_geometry, add_prefix_sums, ConeProgram
 from .model import harvest_power_from_input_w, Scenario, squared_distance_m2
 from .slot_ipm import SlotQcqp
@@ -153,15 +154,14 @@ class DirectTrajectoryStep:
                 trust_radius_m: float = 0.0) -> tuple[TrajectoryData, SlotQcqp | None]:
         """Step data at the previous iterate and, when ``structured``, the QCQP to solve.
 
-        No QCQP (Clarabel solves the step) when ``sc`` limits the acceleration.
+        With a_max > 0 the QCQP has the velocity rows of the acceleration limit
+        (:func:`.acceleration.with_acceleration`, docs/model.md D11).
         """
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
-        if not self.structured or sc.accel_step_m > 0.0:
-            # the slot solver couples neighbouring slots only: the acceleration limit
-            # (three slots, docs/model.md D11) is solved by Clarabel
+        if not self.structured:
             return data, None
         radius = trust_radius_m if self.trust_region else 0.0
-        return data, trajectory_qcqp(sc, data, q_prev, radius)
+        return data, with_acceleration(sc, trajectory_qcqp(sc, data, q_prev, radius))
 
     def complete(self, sc: Scenario, q_prev: np.ndarray, data: TrajectoryData,
                  x: np.ndarray | None, trust_radius_m: float = 0.0) -> np.ndarray:
