@@ -50,11 +50,15 @@ task, arg = sys.argv[1], sys.argv[2]
 assert slot_ipm.available(), 'library not loaded'
 if task == 'solver':
     # the step programs of two default plans (LEH, NLEH), solved by both libraries here
-    import copy, importlib.util
-    spec = importlib.util.spec_from_file_location('ref_slot_ipm', arg)
-    ref = importlib.util.module_from_spec(spec)
-    sys.modules['ref_slot_ipm'] = ref
-    spec.loader.exec_module(ref)
+    import copy, importlib, importlib.util, pathlib
+    # the other revision's package under another name, so that its relative imports work
+    for name, path in (('ref_uavbc_ros', pathlib.Path(arg).parents[1]),
+                       ('ref_uavbc_ros.core', pathlib.Path(arg).parent)):
+        spec = importlib.util.spec_from_file_location(
+            name, path / '__init__.py', submodule_search_locations=[str(path)])
+        sys.modules[name] = module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    ref = importlib.import_module('ref_uavbc_ros.core.slot_ipm')
     assert ref.available(), 'reference library not loaded'
     progs, real = [], slot_ipm.solve
 
@@ -69,8 +73,9 @@ if task == 'solver':
     def solve_all(mod):
         out = []
         for p in progs:
-            if mod is ref:
-                p = ref.SlotQcqp(**{f: getattr(p, f) for f in p.__dataclass_fields__})
+            if mod is ref:     # the fields that revision's SlotQcqp has
+                fields = ref.SlotQcqp.__dataclass_fields__
+                p = ref.SlotQcqp(**{f: getattr(p, f) for f in fields})
             try:
                 out.append(mod.solve(p)[0])
             except Exception as err:   # a failed solve is compared as its message

@@ -388,3 +388,96 @@ def test_the_planner_warm_starts_joint_steps_only_when_configured(monkeypatch):
     assert starts and all(s == 'cold' for _, s in starts)
     assert on.feasible and off.feasible
     assert on.objective_bits == pytest.approx(off.objective_bits, rel=1e-6)
+
+
+def _limited_start(name, a_max):
+    """A case of test_direct_steps with a_max: its start path made flyable, exact tau, eta."""
+    from uavbc_ros.core.acceleration import project_path
+    from uavbc_ros.core.planner import Planner, SolverOptions
+    sc = Scenario.from_config(Config.from_flat({**CASES[name],
+                                                'scenario.max_accel_mps2': a_max}))
+    q = project_path(sc, start_plan(sc)[0])
+    n1 = sc.num_slots + 1
+    tau, eta = Planner().polish(sc, q, np.zeros(n1), np.full(n1, sc.eta_max),
+                                SolverOptions(), False)
+    return sc, q, tau, eta
+
+
+@pytest.mark.parametrize('a_max', [2.0, 5.0])
+@pytest.mark.parametrize('name', ['leh', 'nleh-alpha2.2'])
+def test_acceleration_limited_steps_match_clarabel(name, a_max, solves, build):
+    """With a_max > 0 the compiled solver has the D11 rows: Clarabel's step optimum.
+
+    The trajectory step (same subproblem value) and the joint step (same q and tau) of a
+    flyable start path, solved by the slot solver (two slots per block,
+    acceleration.with_acceleration) and by the Clarabel programs; both results meet the
+    acceleration limit and the rests.  The joint step must be solved by the slot solver,
+    the trajectory step of the LEH case too; that of the NLEH case at 5 m/s^2 stalls in
+    the contracted build (dual residual 6e-3 after 10 iterations: flat directions of slots
+    without weight next to active second differences), and Clarabel's answer is then the
+    step, as for any step the slot solver does not converge on.
+    """
+    from uavbc_ros.core.acceleration import excess_m
+    from uavbc_ros.core.evaluate import POSITION_TOL_M
+    sc, q, tau, eta = _limited_start(name, a_max)
+    q_ref = DirectTrajectoryStep(sc.num_slots).solve(sc, q, tau, eta)
+    q_new = DirectTrajectoryStep(sc.num_slots, structured=True).solve(sc, q, tau, eta)
+    jq_ref, jtau_ref = DirectJointStep(sc.num_slots).solve(sc, q, tau, eta)
+    jq_new, jtau_new = DirectJointStep(sc.num_slots, structured=True).solve(sc, q, tau, eta)
+    assert len(solves) == 2 and solves[1] == 'ok'
+    if name == 'leh':
+        assert solves[0] == 'ok'
+    data = trajectory_data(sc, q, tau, eta, False)
+    assert model_value(sc, data, q_new, False) == pytest.approx(
+        model_value(sc, data, q_ref, False), rel=1e-6, abs=1e-8)
+    np.testing.assert_allclose(jq_new, jq_ref, atol=1e-3)
+    np.testing.assert_allclose(jtau_new, jtau_ref, atol=1e-3)
+    for path in (q_new, jq_new):
+        assert excess_m(sc, path) <= POSITION_TOL_M
+        assert np.max(np.linalg.norm(np.diff(path, axis=0), axis=1)) <= sc.step_m + 1e-6
+
+
+def test_acceleration_rows_are_the_second_differences():
+    """with_acceleration's program: its constraint values are those of D11 at any path.
+
+    At a random x (two slots per block), the rows of the speed limit and of the second
+    differences (divided by a_max delta_t^2) equal |q_n - q_{n-1}|^2 - (V delta_t)^2 and
+    |D q + c|^2 / (a_max delta_t^2)^2 - 1 of acceleration.difference_operator, with and
+    without a start velocity (before_xy_m); the rests fix q_1 and q_{N-1}.
+    """
+    import dataclasses
+    from uavbc_ros.core.acceleration import second_differences_m, with_acceleration
+    from uavbc_ros.core.trajectory_step import trajectory_qcqp
+    rng = np.random.default_rng(3)
+    for before in (None, np.array([1.0, 9.0])):
+        for duration in (5.0, 5.5):                   # an even and an odd slot count
+            sc = Scenario.from_config(Config.from_flat({
+                'scenario.duration_s': duration, 'scenario.max_accel_mps2': 2.0}))
+            sc = dataclasses.replace(sc, before_xy_m=before)
+            q, tau, eta = start_plan(sc)
+            prob = trajectory_qcqp(sc, trajectory_data(sc, q, tau, eta, False), q)
+            paired = with_acceleration(sc, prob)
+            n1, k = prob.x0.shape
+            assert paired.slot_shape == (n1, k) and paired.x0.shape[1] == 2 * k
+            x = rng.normal(0.0, 3.0, (paired.x0.shape[0], 2 * k))
+            qs = x.reshape(-1, k)[:n1, :2]
+            values = {}
+            for blk in range(paired.x0.shape[0]):
+                for i in range(paired.qb.shape[1]):
+                    if not paired.active[blk, i]:
+                        continue
+                    prev = x[blk - 1] if blk else np.zeros(2 * k)
+                    lin = (paired.qd[blk, i] @ x[blk] + paired.qg[blk, i] @ prev
+                           + paired.qe[blk, i])
+                    values[blk, i] = (lin @ lin + paired.qa[blk, i] @ x[blk]
+                                      + (paired.qf[blk, i] @ prev if blk else 0.0)
+                                      + paired.qb[blk, i])
+            m = prob.qb.shape[1]
+            accel = sorted(v for (blk, i), v in values.items() if i >= 2 * m + 2)
+            want = second_differences_m(sc, qs) ** 2 / sc.accel_step_m ** 2 - 1.0
+            np.testing.assert_allclose(accel, np.sort(want), rtol=1e-9, atol=1e-9)
+            speed = sorted(v for (blk, i), v in values.items() if 2 * m <= i < 2 * m + 2)
+            steps = np.sum(np.diff(qs, axis=0) ** 2, axis=1) - sc.step_m ** 2
+            np.testing.assert_allclose(speed, np.sort(steps), rtol=1e-9, atol=1e-9)
+            fixed = paired.fixed.reshape(-1, k)[:n1, :2]
+            assert fixed[-2].all() and fixed[1].all() == (before is None)
