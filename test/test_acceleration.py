@@ -93,7 +93,53 @@ def test_default_mission_plan_is_limited_and_costs_a_little(planner):
     assert acceleration.peak_accel_mps2(free.scenario, free.q_xy_m) > 30.0
     assert 0.9 * free.objective_bits < limited.objective_bits < free.objective_bits
     assert 'acceleration' not in free.evaluation.constraints          # a_max = 0: unlimited
-    assert 'Clarabel' in limited.message                 # routed off the slot solver
+    assert 'Clarabel' not in limited.message      # the slot solver has the rows now
+
+
+@pytest.fixture(params=['setup.py', 'fp-contract'])
+def build(request, monkeypatch):
+    """The library setup.py built, then the FMA-contracted copy (as test_slot_ipm)."""
+    import c_build
+    from uavbc_ros.core import slot_ipm
+    if not slot_ipm.available():
+        pytest.skip('the compiled solver uavbc_ros/core/_slot_ipm is not built')
+    if request.param == 'fp-contract':
+        monkeypatch.setattr(slot_ipm, '_LIB', c_build.contraction_library())
+    return slot_ipm.library()
+
+
+@pytest.mark.parametrize('a_max', [1.0, 2.0, 5.0])
+def test_compiled_solver_plans_match_clarabel(planner, a_max, build, monkeypatch):
+    """With a_max > 0 the slot solver solves limited steps: Clarabel's plan value.
+
+    A 30 s mission planned on solver.backend slot_ipm (its steps with the acceleration
+    rows, acceleration.with_acceleration; Clarabel only where a step does not converge)
+    and on clarabel: the same objective within 1e-6, both meeting the limit.
+    """
+    from uavbc_ros.core import slot_ipm
+    outcomes = []
+    real = slot_ipm.solve
+
+    def recording(prob, *args, **kwargs):
+        try:
+            out = real(prob, *args, **kwargs)
+        except slot_ipm.SlotSolveError:
+            outcomes.append((prob.slot_shape is not None, False))
+            raise
+        outcomes.append((prob.slot_shape is not None, True))
+        return out
+    monkeypatch.setattr(slot_ipm, 'solve', recording)
+    cfg = Config.from_flat({'scenario.duration_s': 30.0, 'scenario.max_accel_mps2': a_max})
+    compiled = plan_mission(cfg, planner=planner)
+    clarabel = plan_mission(cfg.updated({'solver.backend': 'clarabel'}), planner=planner)
+    # every slot solve had the acceleration rows, and some converged (at 1 m/s^2 about a
+    # third of them; the others were solved by Clarabel, docs/model.md D11)
+    assert outcomes and all(limited for limited, _ in outcomes)
+    assert any(ok for _, ok in outcomes)
+    assert compiled.objective_bits == pytest.approx(clarabel.objective_bits, rel=1e-6)
+    for result in (compiled, clarabel):
+        assert result.evaluation.constraints['acceleration'].holds
+        assert_accel_limited(result.scenario, result.q_xy_m)
 
 
 @pytest.mark.parametrize('name', json.loads(FIXTURE.read_text())['plans'])

@@ -19,9 +19,11 @@ a_max = 2 m/s^2, a replan).  A replan from a moving UB passes its velocity as
 |q_1 - 2 q_0 + q_{-1}| <= a_max delta_t^2.
 
 The constraint is convex (a second-order cone per slot and two equalities), so it is kept
-exactly in the convex trajectory and joint steps (:func:`add_acceleration`), it is
-preserved by the line search's convex combinations of feasible paths, and
-:func:`project_path` makes any start path feasible by the nearest feasible path.
+exactly in the convex trajectory and joint steps: in their Clarabel programs
+(:func:`add_acceleration`) and in the compiled slot solver's (:func:`with_acceleration`,
+two slots per block), it is preserved by the line search's convex combinations of
+feasible paths, and :func:`project_path` makes any start path feasible by the nearest
+feasible path.
 a_max = 0 means unlimited (nothing is added).
 """
 
