@@ -98,7 +98,7 @@ def test_default_mission_plan_is_limited_and_costs_a_little(planner):
 
 @pytest.fixture(params=['setup.py', 'fp-contract'])
 def build(request, monkeypatch):
-    """The library setup.py built, then the FMA-contracted copy (as test_slot_ipm)."""
+    """Use the library setup.py built, then the FMA-contracted copy (as test_slot_ipm)."""
     import c_build
     from uavbc_ros.core import slot_ipm
     if not slot_ipm.available():

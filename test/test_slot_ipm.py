@@ -391,7 +391,7 @@ def test_the_planner_warm_starts_joint_steps_only_when_configured(monkeypatch):
 
 
 def _limited_start(name, a_max):
-    """A case of test_direct_steps with a_max: its start path made flyable, exact tau, eta."""
+    """Return a case of test_direct_steps with a_max: a flyable start path, exact tau, eta."""
     from uavbc_ros.core.acceleration import project_path
     from uavbc_ros.core.planner import Planner, SolverOptions
     sc = Scenario.from_config(Config.from_flat({**CASES[name],

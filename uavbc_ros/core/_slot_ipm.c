@@ -519,7 +519,7 @@ static void analyse_pattern(slot_qcqp_ws *ws, const slot_qcqp_problem *qp)
         }
     }
     /* coupling columns of block n-1 in block n's rows: the speed variables, the variables
-     * of x_{n-1} in the equality rows and in the constraints' terms qf */
+     * of x_{n-1} in the equality rows and in the constraints' terms qf and qg */
     K->ncpl = 0;
     int in_cpl[MAXB] = {0};
     if (ws->nsp) {
