@@ -212,10 +212,8 @@ def with_acceleration(sc: Scenario, prob: SlotQcqp) -> SlotQcqp | None:
     out.qf[:, :m, second] = qf[even]          # slot 2J: terms in slot 2J - 1, block J - 1
     out.qa[:, m:2 * m, first] += qf[odd]      # slot 2J + 1: terms in slot 2J, this block
     if neq:
-        ee, ef, eh = (padded(np.reshape(a, (n1, neq) + np.shape(a)[2:]))
-                      for a in (np.reshape(prob.ee, (n1, neq, k)),
-                                np.reshape(prob.ef, (n1, neq, k)),
-                                np.reshape(prob.eh, (n1, neq))))
+        ee, ef = (padded(np.reshape(a, (n1, neq, k))) for a in (prob.ee, prob.ef))
+        eh = padded(np.reshape(prob.eh, (n1, neq)))
         out.ee[:, :neq, first], out.ef[:, :neq, second] = ee[even], ef[even]
         out.ee[:, neq:, second], out.ee[:, neq:, first] = ee[odd], ef[odd]
         out.eh[:, :neq], out.eh[:, neq:] = eh[even], eh[odd]
