@@ -135,7 +135,7 @@ class DirectJointStep:
         d = joint_data(sc, q_prev, tau_prev, eta)
         if not self.structured:
             return d, None
-        # a_max > 0: with the velocity rows of the acceleration limit (docs/model.md D11)
+        # a_max > 0: with the acceleration rows, two slots per block (docs/model.md D11)
         return d, with_acceleration(sc, joint_qcqp(sc, d, q_prev, tau_prev))
 
     def complete(self, sc: Scenario, d: JointData, x: np.ndarray | None

@@ -154,8 +154,8 @@ class DirectTrajectoryStep:
                 trust_radius_m: float = 0.0) -> tuple[TrajectoryData, SlotQcqp | None]:
         """Step data at the previous iterate and, when ``structured``, the QCQP to solve.
 
-        With a_max > 0 the QCQP has the velocity rows of the acceleration limit
-        (:func:`.acceleration.with_acceleration`, docs/model.md D11).
+        With a_max > 0 the QCQP has the rows of the acceleration limit, two slots per
+        block (:func:`.acceleration.with_acceleration`, docs/model.md D11).
         """
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
         if not self.structured:
