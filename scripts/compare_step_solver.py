@@ -76,8 +76,9 @@ if task == 'solver':
     def solve_all(mod):
         out = []
         for p in progs:
-            if mod is ref:
-                p = ref.SlotQcqp(**{f: getattr(p, f) for f in p.__dataclass_fields__})
+            if mod is ref:     # the fields that revision's SlotQcqp has
+                fields = ref.SlotQcqp.__dataclass_fields__
+                p = ref.SlotQcqp(**{f: getattr(p, f) for f in fields})
             try:
                 out.append(mod.solve(p)[0])
             except Exception as err:   # a failed solve is compared as its message

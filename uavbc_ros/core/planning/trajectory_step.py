@@ -32,6 +32,7 @@ import numpy as np
 
 from .. import physics
 from ..model import Scenario, squared_distance_m2
+from ..model.acceleration import with_acceleration
 from ..solvers import slot_ipm
 from ..solvers.conic import add_geometry, add_prefix_sums, ConeProgram
 from ..solvers.slot_ipm import SlotQcqp
@@ -147,15 +148,14 @@ class DirectTrajectoryStep:
                 trust_radius_m: float = 0.0) -> tuple[TrajectoryData, SlotQcqp | None]:
         """Step data at the previous iterate and, when ``structured``, the QCQP to solve.
 
-        No QCQP (Clarabel solves the step) when ``sc`` limits the acceleration.
+        With a_max > 0 the QCQP has the rows of the acceleration limit, two slots per
+        block (:func:`.acceleration.with_acceleration`, docs/model.md D11).
         """
         data = trajectory_data(sc, q_prev, tau, eta, self.capped)
-        if not self.structured or sc.accel_step_m > 0.0:
-            # the slot solver couples neighbouring slots only: the acceleration limit
-            # (three slots, docs/model.md D11) is solved by Clarabel
+        if not self.structured:
             return data, None
         radius = trust_radius_m if self.trust_region else 0.0
-        return data, trajectory_qcqp(sc, data, q_prev, radius)
+        return data, with_acceleration(sc, trajectory_qcqp(sc, data, q_prev, radius))
 
     def complete(self, sc: Scenario, q_prev: np.ndarray, data: TrajectoryData,
                  x: np.ndarray | None, trust_radius_m: float = 0.0) -> np.ndarray:
