@@ -64,3 +64,10 @@ channel:  # simulated channel (channel_sim only)
   fading: none  # small-scale fading of the simulated channel: none (Lemma 1 rates exactly) or rician (eq. 6)
   rician_k_db: 10.0  # Rician factor K of the simulated channel [dB]
   seed: 0  # seed of the simulated fading
+
+fleet:  # fleet of UBs sharing the source and the destination (docs/model.md, Fleets)
+  size: 1  # number K of UBs planned jointly (1: the single-UB problem of the paper, exactly)
+  start_xy_m: []  # initial position q_I of each UB, one [x, y] per UB (K entries); empty: UB 0 at scenario.start_xy_m, UB k offset by k * 2 * fleet.min_separation_m to the right of the flight direction [m]
+  end_xy_m: []  # final position q_F of each UB, one [x, y] per UB (K entries); empty: from scenario.end_xy_m as fleet.start_xy_m [m]
+  min_separation_m: 2.0  # minimum horizontal distance d_min between any two UBs at every slot start; 0: no separation constraint [m]
+  cache_sigma: []  # cached fraction sigma_k of the file held by each UB (K entries, distinct parts of the file, sum <= 1); empty: cache.sigma / K each

@@ -60,6 +60,9 @@
     channel.fading: none  # small-scale fading of the simulated channel: none (Lemma 1 rates exactly) or rician (eq. 6)
     channel.rician_k_db: 10.0  # Rician factor K of the simulated channel [dB]
     channel.seed: 0  # seed of the simulated fading
+    # --- fleet ---
+    fleet.size: 1  # number K of UBs planned jointly (1: the single-UB problem of the paper, exactly)
+    fleet.min_separation_m: 2.0  # minimum horizontal distance d_min between any two UBs at every slot start; 0: no separation constraint [m]
 /**/planner:
   ros__parameters:
     frame_id: map  # frame of plan and of the accepted poses (ENU)

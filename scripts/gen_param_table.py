@@ -40,7 +40,8 @@ NODE_MODULES = {
     'setpoint_bridge': 'uavbc_ros.nodes.setpoint_bridge',
 }
 ROS_TYPE = {'float': 'double', 'int': 'integer', 'bool': 'bool', 'str': 'string',
-            'xy': 'double[2]'}
+            'xy': 'double[2]', 'xy_list': 'list of [x, y] (config only)',
+            'float_list': 'list of double (config only)'}
 
 
 def _value_text(value: Any) -> str:
@@ -152,6 +153,8 @@ def generated_yaml() -> str:
     ]
     section = None
     for key, field in SCHEMA.items():
+        if field.kind in ('xy_list', 'float_list'):
+            continue    # not ROS parameters (nodes/ros_params.NOT_ROS_KINDS)
         head = key.split('.')[0]
         if head != section:
             section = head

@@ -96,7 +96,7 @@ def test_every_default_is_valid_for_its_own_field(key):
     field = SCHEMA[key]
     assert coerce_value(key, field.default) == field.default
     assert field.description
-    assert field.kind in ('float', 'int', 'bool', 'str', 'xy')
+    assert field.kind in ('float', 'int', 'bool', 'str', 'xy', 'xy_list', 'float_list')
     if field.choices:
         assert field.default in field.choices
 

@@ -37,14 +37,17 @@ MAX_CONFIG_BYTES = 64 * 1024
 MAX_YAML_VALUES = 10000
 #: Horizontal positions (``xy`` keys) must lie within +-this [m].
 XY_LIMIT_M = 1.0e6
+#: Largest ``fleet.size``.
+MAX_FLEET_SIZE = 16
 
 
 @dataclasses.dataclass(frozen=True)
 class Field:
     """Schema entry of one configuration key.
 
-    ``kind`` is one of ``float``, ``int``, ``bool``, ``str`` or ``xy`` (a 2-vector of
-    floats).  ``low``/``high`` bound numbers; ``low_open`` and
+    ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``xy`` (a 2-vector of
+    floats), ``xy_list`` (a list of such vectors, possibly empty) or ``float_list`` (a list
+    of floats, possibly empty; ``low``/``high`` bound each entry).  ``low``/``high`` bound numbers; ``low_open`` and
     ``high_open`` make the bound strict.  ``choices`` restricts strings.
     """
 
@@ -70,8 +73,10 @@ class Field:
         if self.high is not None:
             parts.append(('< ' if self.high_open else '<= ') + _num(self.high))
         base = {'float': 'a finite number', 'int': 'an integer', 'str': 'a string',
-                'xy': 'a list [x, y] of two finite numbers'}[self.kind]
-        if self.kind == 'xy' and parts:
+                'xy': 'a list [x, y] of two finite numbers',
+                'xy_list': 'a list of points [x, y] of two finite numbers',
+                'float_list': 'a list of finite numbers'}[self.kind]
+        if self.kind in ('xy', 'xy_list', 'float_list') and parts:
             base += ', each'
         return base + (' ' + ' and '.join(parts) if parts else '')
 
@@ -213,6 +218,22 @@ SCHEMA: dict[str, Field] = {
     'channel.rician_k_db': F('float', 10.0, 'Rician factor K of the simulated channel', 'dB',
                              low=-50.0, high=100.0),
     'channel.seed': F('int', 0, 'seed of the simulated fading', '', low=0, high=2**31 - 1),
+    # --- fleet of UBs sharing the source and the destination (docs/model.md, Fleets) ---
+    'fleet.size': F('int', 1, 'number K of UBs planned jointly (1: the single-UB problem of '
+                    'the paper, exactly)', '', low=1, high=MAX_FLEET_SIZE),
+    'fleet.start_xy_m': F('xy_list', [], 'initial position q_I of each UB, one [x, y] per UB '
+                          '(K entries); empty: UB 0 at scenario.start_xy_m, UB k offset by '
+                          'k * 2 * fleet.min_separation_m to the right of the flight '
+                          'direction', 'm', low=-XY_LIMIT_M, high=XY_LIMIT_M),
+    'fleet.end_xy_m': F('xy_list', [], 'final position q_F of each UB, one [x, y] per UB '
+                        '(K entries); empty: from scenario.end_xy_m as fleet.start_xy_m',
+                        'm', low=-XY_LIMIT_M, high=XY_LIMIT_M),
+    'fleet.min_separation_m': F('float', 2.0, 'minimum horizontal distance d_min between '
+                                'any two UBs at every slot start; 0: no separation '
+                                'constraint', 'm', low=0.0, high=1.0e4),
+    'fleet.cache_sigma': F('float_list', [], 'cached fraction sigma_k of the file held by '
+                           'each UB (K entries, distinct parts of the file, sum <= 1); '
+                           'empty: cache.sigma / K each', '', low=0.0, high=1.0),
 }
 del F
 
@@ -322,11 +343,41 @@ def coerce_value(key: str, value: Any) -> Any:
         for number in pair:
             _check_range(key, field, number, value)
         return pair
+    if field.kind in ('xy_list', 'float_list'):
+        return _coerce_list(key, field, value, bad)
     raise AssertionError('unhandled kind ' + field.kind)  # pragma: no cover
 
 
-def _parse_list(text: str) -> Any:
-    if len(text) > 1000:    # "[x, y]" of two numbers; anything longer is not one
+#: Most entries of an ``xy_list`` / ``float_list`` value.
+MAX_LIST_ENTRIES = 1000
+
+
+def _coerce_list(key: str, field: Field, value: Any, bad) -> list:
+    """A ``xy_list`` ([[x, y], ...]) or ``float_list`` value, each entry range-checked."""
+    if isinstance(value, str):
+        value = _parse_list(value, 20000)
+    if not isinstance(value, _SEQUENCES) or len(value) > MAX_LIST_ENTRIES:
+        raise bad()
+    out = []
+    for entry in value:
+        if field.kind == 'xy_list':
+            if not isinstance(entry, _SEQUENCES) or len(entry) != 2:
+                raise bad()
+            item = [_to_float(v) for v in entry]
+            numbers = item
+        else:
+            item = _to_float(entry)
+            numbers = [item]
+        if any(v is None for v in numbers):
+            raise bad()
+        for number in numbers:
+            _check_range(key, field, number, value)
+        out.append(item)
+    return out
+
+
+def _parse_list(text: str, limit: int = 1000) -> Any:
+    if len(text) > limit:   # "[x, y]" of two numbers; anything longer is not one
         return None
     try:
         return yaml.safe_load(text)

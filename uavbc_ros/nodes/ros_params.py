@@ -34,6 +34,9 @@ from rclpy.parameter import Parameter
 
 from ..core.config import coerce_value, Config, ConfigError, Field, SCHEMA
 
+#: Schema kinds that are not declared as ROS parameters (the fleet lists, issue 21: the
+#: nodes plan and fly one UB; an empty list has no ROS array type).
+NOT_ROS_KINDS = frozenset({'xy_list', 'float_list'})
 #: Keys that cannot change while a node runs: they fix N, the length of every plan array.
 DEFAULT_READ_ONLY_KEYS = frozenset({'scenario.duration_s', 'scenario.slot_s'})
 
@@ -117,6 +120,8 @@ def declare_config_parameters(node: Node, keys: Iterable[str] | None = None,
     overrides = parameter_overrides(node)
     for key in (keys if keys is not None else SCHEMA):
         field = SCHEMA[key]
+        if field.kind in NOT_ROS_KINDS:
+            continue
         default = to_ros_value(key, base[key] if base is not None else field.default)
         desc = parameter_descriptor(key, field, read_only=key in read_only)
         value = default
