@@ -1,0 +1,162 @@
+"""The fleet's blocks: the joint time split (an LP) and the separated trajectory step.
+
+* :func:`time_split`: for fixed trajectories and eta, the time-splitting block of all UBs
+  together is the linear program
+
+      max  sum_k sum_n r_{k,n} tau_{k,n}
+      s.t. energy causality of every UB's own buffer (P1t:d, per UB),
+           caching of every UB, sum_n (r_{k,n} - u_{k,n}) tau_{k,n} <= sigma_k S (P1t:b),
+           when it can bind (:func:`..trajectory_step.caching_implied`),
+           sum_k tau_{k,n} <= c_n (time sharing in slot n; c_n = 1, or 1 / K for the
+           benchmark with a fixed equal split), 0 <= tau <= 1,
+
+  with the data of :meth:`..planner.Planner.tau_problem` per UB (P1^tau of each UB).  The
+  time sharing couples the UBs slot by slot, so the single-UB greedy does not apply; HiGHS
+  solves it in the energy-state form of :func:`..tau_step.tau_lp`.
+* :func:`separated_step`: the trajectory step of one UB (P1.2^q / P2.2^q, the coefficients
+  of :func:`..trajectory_step.trajectory_data`) with the other UBs' paths fixed and the
+  separation |q_{k,n} - q_{j,n}| >= d_min linearised: |.| is convex, so its tangent at
+  the current relative position r_n = q_{k,n}^j - q_{j,n}, e_n . (q_{k,n} - q_{j,n}) with
+  e_n = r_n / |r_n|, is a global minorant, and e_n . (q_{k,n} - q_{j,n}) >= d_min implies
+  the true constraint (the SCA of Wu, Zeng and Zhang, IEEE TWC 2018, applied to the
+  distance instead of its square: the same constraint when |r_n| = d_min, a larger
+  half-plane when |r_n| > d_min).  Clarabel solves the cone program of
+  :class:`..trajectory_step.DirectTrajectoryStep` with these rows added.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from ..conic import add_geometry, add_prefix_sums, ConeProgram
+from ..errors import SubproblemError
+from ..model import Scenario
+from ..tau_step import _repair_energy, TauProblem
+from ..trajectory_step import enforce_speed, trajectory_data
+
+
+def time_split(problems: Sequence[TauProblem], share: np.ndarray | float = 1.0,
+               include_caching: bool = False) -> list[np.ndarray]:
+    """Optimum of the fleet's time-splitting LP (module docstring); one tau per UB.
+
+    ``share`` is c_n (scalar or shape (N + 1,)).  Scaled to the largest rate and each UB's
+    largest slot energy (docs/model.md D8); the answer is clipped onto [0, 1], onto the
+    time sharing and onto each buffer's energy causality (HiGHS meets its rows to 1e-7).
+    """
+    from scipy import sparse
+    from scipy.optimize import linprog
+
+    k_ubs = len(problems)
+    n1 = problems[0].bits_per_tau.size
+    b_scale = max(max(float(np.max(np.abs(p.bits_per_tau))) for p in problems), 1e-30)
+    eye = sparse.identity(n1, format='csr')
+    shift = sparse.eye(n1, k=-1, format='csr')
+    eq_blocks, b_eq, ub_rows, b_ub, cost = [], [], [], [], []
+    for k, prob in enumerate(problems):
+        e_scale = max(float(np.max(prob.harvest_j + prob.circuit_j)), 1e-30)
+        w = (prob.harvest_j + prob.circuit_j) / e_scale
+        row = [None] * k_ubs
+        row[k] = sparse.hstack([sparse.diags(w), eye - shift], format='csr')
+        eq_blocks.append(row)
+        rhs = prob.harvest_j / e_scale
+        rhs[0] += prob.initial_j / e_scale
+        b_eq.append(rhs)
+        cost += [-prob.bits_per_tau / b_scale, np.zeros(n1)]
+        if include_caching:
+            line = np.zeros(2 * n1 * k_ubs)
+            line[2 * n1 * k:2 * n1 * k + n1] = (prob.bits_per_tau
+                                                 - prob.uplink_bits_per_tau) / b_scale
+            ub_rows.append(sparse.csr_matrix(line[None, :]))
+            b_ub.append([prob.cached_bits / b_scale])
+    for k in range(k_ubs):
+        for j in range(k_ubs):
+            if eq_blocks[k][j] is None:
+                eq_blocks[k][j] = sparse.csr_matrix((n1, 2 * n1))
+    a_eq = sparse.bmat(eq_blocks, format='csr')
+    zeros = sparse.csr_matrix((n1, n1))
+    ub_rows.append(sparse.hstack([blk for _ in range(k_ubs) for blk in (eye, zeros)],
+                                 format='csr'))
+    share_n = np.broadcast_to(np.asarray(share, dtype=float), (n1,))
+    b_ub.append(share_n)
+    bounds = ([(0.0, 1.0)] * n1 + [(0.0, None)] * n1) * k_ubs
+    res = linprog(np.concatenate(cost), A_ub=sparse.vstack(ub_rows, format='csr'),
+                  b_ub=np.concatenate([np.ravel(b) for b in b_ub]), A_eq=a_eq,
+                  b_eq=np.concatenate(b_eq), bounds=bounds, method='highs')
+    if res.status != 0:
+        raise SubproblemError('fleet time-split LP (HiGHS) failed: ' + str(res.message))
+    taus = [np.clip(res.x[2 * n1 * k:2 * n1 * k + n1], 0.0, 1.0) for k in range(k_ubs)]
+    total = np.sum(taus, axis=0)
+    over = total > share_n
+    if over.any():                         # round-off of the LP: scale the slot down
+        factor = np.where(over, share_n / np.where(total > 0, total, 1.0), 1.0)
+        taus = [t * factor for t in taus]
+    # lowering tau never breaks the time sharing or a later energy margin
+    return [_repair_energy(prob, t) for prob, t in zip(problems, taus)]
+
+
+def separation_rows(q_prev: np.ndarray, others: Sequence[tuple[int, np.ndarray]],
+                    d_min: float, index: int) -> tuple[np.ndarray, np.ndarray]:
+    """Half-planes e_n . q_n >= d_min + e_n . q_{j,n} of one UB; (E, rhs), E (M, N + 1, 2).
+
+    ``others`` lists (j, q_j) of the other UBs.  ``index`` (the UB's number) orients e_n where the UBs coincide (|r_n| = 0): to the
+    right of the UB's own direction of flight for the higher index, to the left for the
+    lower, so that two coincident UBs are pushed apart.
+    """
+    normals, rhs = [], []
+    travel = q_prev[-1] - q_prev[0]
+    norm = float(np.linalg.norm(travel))
+    right = np.array([travel[1], -travel[0]]) / norm if norm > 0 else np.array([0.0, -1.0])
+    for j, q_j in others:
+        r = q_prev - q_j
+        dist = np.linalg.norm(r, axis=1)
+        e = np.empty_like(r)
+        ok = dist > 1e-9
+        e[ok] = r[ok] / dist[ok, None]
+        e[~ok] = right if index > j else -right
+        normals.append(e)
+        rhs.append(d_min + np.einsum('ij,ij->i', e, q_j))
+    return np.array(normals), np.array(rhs)
+
+
+def separated_step(sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
+                   others: Sequence[tuple[int, np.ndarray]], d_min: float, index: int,
+                   energy: bool = True) -> np.ndarray:
+    """One SCA trajectory step of UB ``index``, the others' paths ``others`` ((j, q_j)) fixed.
+
+    The program of :class:`..trajectory_step.DirectTrajectoryStep` (uncapped: the fleet
+    needs (P1:b) implied) plus the separation half-planes of :func:`separation_rows`
+    (none when ``d_min`` is 0).  ``energy=False`` leaves out the energy rows (the repair of
+    start paths: the exact time split that follows restores energy causality, at
+    worst with tau = 0).  Raises :class:`SubproblemError` when Clarabel fails (for
+    example when the half-planes and the speed limit leave no path).
+    """
+    n1 = q_prev.shape[0]
+    data = trajectory_data(sc, q_prev, tau, eta, False)
+    num = 4 * n1
+    prog = ConeProgram(num)
+    add_geometry(prog, sc, n1, u_d_includes_altitude=True, with_u_d=False)
+    add_prefix_sums(prog, n1, 3 * n1, [(2 * n1, data.e_coef)],
+                    upper=data.e_rhs if energy else None)
+    if d_min > 0.0 and others:
+        normals, rhs = separation_rows(q_prev, others, d_min, index)
+        ix = np.arange(n1)
+        for m in range(len(others)):
+            rows = np.concatenate([ix, ix])
+            cols = np.concatenate([ix, n1 + ix])
+            vals = -np.concatenate([normals[m][:, 0], normals[m][:, 1]])
+            prog.add('nonneg', rows, cols, vals, -rhs[m])
+    c = np.zeros(num)
+    c[2 * n1:3 * n1] = data.c_s
+    w_d = sc.destination_xy_m
+    c[:n1] = -2.0 * data.c_d * w_d[0]
+    c[n1:2 * n1] = -2.0 * data.c_d * w_d[1]
+    import scipy.sparse
+    iq = np.arange(2 * n1)
+    p_mat = scipy.sparse.csc_matrix((np.tile(2.0 * data.c_d, 2), (iq, iq)), shape=(num, num))
+    x = prog.solve(p_mat, c)
+    q = np.column_stack([x[:n1], x[n1:2 * n1]])
+    q[0] = sc.start_xy_m
+    q[-1] = sc.end_xy_m
+    return enforce_speed(q, sc.step_m)
