@@ -6,8 +6,9 @@ same plan, bit for bit).  For K >= 2:
 1. every UB is planned alone by the single-UB planner (its own q_I, q_F, sigma_k and
    buffer, the whole time); these plans are the start of the fleet BCD and the benchmark
    "best single UB";
-2. where the start paths come closer than d_min, the UBs 1..K-1 take one separated
-   trajectory step each (:func:`.steps.separated_step`, UB 0 keeps its path), which meets
+2. where the start paths come closer than d_min, every UB but the best single one takes
+   a separated trajectory step (:func:`.steps.separated_step`, without energy rows; the
+   best single UB keeps its path, so the fleet starts at least at its value), which meets
    the separation by construction;
 3. BCD: per iteration, one separated trajectory step per UB (Gauss-Seidel, the other
    paths fixed), each followed by the exact blocks on the new paths: the joint time split
@@ -135,20 +136,29 @@ class _FleetRun:
         """The plan's ``solver.time_limit_s`` has passed."""
         return self.clock() - self.t0 > self.opts.time_limit_s
 
-    def _step(self, k: int, full: bool = False, tau: np.ndarray | None = None):
+    def _step(self, k: int, full: bool = False, tau: np.ndarray | None = None,
+              among: list[int] | None = None):
         """Separated step of UB k; the accepted (qs, taus, etas, ev) or None.
 
-        ``full``: the repair of a start (the whole step, no energy rows, weights ``tau``).
+        ``full``: the repair of a start (the whole step, no energy rows, weights ``tau``,
+        kept apart from the UBs ``among`` only).
         """
         d_min = self.fsc.min_separation_m if self.fsc.size > 1 else 0.0
-        others = [(j, q) for j, q in enumerate(self.qs) if j != k]
+        others = [(j, q) for j, q in enumerate(self.qs)
+                  if j != k and (among is None or j in among)]
         ts = time.perf_counter()
         try:
             q_new = separated_step(self.fsc.ubs[k], self.qs[k],
                                    self.taus[k] if tau is None else tau, self.etas[k],
                                    others, d_min, k, energy=not full)
         except SubproblemError:
-            return None
+            if not full:
+                return None
+            try:      # the half-planes of the violating slots only (the check judges)
+                q_new = separated_step(self.fsc.ubs[k], self.qs[k], tau, self.etas[k],
+                                       others, d_min, k, False, d_min * (1.0 + 1e-6))
+            except SubproblemError:
+                return None
         finally:
             self.trajectory_s += time.perf_counter() - ts
         ts = time.perf_counter()
@@ -189,18 +199,25 @@ class _FleetRun:
     def _take(self, found) -> None:
         self.qs, self.taus, self.etas, self.ev = found
 
-    def repair(self, wishes: list[np.ndarray]) -> bool:
+    def repair(self, wishes: list[np.ndarray], fixed: int = 0) -> bool:
         """Separate start paths that come closer than d_min; True when the plan is feasible.
 
-        ``wishes[k]``: the tau UB k would use alone (the weights of its repair step).
+        ``wishes[k]``: the tau UB k would use alone (the weights of its repair step); UB
+        ``fixed`` keeps its path (the best single UB: the fleet then starts at least at
+        its value, the time split can give it all the time it used alone).
         """
         for _ in range(REPAIR_ROUNDS):
             if self.ev.feasible:
                 break
-            for k in range(1, self.fsc.size):
-                found = self._step(k, full=True, tau=wishes[k])
+            placed = [fixed]
+            for k in range(self.fsc.size):
+                if k == fixed:
+                    continue
+                # kept apart from the UBs placed so far only (the others move later)
+                found = self._step(k, full=True, tau=wishes[k], among=placed)
                 if found is not None:
                     self._take(found)
+                placed.append(k)
         self.history = [self.ev.objective_bits]    # the BCD starts from the repaired plan
         return self.ev.feasible
 
@@ -255,7 +272,9 @@ class FleetPlanner:
         singles = [self.planner.plan(sc, 'proposed', opts) for sc in fsc.ubs]
         single_s = self._clock() - t0
         run = _FleetRun(fsc, [p.q_xy_m for p in singles], opts, 1.0, t0, self._clock)
-        separated = run.repair([p.tau for p in singles])
+        best = max(range(fsc.size), key=lambda k: (singles[k].feasible,
+                                                    singles[k].objective_bits))
+        separated = run.repair([p.tau for p in singles], best)
         if separated:
             run.iterate()
         result = self._result(fsc, run, t0, separated)

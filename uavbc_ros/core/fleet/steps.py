@@ -100,9 +100,10 @@ def separation_rows(q_prev: np.ndarray, others: Sequence[tuple[int, np.ndarray]]
                     d_min: float, index: int) -> tuple[np.ndarray, np.ndarray]:
     """Half-planes e_n . q_n >= d_min + e_n . q_{j,n} of one UB; (E, rhs), E (M, N + 1, 2).
 
-    ``others`` lists (j, q_j) of the other UBs.  ``index`` (the UB's number) orients e_n where the UBs coincide (|r_n| = 0): to the
-    right of the UB's own direction of flight for the higher index, to the left for the
-    lower, so that two coincident UBs are pushed apart.
+    ``others`` lists (j, q_j) of the other UBs.  Where two UBs coincide (|r_n| = 0) e_n is
+    the direction from u_j to u_k, u_k the unit vector at k golden angles from the
+    right of the UB's direction of flight: distinct for every pair, so coincident UBs are
+    pushed apart in different directions.
     """
     normals, rhs = [], []
     travel = q_prev[-1] - q_prev[0]
@@ -114,22 +115,36 @@ def separation_rows(q_prev: np.ndarray, others: Sequence[tuple[int, np.ndarray]]
         e = np.empty_like(r)
         ok = dist > 1e-9
         e[ok] = r[ok] / dist[ok, None]
-        e[~ok] = right if index > j else -right
+        apart = _spread(right, index) - _spread(right, j)
+        e[~ok] = apart / np.linalg.norm(apart)
         normals.append(e)
         rhs.append(d_min + np.einsum('ij,ij->i', e, q_j))
     return np.array(normals), np.array(rhs)
 
 
+def _spread(right: np.ndarray, k: int) -> np.ndarray:
+    """``right`` turned by k golden angles (the default direction of UB k, see above)."""
+    angle = k * GOLDEN_ANGLE
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([c * right[0] - s * right[1], s * right[0] + c * right[1]])
+
+
+#: 2 pi (1 - 1 / phi): consecutive multiples never coincide.
+GOLDEN_ANGLE = 2.399963229728653
+
+
 def separated_step(sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.ndarray,
                    others: Sequence[tuple[int, np.ndarray]], d_min: float, index: int,
-                   energy: bool = True) -> np.ndarray:
+                   energy: bool = True, near_m: float | None = None) -> np.ndarray:
     """One SCA trajectory step of UB ``index``, the others' paths ``others`` ((j, q_j)) fixed.
 
     The program of :class:`..trajectory_step.DirectTrajectoryStep` (uncapped: the fleet
     needs (P1:b) implied) plus the separation half-planes of :func:`separation_rows`
     (none when ``d_min`` is 0).  ``energy=False`` leaves out the energy rows (the repair of
     start paths: the exact time split that follows restores energy causality, at
-    worst with tau = 0).  Raises :class:`SubproblemError` when Clarabel fails (for
+    worst with tau = 0), and ``near_m`` keeps the half-planes of the slots where the UBs
+    are closer than that only (the others can then come closer, which the true check
+    judges).  Raises :class:`SubproblemError` when Clarabel fails (for
     example when the half-planes and the speed limit leave no path).
     """
     n1 = q_prev.shape[0]
@@ -142,11 +157,16 @@ def separated_step(sc: Scenario, q_prev: np.ndarray, tau: np.ndarray, eta: np.nd
     if d_min > 0.0 and others:
         normals, rhs = separation_rows(q_prev, others, d_min, index)
         ix = np.arange(n1)
-        for m in range(len(others)):
-            rows = np.concatenate([ix, ix])
-            cols = np.concatenate([ix, n1 + ix])
-            vals = -np.concatenate([normals[m][:, 0], normals[m][:, 1]])
-            prog.add('nonneg', rows, cols, vals, -rhs[m])
+        for m, (_, q_j) in enumerate(others):
+            keep = ix if near_m is None else np.nonzero(
+                np.linalg.norm(q_prev - q_j, axis=1) < near_m)[0]
+            if keep.size == 0:
+                continue
+            local = np.arange(keep.size)
+            rows = np.concatenate([local, local])
+            cols = np.concatenate([keep, n1 + keep])
+            vals = -np.concatenate([normals[m][keep, 0], normals[m][keep, 1]])
+            prog.add('nonneg', rows, cols, vals, -rhs[m][keep])
     c = np.zeros(num)
     c[2 * n1:3 * n1] = data.c_s
     w_d = sc.destination_xy_m
