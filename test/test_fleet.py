@@ -1,5 +1,8 @@
-"""Fleets of K UBs (issue 21): the steps against independent solvers, the true constraints
-of every returned plan, K = 1 against the single-UB planner, and bad input via the CLI."""
+"""Fleets of K UBs (issue 21).
+
+The steps against independent solvers, the true constraints of every returned plan, K = 1
+against the single-UB planner, and bad input via the CLI.
+"""
 
 import json
 import subprocess
@@ -56,7 +59,7 @@ def test_k1_is_the_single_ub_planner_bit_for_bit():
     assert plan.objective_bits == single.objective_bits
     assert fleet.objective_bits == single.objective_bits
     assert plan.history_bits == single.history_bits
-    assert FleetScenario.from_config(cfg).ubs[0] .sigma == cfg.cache.sigma
+    assert FleetScenario.from_config(cfg).ubs[0].sigma == cfg.cache.sigma
 
 
 def test_time_split_k1_matches_the_single_ub_greedy():
@@ -81,7 +84,7 @@ def test_time_split_against_an_independent_lp():
     taus = time_split(probs)
     n1 = fsc.num_slots + 1
     x = [cvxpy.Variable(n1) for _ in probs]
-    cons = [cvxpy.sum(x) <= 1 for x in []] + [sum(x) <= 1]
+    cons = [sum(x) <= 1]
     for p, t in zip(probs, x):
         scale = float(np.max(p.harvest_j + p.circuit_j))
         cons += [t >= 0, t <= 1,
@@ -124,7 +127,7 @@ def test_separated_step_meets_the_true_separation():
     assert steps.max() <= sc1.step_m + 1e-6
 
 
-@pytest.mark.parametrize('size', [2])
+@pytest.mark.parametrize('size', [2, 3])
 def test_fleet_plan_meets_every_true_constraint(size):
     """A fleet plan: feasible, checked here, at least the best single UB, never worse."""
     cfg = Config.from_flat({**SHORT, 'fleet.size': size})
@@ -139,10 +142,10 @@ def test_fleet_plan_meets_every_true_constraint(size):
 
 
 def test_fleet_json_per_ub(tmp_path):
-    """uavbc plan --set fleet.size=2 writes the fleet JSON with one entry per UB."""
+    """Check that uavbc plan --set fleet.size=2 writes the fleet JSON with one entry per UB."""
     out = tmp_path / 'plan.json'
-    proc = _cli('plan', '--set', 'fleet.size=2', '--set', 'scenario.duration_s=10', '--set', 'cache.demand_bits=5e5',
-                '--out', str(out))
+    proc = _cli('plan', '--set', 'fleet.size=2', '--set', 'scenario.duration_s=10',
+                '--set', 'cache.demand_bits=5e5', '--out', str(out))
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     assert data['fleet_size'] == 2 and len(data['ubs']) == 2
@@ -156,7 +159,8 @@ def test_fleet_json_per_ub(tmp_path):
 def test_k1_json_is_unchanged(tmp_path):
     """The default (K = 1) JSON has exactly today's fields."""
     out = tmp_path / 'plan.json'
-    proc = _cli('plan', '--set', 'scenario.duration_s=10', '--set', 'cache.demand_bits=5e5', '--out', str(out))
+    proc = _cli('plan', '--set', 'scenario.duration_s=10', '--set', 'cache.demand_bits=5e5',
+                '--out', str(out))
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     cfg = Config.from_flat(SHORT)

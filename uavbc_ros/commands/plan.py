@@ -121,8 +121,8 @@ def fleet_summary_lines(result, cfg) -> list[str]:
             result.served_bits),
         '  separation      closest {:.4g} m (fleet.min_separation_m = {:g} m)'.format(
             ev.min_separation_m, result.scenario.min_separation_m),
-        '  iterations      {}   solve time {:.3f} s'.format(result.iterations,
-                                                         result.solve_time_s),
+        '  iterations      {}   solve time {:.3f} s'.format(
+            result.iterations, result.solve_time_s),
         '  constraints     ' + ', '.join('{} {}'.format(name, 'ok' if c.holds else 'VIOLATED')
                                          for name, c in ev.constraints.items()),
     ]

@@ -47,8 +47,8 @@ class Field:
 
     ``kind`` is one of ``float``, ``int``, ``bool``, ``str``, ``xy`` (a 2-vector of
     floats), ``xy_list`` (a list of such vectors, possibly empty) or ``float_list`` (a list
-    of floats, possibly empty; ``low``/``high`` bound each entry).  ``low``/``high`` bound numbers; ``low_open`` and
-    ``high_open`` make the bound strict.  ``choices`` restricts strings.
+    of floats, possibly empty; ``low``/``high`` bound each entry).  ``low``/``high`` bound
+    numbers; ``low_open`` and ``high_open`` make the bound strict.  ``choices`` restricts strings.
     """
 
     kind: str
@@ -353,7 +353,7 @@ MAX_LIST_ENTRIES = 1000
 
 
 def _coerce_list(key: str, field: Field, value: Any, bad) -> list:
-    """A ``xy_list`` ([[x, y], ...]) or ``float_list`` value, each entry range-checked."""
+    """Return the ``xy_list`` ([[x, y], ...]) or ``float_list`` value, each entry checked."""
     if isinstance(value, str):
         value = _parse_list(value, 20000)
     if not isinstance(value, _SEQUENCES) or len(value) > MAX_LIST_ENTRIES:

@@ -15,9 +15,9 @@ from typing import Sequence
 
 import numpy as np
 
+from .scenario import FleetScenario
 from ..evaluate import (BITS_TOL, ConstraintCheck, evaluate_plan, PlanEvaluation,
                         POSITION_TOL_M, RATIO_TOL)
-from .scenario import FleetScenario
 
 
 @dataclasses.dataclass(frozen=True)

@@ -30,15 +30,16 @@ import time
 
 import numpy as np
 
-from ..config import Config, ConfigError
-from ..errors import SubproblemError
-from ..evaluate import evaluate_plan
-from ..planner import Planner, SolverOptions
-from ..result import PlanResult, PlanStatus, SCHEMA_VERSION
-from ..trajectory_step import caching_implied
 from .evaluate import evaluate_fleet, FleetEvaluation
 from .scenario import FleetScenario
 from .steps import separated_step, time_split
+from ..config import Config, ConfigError
+from ..errors import SubproblemError
+from ..evaluate import evaluate_plan
+from ..model import straight_line
+from ..planner import Planner, SolverOptions
+from ..result import PlanResult, PlanStatus, SCHEMA_VERSION
+from ..trajectory_step import caching_implied
 
 #: Step multipliers of the line search (halvings) and of its extrapolation.
 LINE_SEARCH_HALVINGS = 8
@@ -133,7 +134,7 @@ class _FleetRun:
         return taus, etas, evaluate_fleet(self.fsc, qs, taus, etas, False, evs)
 
     def out_of_time(self) -> bool:
-        """The plan's ``solver.time_limit_s`` has passed."""
+        """Tell whether the plan's ``solver.time_limit_s`` has passed."""
         return self.clock() - self.t0 > self.opts.time_limit_s
 
     def _step(self, k: int, full: bool = False, tau: np.ndarray | None = None,
@@ -272,9 +273,16 @@ class FleetPlanner:
         singles = [self.planner.plan(sc, 'proposed', opts) for sc in fsc.ubs]
         single_s = self._clock() - t0
         run = _FleetRun(fsc, [p.q_xy_m for p in singles], opts, 1.0, t0, self._clock)
-        best = max(range(fsc.size), key=lambda k: (singles[k].feasible,
-                                                    singles[k].objective_bits))
+        best = max(range(fsc.size),
+                   key=lambda k: (singles[k].feasible, singles[k].objective_bits))
         separated = run.repair([p.tau for p in singles], best)
+        if not separated:
+            # second start: the best single UB's plan, the others on their straight lines
+            qs = [p.q_xy_m if k == best else straight_line(sc)
+                  for k, (sc, p) in enumerate(zip(fsc.ubs, singles))]
+            second = _FleetRun(fsc, qs, opts, 1.0, t0, self._clock)
+            if second.repair([p.tau for p in singles], best):
+                run, separated = second, True
         if separated:
             run.iterate()
         result = self._result(fsc, run, t0, separated)
@@ -287,8 +295,8 @@ class FleetPlanner:
     def benchmarks(self, fsc: FleetScenario, opts: SolverOptions,
                    singles: list[PlanResult]) -> dict[str, dict]:
         """Best single UB alone, and the K UBs planned independently at tau <= 1 / K."""
-        best = max(range(fsc.size), key=lambda k: (singles[k].feasible,
-                                                    singles[k].objective_bits))
+        best = max(range(fsc.size),
+                   key=lambda k: (singles[k].feasible, singles[k].objective_bits))
         out = {'best_single': {'ub': best, 'objective_bits': singles[best].objective_bits,
                                'feasible': bool(singles[best].feasible)}}
         t0 = self._clock()

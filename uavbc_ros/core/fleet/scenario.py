@@ -79,7 +79,7 @@ class FleetScenario:
 
 def _points(cfg: Config, key: str, single: np.ndarray, base: Scenario, k: int,
             d_min: float) -> list[np.ndarray]:
-    """The K points of ``key``, or the default row: ``single`` + k * 2 d_min to the right."""
+    """Return the K points of ``key``, or the default row ``single`` + k 2 d_min (right)."""
     given = cfg.get(key)
     if given:
         if len(given) != k:

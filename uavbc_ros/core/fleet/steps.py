@@ -66,8 +66,8 @@ def time_split(problems: Sequence[TauProblem], share: np.ndarray | float = 1.0,
         cost += [-prob.bits_per_tau / b_scale, np.zeros(n1)]
         if include_caching:
             line = np.zeros(2 * n1 * k_ubs)
-            line[2 * n1 * k:2 * n1 * k + n1] = (prob.bits_per_tau
-                                                 - prob.uplink_bits_per_tau) / b_scale
+            line[2 * n1 * k:2 * n1 * k + n1] = (
+                prob.bits_per_tau - prob.uplink_bits_per_tau) / b_scale
             ub_rows.append(sparse.csr_matrix(line[None, :]))
             b_ub.append([prob.cached_bits / b_scale])
     for k in range(k_ubs):
