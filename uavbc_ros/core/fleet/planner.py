@@ -4,7 +4,8 @@
 same plan, bit for bit).  For K >= 2:
 
 1. every UB is planned alone by the single-UB planner (its own q_I, q_F, sigma_k and
-   buffer, the whole time); these plans are the start of the fleet BCD and the benchmark
+   buffer, the whole time; from :data:`SINGLE_START` when ``solver.initial_trajectory``
+   is ``multi_start``); these plans are the start of the fleet BCD and the benchmark
    "best single UB";
 2. where the start paths come closer than d_min, every UB but the best single one takes
    a separated trajectory step (:func:`.steps.separated_step`, without energy rows; the
@@ -44,6 +45,11 @@ from ..trajectory_step import caching_implied
 #: Step multipliers of the line search (halvings) and of its extrapolation.
 LINE_SEARCH_HALVINGS = 8
 EXTRAPOLATION = (2.0,)
+#: Start of the single-UB plans that start the fleet BCD when ``solver.initial_trajectory``
+#: is ``multi_start``: one start instead of the portfolio of eight BCD runs.  Measured on
+#: the default mission, K = 2 (CPU time, compiled step solver): multi_start 0.98 s for
+#: 12.3700 Mbit, via_source 0.44 s for 12.3755 Mbit (scripts/bench_fleet.py, CHANGELOG.md).
+SINGLE_START = 'via_source'
 #: Separated steps tried to make the start paths keep d_min.
 REPAIR_ROUNDS = 5
 
@@ -270,7 +276,9 @@ class FleetPlanner:
             if not caching_implied(key_sc):
                 raise ConfigError('fleet.size > 1 needs (P1:b) implied: set '
                                   'radio.uplink_noise_normalised = true (docs/model.md D1)')
-        singles = [self.planner.plan(sc, 'proposed', opts) for sc in fsc.ubs]
+        alone = dataclasses.replace(opts, initial_trajectory=SINGLE_START) \
+            if opts.initial_trajectory == 'multi_start' else opts
+        singles = [self.planner.plan(sc, 'proposed', alone) for sc in fsc.ubs]
         single_s = self._clock() - t0
         run = _FleetRun(fsc, [p.q_xy_m for p in singles], opts, 1.0, t0, self._clock)
         best = max(range(fsc.size),
@@ -294,7 +302,13 @@ class FleetPlanner:
 
     def benchmarks(self, fsc: FleetScenario, opts: SolverOptions,
                    singles: list[PlanResult]) -> dict[str, dict]:
-        """Best single UB alone, and the K UBs planned independently at tau <= 1 / K."""
+        """Best single UB alone, and the K UBs planned independently at tau <= 1 / K.
+
+        Each UB alone is planned with ``opts`` as given (the full multi-start portfolio by
+        default), not from :data:`SINGLE_START` as the fleet's starts.
+        """
+        if opts.initial_trajectory == 'multi_start':
+            singles = [self.planner.plan(sc, 'proposed', opts) for sc in fsc.ubs]
         best = max(range(fsc.size),
                    key=lambda k: (singles[k].feasible, singles[k].objective_bits))
         out = {'best_single': {'ub': best, 'objective_bits': singles[best].objective_bits,
