@@ -80,6 +80,7 @@ def test_every_core_module_imports_without_rclpy():
     core = REPO_ROOT / 'uavbc_ros' / 'core'
     # Python modules, and the compiled solver when it is built (setup.py, slot_ipm.py)
     stems = {p.stem for p in core.glob('*.py') if p.stem != '__init__'}
+    stems |= {p.name for p in core.iterdir() if (p / '__init__.py').is_file()}  # subpackages
     for p in core.iterdir():
         suffix = next((x for x in importlib.machinery.EXTENSION_SUFFIXES
                        if p.name.endswith(x)), None)   # the longest suffix comes first

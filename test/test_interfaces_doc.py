@@ -51,7 +51,9 @@ def test_shipped_params_file_has_every_key_with_its_default():
     data = yaml.safe_load(PARAMS.read_text())
     shared = data['/**']['ros__parameters']
     defaults = Config.from_flat().flat()
-    assert set(shared) == set(SCHEMA)
+    # the fleet lists are configuration keys only (an empty list has no ROS array type)
+    assert set(shared) == {k for k, f in SCHEMA.items()
+                           if f.kind not in ('xy_list', 'float_list')}
     for key, value in shared.items():
         assert value == defaults[key], key
         if SCHEMA[key].kind == 'float':
