@@ -209,3 +209,27 @@ def test_fleet_default_mission_k2():
     assert result.feasible
     _check_plan(result)
     assert result.objective_bits >= result.benchmarks['best_single']['objective_bits']
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('seed', [0, 1])
+def test_fleet_bcd_reaches_the_ipopt_reference(seed):
+    """K = 2, N = 20: BCD >= 99.5 % of the better feasible IPOPT value (two starts)."""
+    pytest.importorskip('casadi')
+    from uavbc_ros.core.fleet.reference import solve_fleet_reference
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-10, 0, 2)
+    cfg = Config.from_flat({**SHORT, 'fleet.size': 2,
+                            'scenario.source_xy_m': rng.uniform(0, 10, 2).tolist(),
+                            'scenario.start_xy_m': start.tolist(),
+                            'scenario.end_xy_m': (start + [25.0, 0.0]).tolist()})
+    bcd = plan_fleet(cfg)
+    assert bcd.feasible
+    _check_plan(bcd)
+    values = []
+    for begin in ('straight', bcd):
+        ev = solve_fleet_reference(bcd.scenario, begin)[3]
+        if ev.feasible:
+            values.append(ev.objective_bits)
+    assert values
+    assert bcd.objective_bits >= 0.995 * max(values)

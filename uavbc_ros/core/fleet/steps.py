@@ -50,40 +50,46 @@ def time_split(problems: Sequence[TauProblem], share: np.ndarray | float = 1.0,
 
     k_ubs = len(problems)
     n1 = problems[0].bits_per_tau.size
+    num = 2 * n1 * k_ubs
     b_scale = max(max(float(np.max(np.abs(p.bits_per_tau))) for p in problems), 1e-30)
-    eye = sparse.identity(n1, format='csr')
-    shift = sparse.eye(n1, k=-1, format='csr')
-    eq_blocks, b_eq, ub_rows, b_ub, cost = [], [], [], [], []
+    ix = np.arange(n1)
+    # energy state of UB k (columns tau: 2 n1 k + i, s: 2 n1 k + n1 + i), row n1 k + i:
+    # w_i tau_i + s_i - s_{i-1} = e_i (s_{-1} = E_0), as tau_step.tau_lp
+    rows, cols, vals, b_eq, cost = [], [], [], [], np.zeros(num)
+    ub_rows, ub_cols, ub_vals, b_ub = [], [], [], []
     for k, prob in enumerate(problems):
+        o = 2 * n1 * k
         e_scale = max(float(np.max(prob.harvest_j + prob.circuit_j)), 1e-30)
-        w = (prob.harvest_j + prob.circuit_j) / e_scale
-        row = [None] * k_ubs
-        row[k] = sparse.hstack([sparse.diags(w), eye - shift], format='csr')
-        eq_blocks.append(row)
+        rows += [n1 * k + ix, n1 * k + ix, n1 * k + ix[1:]]
+        cols += [o + ix, o + n1 + ix, o + n1 + ix[:-1]]
+        vals += [(prob.harvest_j + prob.circuit_j) / e_scale, np.ones(n1), -np.ones(n1 - 1)]
         rhs = prob.harvest_j / e_scale
         rhs[0] += prob.initial_j / e_scale
         b_eq.append(rhs)
-        cost += [-prob.bits_per_tau / b_scale, np.zeros(n1)]
+        cost[o:o + n1] = -prob.bits_per_tau / b_scale
         if include_caching:
-            line = np.zeros(2 * n1 * k_ubs)
-            line[2 * n1 * k:2 * n1 * k + n1] = (
-                prob.bits_per_tau - prob.uplink_bits_per_tau) / b_scale
-            ub_rows.append(sparse.csr_matrix(line[None, :]))
-            b_ub.append([prob.cached_bits / b_scale])
-    for k in range(k_ubs):
-        for j in range(k_ubs):
-            if eq_blocks[k][j] is None:
-                eq_blocks[k][j] = sparse.csr_matrix((n1, 2 * n1))
-    a_eq = sparse.bmat(eq_blocks, format='csr')
-    zeros = sparse.csr_matrix((n1, n1))
-    ub_rows.append(sparse.hstack([blk for _ in range(k_ubs) for blk in (eye, zeros)],
-                                 format='csr'))
+            ub_rows.append(np.full(n1, len(b_ub)))
+            ub_cols.append(o + ix)
+            ub_vals.append((prob.bits_per_tau - prob.uplink_bits_per_tau) / b_scale)
+            b_ub.append(np.array([prob.cached_bits / b_scale]))
+    first = len(b_ub)
+    for k in range(k_ubs):                   # sum_k tau_{k,i} <= c_i
+        ub_rows.append(first + ix)
+        ub_cols.append(2 * n1 * k + ix)
+        ub_vals.append(np.ones(n1))
     share_n = np.broadcast_to(np.asarray(share, dtype=float), (n1,))
     b_ub.append(share_n)
-    bounds = ([(0.0, 1.0)] * n1 + [(0.0, None)] * n1) * k_ubs
-    res = linprog(np.concatenate(cost), A_ub=sparse.vstack(ub_rows, format='csr'),
-                  b_ub=np.concatenate([np.ravel(b) for b in b_ub]), A_eq=a_eq,
-                  b_eq=np.concatenate(b_eq), bounds=bounds, method='highs')
+    a_eq = sparse.csr_matrix((np.concatenate(vals), (np.concatenate(rows),
+                                                     np.concatenate(cols))),
+                             shape=(n1 * k_ubs, num))
+    a_ub = sparse.csr_matrix((np.concatenate(ub_vals), (np.concatenate(ub_rows),
+                                                        np.concatenate(ub_cols))),
+                             shape=(first + n1, num))
+    lower = np.zeros(num)
+    upper = np.tile(np.concatenate([np.ones(n1), np.full(n1, np.inf)]), k_ubs)
+    res = linprog(cost, A_ub=a_ub, b_ub=np.concatenate(b_ub), A_eq=a_eq,
+                  b_eq=np.concatenate(b_eq), bounds=np.column_stack([lower, upper]),
+                  method='highs')
     if res.status != 0:
         raise SubproblemError('fleet time-split LP (HiGHS) failed: ' + str(res.message))
     taus = [np.clip(res.x[2 * n1 * k:2 * n1 * k + n1], 0.0, 1.0) for k in range(k_ubs)]
