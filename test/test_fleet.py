@@ -196,6 +196,19 @@ def test_bad_fleet_input_exits_with_one_line_naming_the_key(sets, code, key):
     assert 'Traceback' not in proc.stderr
 
 
+def test_fleet_scenario_lists_and_defaults():
+    """Given lists set each UB; empty ones give the documented row and sigma / K."""
+    one = _fleet(**{'fleet.start_xy_m': [[1.0, 2.0]], 'fleet.cache_sigma': [0.3]}).ubs[0]
+    assert one.start_xy_m.tolist() == [1.0, 2.0] and one.sigma == 0.3
+    fsc = _fleet(**{'fleet.size': 3})
+    assert [sc.start_xy_m.tolist() for sc in fsc.ubs] == [[0.0, 10.0], [0.0, 6.0],
+                                                          [0.0, 2.0]]
+    assert [sc.end_xy_m.tolist() for sc in fsc.ubs] == [[20.0, 10.0], [20.0, 6.0],
+                                                        [20.0, 2.0]]
+    assert [sc.sigma for sc in fsc.ubs] == [0.5 / 3] * 3
+    assert fsc.cached_bits == pytest.approx(0.5 * fsc.demand_bits)
+
+
 def test_fleet_scenario_errors_name_the_key():
     """FleetScenario.from_config raises ConfigError naming the key."""
     with pytest.raises(ConfigError, match='fleet.cache_sigma'):
