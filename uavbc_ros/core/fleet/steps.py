@@ -33,7 +33,7 @@ import numpy as np
 from ..conic import add_geometry, add_prefix_sums, ConeProgram
 from ..errors import SubproblemError
 from ..model import Scenario
-from ..tau_step import _repair_energy, TauProblem
+from ..tau_step import TauProblem
 from ..trajectory_step import enforce_speed, trajectory_data
 
 
@@ -99,7 +99,25 @@ def time_split(problems: Sequence[TauProblem], share: np.ndarray | float = 1.0,
         factor = np.where(over, share_n / np.where(total > 0, total, 1.0), 1.0)
         taus = [t * factor for t in taus]
     # lowering tau never breaks the time sharing or a later energy margin
-    return [_repair_energy(prob, t) for prob, t in zip(problems, taus)]
+    return [_onto_energy(prob, t) for prob, t in zip(problems, taus)]
+
+
+def _onto_energy(prob: TauProblem, tau: np.ndarray) -> np.ndarray:
+    """Scale ``tau`` by the largest s <= 1 that meets every energy margin of ``prob``.
+
+    The margin is affine in tau, margin(s tau) = A - s B with A = margin(0) >= 0 and
+    B = A - margin(tau) (P1t:d), so s = min(1, min_n A_n / B_n) (B_n > 0).
+    """
+    margin = prob.energy_margin_j(tau)
+    if margin.min() >= 0.0:
+        return tau
+    full = prob.energy_margin_j(np.zeros_like(tau))
+    used = full - margin
+    ratio = np.where(used > 0.0, np.maximum(full, 0.0) / np.where(used > 0.0, used, 1.0), 1.0)
+    scaled = tau * min(1.0, float(ratio.min()))
+    if prob.energy_margin_j(scaled).min() < 0.0:      # round-off of the product
+        scaled = scaled * (1.0 - 1e-12)
+    return scaled
 
 
 def separation_rows(q_prev: np.ndarray, others: Sequence[tuple[int, np.ndarray]],
