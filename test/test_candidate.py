@@ -1,4 +1,4 @@
-"""The compiled evaluation of line-search candidates (uavbc_ros/core/candidate.py).
+"""The compiled evaluation of line-search candidates (uavbc_ros/core/solvers/candidate.py).
 
 ``_plan_candidate.c`` replaces, for each candidate path of the planner, the exact tau step,
 the exact eta step (one or two rounds of Planner.polish) and evaluate_plan.  It must agree
@@ -20,14 +20,17 @@ import c_build
 import numpy as np
 import pytest
 
-from uavbc_ros.core import candidate, model, slot_ipm, tau_step
+from uavbc_ros.core import model
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario, squared_distances
-from uavbc_ros.core.planner import plan_mission, Planner, SolverOptions
+from uavbc_ros.core.planning import tau_step
+from uavbc_ros.core.planning.planner import plan_mission, Planner, SolverOptions
+from uavbc_ros.core.solvers import candidate, slot_ipm
+from uavbc_ros.core.physics import kernel_layout
 
-NOT_BUILT = ('the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
-             'build_ext --inplace, or pip install -e . with a C compiler)')
+NOT_BUILT = ('the compiled solver uavbc_ros/core/solvers/_slot_ipm is not built (run python '
+             'setup.py build_ext --inplace, or pip install -e . with a C compiler)')
 pytestmark = pytest.mark.skipif(not slot_ipm.available(), reason=NOT_BUILT)
 #: relative agreement of the kernel with the numpy code
 RTOL = 1e-9
@@ -212,10 +215,10 @@ def test_plans_are_the_same_without_the_compiled_candidates(sets, monkeypatch):
     def counting(*args):
         calls.append(1)
         return real(*args)
-    monkeypatch.setattr('uavbc_ros.core.bcd_run.evaluate_candidate', counting)
+    monkeypatch.setattr('uavbc_ros.core.planning.bcd_run.evaluate_candidate', counting)
     again = plan_mission(cfg)
     assert calls                                 # the planner does use it
-    monkeypatch.setattr('uavbc_ros.core.bcd_run.scenario_parameters', lambda *a: None)
+    monkeypatch.setattr('uavbc_ros.core.planning.bcd_run.scenario_parameters', lambda *a: None)
     plain = plan_mission(cfg)
     assert np.array_equal(compiled.q_xy_m, again.q_xy_m)
     assert dataclasses.astuple(compiled.evaluation) == dataclasses.astuple(again.evaluation)
@@ -239,15 +242,19 @@ def _wide_paths(sc, rng):
 
 
 @pytest.mark.parametrize('sets', [
-    [], ['harvest.model=nonlinear'], ['radio.path_loss_exponent=2.5'],
+    # every harvest model the kernel implements (physics.HarvestModel.kernel_code)
+    *(['harvest.model=' + name] for name in kernel_layout.kernel_models()),
+    ['radio.path_loss_exponent=2.5'],
     ['radio.path_loss_exponent=3', 'harvest.model=nonlinear', 'scenario.altitude_m=0.5'],
     ['radio.path_loss_exponent=4', 'scenario.altitude_m=100', 'radio.source_power_w=20'],
     ['harvest.model=nonlinear', 'radio.source_power_w=0.01', 'radio.path_loss_exponent=2.2'],
     ['radio.uplink_noise_normalised=false']])
 def test_kernel_physics_matches_the_python_definitions(sets, build):
-    """R_u (Lemma 1), P_h (eq. 7a / 7b) and d_su^a d_ud^a (eq. 3) as model.py computes them.
+    """R_u (Lemma 1), P_h (eq. 7) and d_su^a d_ud^a (eq. 3) as core/physics defines them.
 
-    Over distances from the altitude alone to 10 km, for both harvest models and several
+    model.py evaluates the physics package's formulas; the kernel evaluates its own copy for
+    speed, and this is the test that holds that copy to the one Python definition.
+    Over distances from the altitude alone to 10 km, for every kernel harvest model and several
     exponents, altitudes and powers: relative 1e-12 (the sigmoid near P_in = 0 is a
     difference of two terms near phi, so its tolerance is relative to Xi there).
     """

@@ -38,9 +38,9 @@ from ..config import Config, ConfigError
 from ..errors import SubproblemError
 from ..evaluate import evaluate_plan
 from ..model import straight_line
-from ..planner import Planner, SolverOptions
-from ..result import PlanResult, PlanStatus, SCHEMA_VERSION
-from ..trajectory_step import caching_implied
+from ..planning.planner import Planner, SolverOptions
+from ..planning.result import PlanResult, PlanStatus, SCHEMA_VERSION
+from ..planning.trajectory_step import caching_implied
 
 #: Step multipliers of the line search (halvings) and of its extrapolation.
 LINE_SEARCH_HALVINGS = 8

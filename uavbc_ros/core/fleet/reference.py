@@ -18,8 +18,8 @@ import numpy as np
 from .evaluate import evaluate_fleet
 from .scenario import FleetScenario
 from ..model import energy_margin_j, straight_line
-from ..reference_ipopt import (BITS_PER_MBIT, energy_neutral_tau, repair_energy,
-                               SPEED_MARGIN, symbolic_terms, UJ_PER_J)
+from ..reference.reference_ipopt import BITS_PER_MBIT, energy_neutral_tau, repair_energy
+from ..reference.reference_ipopt import SPEED_MARGIN, symbolic_terms, UJ_PER_J
 
 
 def solve_fleet_reference(fsc: FleetScenario, start='straight', max_wall_time_s: float = 120.0,

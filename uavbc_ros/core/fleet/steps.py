@@ -30,11 +30,11 @@ from typing import Sequence
 
 import numpy as np
 
-from ..conic import add_geometry, add_prefix_sums, ConeProgram
 from ..errors import SubproblemError
 from ..model import Scenario
-from ..tau_step import TauProblem
-from ..trajectory_step import enforce_speed, trajectory_data
+from ..planning.tau_step import TauProblem
+from ..planning.trajectory_step import enforce_speed, trajectory_data
+from ..solvers.conic import add_geometry, add_prefix_sums, ConeProgram
 
 
 def time_split(problems: Sequence[TauProblem], share: np.ndarray | float = 1.0,
