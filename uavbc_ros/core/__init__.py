@@ -14,6 +14,7 @@ Layout (docs/design.md, "Layering"):
 * :mod:`.execution`: what the execution nodes compute (schedule, energy buffer, stamped
   samples, pose gate, autopilot profiles and frames);
 * :mod:`.reference`: the cross-checks (IPOPT, cvxpy).
+* :mod:`.fleet`: K UBs planned jointly (docs/model.md, "Fleets").
 
 Every module of the former flat layout keeps its import path: ``uavbc_ros.core.planner``
 is the module ``uavbc_ros.core.planning.planner`` itself (same object, so attributes set
