@@ -84,6 +84,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--n-timeout', type=float, default=600.0, metavar='SECONDS',
                         help='stop a time-versus-N process after this long (default 600); '
                              'larger N are then skipped')
+    parser.add_argument('--fleet', action='store_true',
+                        help='measure the fleet planner instead (docs/model.md, Fleets): BCD '
+                             'against IPOPT on 10 seeded K = 2 scenarios, the default mission '
+                             'for K = 1..4, gains over the best single UB and independent '
+                             'planning; --plot writes the gain plot')
     parser.add_argument('--max-n', type=int, default=None, metavar='N',
                         help='largest N of the time-versus-N sweep (default 4000, --quick 100)')
 
@@ -775,6 +780,11 @@ def run(args: argparse.Namespace) -> int:
     if args.ipopt_time_cap is not None and not args.ipopt_time_cap > 0:
         return fail('--ipopt-time-cap must be > 0, got {}'.format(args.ipopt_time_cap),
                     EXIT_USAGE)
+
+    if args.fleet:
+        from uavbc_ros.commands.bench_fleet import main as fleet_main
+        fleet_main(['--png', args.plot] if args.plot else [])
+        return EXIT_OK
 
     def log(message):
         print('  ' + message, file=sys.stderr, flush=True)
