@@ -1,8 +1,7 @@
 #!/usr/bin/env python3
 """Fleet benchmark (issue 21): the same as ``uavbc bench --fleet``.
 
-    PYTHONPATH=. python scripts/bench_fleet.py [--seeds 10] [--slots 40] [--sizes 1,2,3,4]
-        [--png docs/img/fleet_gain.png]
+Options: ``--seeds 10 --slots 40 --sizes 1,2,3,4 --png docs/img/fleet_gain.png``.
 """
 
 from uavbc_ros.commands.bench_fleet import main
