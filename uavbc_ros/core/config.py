@@ -454,7 +454,8 @@ class Section:
 
 #: Python type of the values of each :attr:`Field.kind`.
 KIND_TYPES: dict[str, Any] = {'float': float, 'int': int, 'bool': bool, 'str': str,
-                              'xy': list[float]}
+                              'xy': list[float], 'xy_list': list[list[float]],
+                              'float_list': list[float]}
 #: Keys of other sections that a section class carries as well: the planner's options
 #: (:class:`SolverOptions`, the ``solver`` section) include the path of the
 #: fixed-trajectory benchmark, whose key is ``benchmark.fixed_path``.
