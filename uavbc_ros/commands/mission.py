@@ -125,7 +125,12 @@ BAG_SETTLE_S = 3.0
 #: step with its messages of that step).
 LOCKSTEP_SETTLE_S = 0.1
 #: The simulated nodes that take part in lockstep (they report on lockstep/ack).
-LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller')
+LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller', 'planner')
+#: The lockstep node that publishes plans, and the lockstep nodes that execute them: after a
+#: step in which the planner published a plan, the next step waits until every consumer
+#: has reported it (a replan then takes effect at the same step in every run).
+LOCKSTEP_PLAN_SOURCE = 'planner'
+LOCKSTEP_PLAN_CONSUMERS = ('vehicle_sim', 'backscatter_controller')
 #: Lockstep nodes whose tick at t needs the other nodes' outputs of t (the channel: the
 #: pose and the command of t): the runner publishes the next step before they report t.
 LOCKSTEP_TRAILING = ('channel_sim',)
@@ -1006,11 +1011,21 @@ class LockstepClock:
         waited_from = time.monotonic()
         while True:
             missing = self._observer.wait_acks_until(required, LOCKSTEP_RESEND_S)
-            if not missing:
+            plans = set()
+            if not missing and LOCKSTEP_PLAN_SOURCE in required:
+                plans = self._observer.wait_plans(
+                    LOCKSTEP_PLAN_SOURCE, self._nodes & set(LOCKSTEP_PLAN_CONSUMERS),
+                    LOCKSTEP_RESEND_S)
+            if not missing and not plans:
                 return ''
             dead = self._dead()
             if dead:
                 return self._death_text(dead)
+            if plans and time.monotonic() - waited_from > timeout_s:
+                return ('lockstep: node {} did not report the plan stamped {:.9f} s within '
+                        '{:g} s (--lockstep-timeout); the mission was stopped'.format(
+                            ', '.join(sorted(plans)), 1e-9 * self._observer.plan_reports()[
+                                LOCKSTEP_PLAN_SOURCE], timeout_s))
             if time.monotonic() - waited_from > timeout_s:
                 # the node furthest behind (the others may be waiting for its output)
                 acks = self._observer.acks()

@@ -291,6 +291,7 @@ class BackscatterController(PoseRejections, Node):
                     self._mismatch(active, plan) is None:
                 self._plan = plan
                 self._pub_active_plan.publish(self._candidate_plan_msg)
+                self._report_plan(plan)
             return
         if plan is not None:
             if self._other_plan(self._candidate_stamp_ns, plan):
@@ -310,11 +311,17 @@ class BackscatterController(PoseRejections, Node):
         self._pub_active_schedule.publish(self._candidate_schedule_msg)
         if plan is not None:
             self._pub_active_plan.publish(self._candidate_plan_msg)
+            self._report_plan(plan)
         if previous is None or previous.plan_id != schedule.plan_id:
             self.get_logger().info(
                 'executing schedule plan_id {} ({} slots of {:g} s from t = {:.3f} s)'.format(
                     schedule.plan_id, schedule.num_slots, schedule.slot_s,
                     schedule.start_time_s))
+
+    def _report_plan(self, plan: cv.PathPlan) -> None:
+        """Lockstep: report the plan now executed (schedule and path) to the runner."""
+        if self.lockstep is not None and plan.stamp_ns is not None:
+            self.lockstep.report_plan(plan.stamp_ns)
 
     def foreign_reason(self, previous: Schedule, schedule: Schedule, now: float) -> str | None:
         """Why ``schedule`` comes from another planner than ``previous`` (None: it does not).

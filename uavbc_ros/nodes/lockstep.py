@@ -10,6 +10,12 @@ re-sends a step while it waits) is answered with the ack again.  The stepper's `
 subscription also sets the node's ROS time (it replaces the second, best-effort
 subscription that ``use_sim_time`` creates).
 
+Plan reports: a lockstep node that publishes a plan (the planner) or adopts one (the vehicle,
+the controller) reports its plan stamp on the same topic (frame_id = node name +
+``/plan``, stamp = the plan stamp, exact to the nanosecond).  The runner publishes no step
+after the one in which the planner published a plan until every consumer has reported that
+plan: a replan takes effect at the next step, whatever the latency.
+
 With ``lockstep: false`` (the default, and on a real vehicle) nothing here is created: the
 node runs on its ``rate_hz`` timer exactly as without lockstep.
 """
@@ -30,6 +36,8 @@ from ..core.stamped import STAMP_EPS_S
 
 #: Topic of the lockstep reports.
 ACK_TOPIC = 'lockstep/ack'
+#: Suffix of the node name in a plan report (see the module docstring).
+PLAN_REPORT_SUFFIX = '/plan'
 #: The node parameter that switches lockstep on (declared read-only by each simulated node).
 LOCKSTEP_FIELD = Field('bool', False, 'tick once per /clock step and report the processed ROS '
                        'time on lockstep/ack (set by uavbc mission)', '')
@@ -64,6 +72,7 @@ class LockstepStepper:
         self._step = step
         self._sent: list[tuple] = []   # (publisher, message) of the last processed step
         self._pending: collections.deque[float] = collections.deque()
+        self._plan_report: Header | None = None
         self.processed_s: float | None = None
         self.steps = 0
         self._pub = node.create_publisher(Header, ACK_TOPIC, ack_qos())
@@ -85,6 +94,8 @@ class LockstepStepper:
             if not self._pending:
                 for publisher, message in self._sent:
                     publisher.publish(message)
+                if self._plan_report is not None:
+                    self._pub.publish(self._plan_report)
                 self._pub.publish(cv.lockstep_ack(self._name, self.processed_s))
             return
         if not self._pending or t_s > self._pending[-1] + STAMP_EPS_S:
@@ -100,6 +111,11 @@ class LockstepStepper:
         self._sent.append((publisher, message))
         publisher.publish(message)
 
+    def report_plan(self, stamp_ns: int) -> None:
+        """Report that the node has published or adopted the plan stamped ``stamp_ns``."""
+        self._plan_report = plan_report(self._name, stamp_ns)
+        self._pub.publish(self._plan_report)
+
     def poll(self) -> None:
         """Run the pending ticks, in order, while their inputs are there; report each."""
         while self._pending:
@@ -112,6 +128,18 @@ class LockstepStepper:
             self.processed_s = t_s
             self.steps += 1
             self._pub.publish(cv.lockstep_ack(self._name, t_s))
+
+
+def plan_report(node_name: str, stamp_ns: int) -> Header:
+    """Plan report of ``node_name`` on ``lockstep/ack``: the plan stamp, to the nanosecond."""
+    return Header(frame_id=node_name + PLAN_REPORT_SUFFIX, stamp=cv.time_to_msg_ns(stamp_ns))
+
+
+def plan_report_from_msg(msg: Header) -> tuple[str, int] | None:
+    """Plan report -> (node name, plan stamp [ns]); None for a step report."""
+    if not msg.frame_id.endswith(PLAN_REPORT_SUFFIX):
+        return None
+    return msg.frame_id[:-len(PLAN_REPORT_SUFFIX)], cv.time_ns_from_msg(msg.stamp)
 
 
 def _take_over_time_source(node: Node):

@@ -47,7 +47,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
-from .lockstep import ack_qos, ACK_TOPIC, clock_qos
+from .lockstep import ack_qos, ACK_TOPIC, clock_qos, plan_report_from_msg
 from .plan_intake import plan_from_cdr
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from .qos import DIAGNOSTICS_TOPIC
@@ -90,6 +90,7 @@ class MissionObserver(Node):
         self.cfg = cfg
         self.lockstep = lockstep
         self._acks: dict[str, float] = {}
+        self._plan_reports: dict[str, int] = {}   # node -> latest plan stamp reported [ns]
         self._ack_cond = threading.Condition()
         self._pose_log: list[tuple[float, float, float]] = []
         self._sc = Scenario.from_config(cfg)
@@ -171,7 +172,41 @@ class MissionObserver(Node):
         with self._lock:
             return self._delivered_stamp_s
 
+    def plan_reports(self) -> dict[str, int]:
+        """Latest plan stamp [ns] each lockstep node reported (published or adopted)."""
+        with self._ack_cond:
+            return dict(self._plan_reports)
+
+    def wait_plans(self, source: str, consumers: set[str], timeout_s: float) -> set[str]:
+        """Wait up to ``timeout_s`` until ``consumers`` hold the latest plan of ``source``.
+
+        ``source`` (the planner) reports each plan it publishes; every consumer must have
+        reported a plan stamp at least as recent, and this observer must have received the
+        schedule of that plan.  Returns the consumers still missing (this node's own name
+        when its schedule is missing), empty when none is.
+        """
+        def missing() -> set[str]:
+            need = self._plan_reports.get(source)
+            if need is None:
+                return set()
+            out = {n for n in consumers if self._plan_reports.get(n, -1) < need}
+            with self._lock:
+                got = self._schedules[-1].stamp_ns if self._schedules else None
+            if got is None or got < need:
+                out.add(self.get_name())
+            return out
+        with self._ack_cond:
+            self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
+            return missing()
+
     def _on_ack(self, msg: Header) -> None:
+        report = plan_report_from_msg(msg)
+        if report is not None:
+            with self._ack_cond:
+                if report[1] > self._plan_reports.get(report[0], -1):
+                    self._plan_reports[report[0]] = report[1]
+                    self._ack_cond.notify_all()
+            return
         name, t_s = cv.lockstep_ack_from_msg(msg)
         with self._ack_cond:
             if t_s > self._acks.get(name, -math.inf):
@@ -327,6 +362,8 @@ class MissionObserver(Node):
                     return
             self._schedules.append(sched)
             self._pair_first()
+        with self._ack_cond:    # wait_plans waits for this schedule too
+            self._ack_cond.notify_all()
 
     def _pair_first(self) -> None:
         if self._first_pair is None and self._plans and self._schedules:

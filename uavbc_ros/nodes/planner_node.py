@@ -66,6 +66,7 @@ except ImportError:     # pragma: no cover - depends on the installation
     MarkerArray = None
 
 from . import conversions as cv
+from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded, KeyedThrottle
 from .markers import plan_markers, to_marker_array
 from .node_main import run_node
@@ -159,7 +160,12 @@ NODE_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
     'diagnostics_period_s': (1.0, _double(
         'wall-clock period of the diagnostics republication [s]', 0.05, 3600.0,
         read_only=True)),
+    'lockstep': (False, ParameterDescriptor(
+        description=LOCKSTEP_FIELD.description + '; a replan is solved while the step is '
+        'held', read_only=True)),
 }
+#: Energy samples kept for lockstep (the one of the previous step is used) [samples].
+ENERGY_LOG_LEN = 16
 
 
 @dataclasses.dataclass
@@ -241,11 +247,13 @@ class PlannerNode(Node):
         self._last_replan_ros_s = -math.inf
         self._pose: tuple[float, np.ndarray] | None = None
         self._energy_j: float | None = None
+        self._energy_log: list[tuple[float, float]] = []    # lockstep: (stamp, J)
         self._deviation_m = 0.0
         self._dev_max_m = 0.0
         self._dev_sum_m = 0.0
         self._dev_count = 0
         self._rejected: dict[str, int] = {}
+        self._held_s: float | None = None      # lockstep: the step whose pose was checked
         self._log_throttle = KeyedThrottle(LOG_THROTTLE_S)
         self._mission_done = False
         self._started_mono = time.monotonic()
@@ -311,6 +319,9 @@ class PlannerNode(Node):
             self.create_service(Trigger, 'start', self._on_start_service,
                                 callback_group=MutuallyExclusiveCallbackGroup())
         self._kick = self.create_guard_condition(self._on_kick)
+        self.lockstep: LockstepStepper | None = None
+        if self.get_parameter('lockstep').value:
+            self.lockstep = LockstepStepper(self, self.get_name(), self._lockstep_step)
         self._decide_timer = self.create_timer(0.05, self._try_decide, clock=self._steady)
         self.create_timer(self.get_parameter('diagnostics_period_s').value,
                           self._publish_diagnostics, clock=self._steady)
@@ -442,6 +453,10 @@ class PlannerNode(Node):
                 self._worker = None
         if outcome is not None:
             self._handle_outcome(outcome)
+        if self.lockstep is not None:
+            # in lockstep a solve starts only in a held step (_lockstep_step), at its time
+            self.lockstep.poll()
+            return
         with self._lock:
             busy = self._worker is not None
             pending = self._pending
@@ -493,9 +508,11 @@ class PlannerNode(Node):
         now = self._now_s()
         t = max(now - self._start_s, 0.0)
         current = int(math.floor(t / slot_s + 1e-9))
-        ahead_s = 1.5 * self._solve_wall_s * max(self._rate, 1e-3)
-        ahead = max(int(self.get_parameter('replan.min_lookahead_slots').value),
-                    int(math.ceil(ahead_s / slot_s)) + 1)
+        ahead = int(self.get_parameter('replan.min_lookahead_slots').value)
+        if self.lockstep is None:
+            # lockstep: ROS time stands still during the solve, no lookahead for it
+            ahead_s = 1.5 * self._solve_wall_s * max(self._rate, 1e-3)
+            ahead = max(ahead, int(math.ceil(ahead_s / slot_s)) + 1)
         k = current + ahead
         if k >= n_slots:
             return None
@@ -509,14 +526,30 @@ class PlannerNode(Node):
         sc = Scenario.from_config(cfg)
         margin = energy_margin_j(sc, q, self._current.tau)
         stored = np.concatenate([[sc.initial_energy_j], margin])  # stored[n]: at n slot_s
-        n_now = min(current, n_slots)
-        frac = min(max(t / slot_s - n_now, 0.0), 1.0)
-        planned_e_now = stored[n_now] + frac * (stored[n_now + 1] - stored[n_now])
+        measured = self._energy_sample()
         energy = stored[k]
-        if self._energy_j is not None:
-            energy = self._energy_j + (stored[k] - planned_e_now)
+        if measured is not None:
+            t_e = t if measured[0] is None else max(measured[0] - self._start_s, 0.0)
+            n_e = min(int(math.floor(t_e / slot_s + 1e-9)), n_slots)
+            frac = min(max(t_e / slot_s - n_e, 0.0), 1.0)
+            planned_e = stored[n_e] + frac * (stored[min(n_e + 1, n_slots)] - stored[n_e])
+            energy = measured[1] + (stored[k] - planned_e)
         energy = float(min(max(energy, 0.0), sc.capacity_j))
         return k, position, energy
+
+    def _energy_sample(self) -> tuple[float | None, float] | None:
+        """The stored energy to replan from: (stamp or None for now, J); None if unknown.
+
+        Free-running: the latest ``energy_j``, taken as now.  Lockstep: the sample of the
+        previous step (the controller's sample of the current one may or may not be here).
+        """
+        if self.lockstep is None:
+            return None if self._energy_j is None else (None, self._energy_j)
+        prev = self.lockstep.processed_s
+        if prev is None:
+            return None
+        usable = [sample for sample in self._energy_log if sample[0] <= prev + 1e-9]
+        return usable[-1] if usable else None
 
     def _serve(self, ticket: int, success: bool, message: str) -> None:
         with self._lock:
@@ -784,9 +817,17 @@ class PlannerNode(Node):
 
     def _on_energy(self, msg: Float64Stamped) -> None:
         try:
-            self._energy_j = cv.float_from_msg(msg, 'energy_j', low=0.0)
+            sample = cv.sample_from_msg(msg, 'energy_j', low=0.0)
         except ValueError as err:
             self._reject_msg('energy_j', str(err))
+            return
+        self._energy_j = sample.value
+        if self.lockstep is not None:
+            log = self._energy_log
+            if not log or sample.stamp_s > log[-1][0]:
+                log.append((sample.stamp_s, sample.value))
+                del log[:-ENERGY_LOG_LEN]
+            self.lockstep.poll()
 
     def _on_pose(self, msg: PoseStamped) -> None:
         try:
@@ -812,6 +853,13 @@ class PlannerNode(Node):
                              'pose'.format(self._pose[0] - stamp))
             return
         self._pose = (stamp, pos)
+        if self.lockstep is not None:
+            self.lockstep.poll()    # the deviation is checked in the step of this stamp
+            return
+        self._check_deviation(stamp, pos)
+
+    def _check_deviation(self, stamp: float, pos: np.ndarray) -> None:
+        """Deviation from the plan at ``stamp``; request a replan when it is too large."""
         if self._current is None or self._start_s is None:
             return
         slot_s = self._cfg.scenario.slot_s
@@ -837,6 +885,37 @@ class PlannerNode(Node):
             if not busy:
                 self._last_replan_ros_s = stamp
                 self._request('deviation {:.3g} m at mission time {:.3f} s'.format(dev, t))
+
+    def _lockstep_step(self, t_s: float) -> bool:
+        """Lockstep tick at t_s: check the pose of t_s, solve a requested replan at t_s.
+
+        Needs the vehicle's pose of t_s and the controller's energy of the previous step.
+        The step is held (not reported) while a solve runs: ROS time stands still, and the
+        plan is published at t_s, whatever the solve's wall time (the runner then waits
+        until the vehicle and the controller have it before the next step).
+        """
+        prev = self.lockstep.processed_s
+        if self._pose is None or self._pose[0] < t_s - 1e-9:
+            return False
+        if prev is not None and self._start_s is not None and (
+                not self._energy_log or self._energy_log[-1][0] < prev - 1e-9):
+            return False
+        with self._lock:
+            busy = self._worker is not None or self._outcome is not None
+        if busy or not self._decided:
+            return False
+        if self._held_s is None or self._held_s < t_s - 1e-9:
+            self._held_s = t_s      # once per step (a replan adopted at t_s is not rechecked)
+            self._check_deviation(self._pose[0], self._pose[1])
+        with self._lock:
+            pending = self._pending
+        if pending is None:
+            return True
+        job = self._capture_job(pending)
+        if job is None:
+            return True
+        self._start_job(job)
+        return False
 
     # --- service ------------------------------------------------------------------------
     def _on_replan_service(self, request: Trigger.Request, response: Trigger.Response
@@ -893,6 +972,8 @@ class PlannerNode(Node):
             tau=np.clip(res.tau, 0.0, 1.0),
             eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=stamp_ns,
             frame_id=self._frame_id)))
+        if self.lockstep is not None:
+            self.lockstep.report_plan(stamp_ns)
         self._publish_markers()
 
     def marker_specs(self) -> list:

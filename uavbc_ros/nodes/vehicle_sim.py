@@ -145,6 +145,8 @@ class VehicleSim(Node):
         self.get_logger().info('SIMULATED vehicle following a plan of {} poses from t = '
                                '{:.3f} s'.format(plan.num_slots + 1, plan.start_time_s))
         if self.lockstep is not None:
+            if plan.stamp_ns is not None:
+                self.lockstep.report_plan(plan.stamp_ns)
             self.lockstep.poll()
 
     @property
