@@ -76,6 +76,7 @@
     pose_frame_id: map  # frame_id of the accepted poses, ENU axes with the plan origin (ArduPilot DDS labels its local ENU pose base_link)
     resume.wait_s: 0.5  # wall time to listen for a latched schedule of a running mission before starting a new one [s]
     diagnostics_period_s: 1.0  # wall-clock period of the diagnostics republication [s]
+    lockstep: false  # tick once per /clock step and report the processed ROS time on lockstep/ack (set by uavbc mission); a replan is solved while the step is held
 /**/backscatter_controller:
   ros__parameters:
     rate_hz: 50.0  # execution and publication rate [Hz]

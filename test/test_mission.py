@@ -1,8 +1,8 @@
 """Full missions with ``uavbc mission``: five processes over real DDS, /clock at a speed-up.
 
 Shortened scenario (T = 20 s, 41 slots).  The missions run in lockstep (the default): the
-runner advances /clock only when vehicle_sim, channel_sim and backscatter_controller have
-processed the previous step, so the bits and energies asserted here do not depend on
+runner advances /clock only when vehicle_sim, channel_sim, backscatter_controller and the
+planner have processed the previous step (the planner solves a replan within its step), so the bits and energies asserted here do not depend on
 machine load; one mission (Rician fading, recorded) keeps the free-running clock
 (--no-lockstep).  The summary is what the runner observed on the topics (plan, schedule,
 pose, energy_j, delivered_bits, diagnostics, lockstep/ack).
@@ -25,8 +25,8 @@ SHORT = ['--set', 'scenario.duration_s=20', '--speed', 'max', '--quiet']
 NO_FADING = ['--set', 'channel.fading=none']
 #: The plan and vehicle_sim share an acceleration limit (docs/model.md D11): an unlimited
 #: plan jumps by 20 m/s between slots, which vehicle_sim's 5 m/s^2 default lags behind by
-#: metres, and the replans that follow depend on the planner's wall time (it is not in
-#: lockstep); the limited plan is tracked within a dt^2 / 8 and never replanned.
+#: metres, and replans follow; the limited plan is tracked within a dt^2 / 8 and never
+#: replanned.
 LIMITED = ['--set', 'scenario.max_accel_mps2=2', '--param', 'vehicle.max_accel_mps2=2']
 
 
@@ -91,6 +91,26 @@ def test_lockstep_missions_deliver_the_same_bits_at_any_speed(tmp_path):
     assert second['delivered_bits'] == pytest.approx(first['delivered_bits'], rel=1e-9)
     assert second['min_energy_j'] == pytest.approx(first['min_energy_j'], rel=1e-9, abs=1e-15)
     assert second['final_energy_j'] == pytest.approx(first['final_energy_j'], rel=1e-9)
+
+
+def test_lockstep_missions_with_replans_deliver_the_same_bits(tmp_path):
+    # The planner is a lockstep node: a replan is solved while the step is held and
+    # published at that step's ROS time, so the replans, the plan stamps and the bits do
+    # not depend on how long the solves take (different speeds: different wall timing).
+    wind = ['--param', 'vehicle.wind_mps=[4.0,3.0]']
+    runs = []
+    for name, extra in (('a', []), ('b', ['--speed', '10'])):
+        (tmp_path / name).mkdir()
+        done, data = mission(tmp_path / name, *NO_FADING, *wind, *extra)
+        check_common(done, data)
+        runs.append(data)
+    first, second = runs
+    assert first['replans'] >= 1
+    for key in ('replans', 'failed_replans', 'plan_ids', 'mission_start_s', 'lockstep_steps'):
+        assert second.get(key) == first.get(key), key
+    for key in ('delivered_bits', 'as_flown_bits', 'planned_bits', 'final_energy_j'):
+        assert second[key] == pytest.approx(first[key], rel=1e-9), key
+    assert first['delivered_bits'] == pytest.approx(first['as_flown_bits'], rel=5e-4)
 
 
 def test_mission_with_rician_fading_reports_the_gap_and_records_a_bag(tmp_path):

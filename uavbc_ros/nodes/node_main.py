@@ -162,7 +162,9 @@ def stop_executor(executor: Executor) -> None:
 
 def events_executor_wanted(node: Node, threads: int, environ=os.environ) -> bool:
     """Return True when ``node`` is spun by rclpy's EventsExecutor (see :func:`make_executor`)."""
-    if threads > 1 or getattr(node, 'lockstep', None) is None:
+    threads = getattr(node, 'executor_threads', threads)
+    if threads > 1 or getattr(node, 'lockstep', None) is None or \
+            not getattr(node, 'events_executor_ok', True):
         return False
     return environ.get(LOCKSTEP_EXECUTOR_ENV, 'events').strip().lower() != 'single'
 
@@ -176,7 +178,11 @@ def make_executor(node: Node, threads: int) -> Executor:
     without rebuilding a Python wait set for every message, which halves the CPU time of
     a lockstep step (docs/execution.md).  ``UAVBC_LOCKSTEP_EXECUTOR=single`` keeps the
     SingleThreadedExecutor (for comparison); so does an rclpy without the EventsExecutor.
+    A node may override ``threads`` with its attribute ``executor_threads``, and keep off
+    the EventsExecutor (it has no guard conditions and no coroutine callbacks) with
+    ``events_executor_ok = False``.
     """
+    threads = getattr(node, 'executor_threads', threads)
     if threads > 1:
         return MultiThreadedExecutor(num_threads=threads)
     if events_executor_wanted(node, threads):

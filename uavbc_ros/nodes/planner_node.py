@@ -23,8 +23,19 @@ is re-optimised from the predicted position and stored energy) when
 * the ``replan`` service (std_srvs/Trigger) is called; its response says what happened.
 
 Solving never blocks the executor: solves run in a worker thread and their results are
-handed back through a guard condition and published from the executor.  A failed or
-infeasible replan keeps the last good plan and says why (diagnostics, log, Trigger response).
+handed back through a guard condition and published from the executor; the ``replan`` and
+``start`` service callbacks are coroutines that await the answer, so no executor thread
+waits for a solve.  A failed or infeasible replan keeps the last good plan and says why
+(diagnostics, log, Trigger response).
+
+Lockstep (parameter ``lockstep``, set by ``uavbc mission``; :mod:`.lockstep`): the node
+reports every ``/clock`` step on ``lockstep/ack``.  In the step at t it checks the deviation
+of the pose of the previous step and solves a requested replan (deviation, service,
+parameter change) while holding the step, so the plan is published at ROS time t whatever
+the solve's wall time, with the lookahead ``replan.min_lookahead_slots`` and the energy of
+the previous step; it also reports the plan stamp, and the runner starts no further step
+until the vehicle and the controller have that plan.  A mission with replans is then
+repeatable.
 
 Resume after a restart: during the first ``resume.wait_s`` seconds (wall clock) the node
 listens to ``schedule`` and ``plan``.  If another writer still offers a latched schedule of a
@@ -56,6 +67,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
@@ -162,7 +174,7 @@ NODE_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
         read_only=True)),
     'lockstep': (False, ParameterDescriptor(
         description=LOCKSTEP_FIELD.description + '; a replan is solved while the step is '
-        'held', read_only=True)),
+        'held', additional_constraints='true or false', read_only=True)),
 }
 #: Energy samples kept for lockstep (the one of the previous step is used) [samples].
 ENERGY_LOG_LEN = 16
@@ -191,6 +203,14 @@ class SolveOutcome:
     result: PlanResult | None
     error: str
     wall_s: float
+
+
+def _latest_until(log: Sequence[tuple[float, Any]], t_s: float) -> tuple[float, Any] | None:
+    """Return the last (stamp, value) of ``log`` (in stamp order) stamped at or before ``t_s``."""
+    for sample in reversed(log):
+        if sample[0] <= t_s + 1e-9:
+            return sample
+    return None
 
 
 def is_flyable(result: PlanResult) -> bool:
@@ -248,6 +268,8 @@ class PlannerNode(Node):
         self._pose: tuple[float, np.ndarray] | None = None
         self._energy_j: float | None = None
         self._energy_log: list[tuple[float, float]] = []    # lockstep: (stamp, J)
+        self._pose_log: list[tuple[float, np.ndarray]] = []  # lockstep: (stamp, xyz)
+        self._step_pose: tuple[float, np.ndarray] | None = None  # lockstep: checked pose
         self._deviation_m = 0.0
         self._dev_max_m = 0.0
         self._dev_sum_m = 0.0
@@ -270,6 +292,8 @@ class PlannerNode(Node):
         self._ticket = 0
         self._pending: str | None = None
         self._served: list[tuple[int, bool, str]] = []
+        # service calls awaiting the answer to a ticket: (ticket, deadline monotonic, future)
+        self._waiters: list[tuple[int, float, Future]] = []
         self._last_pose_now = -math.inf
         # --- mission start (mission.auto_start false) ---
         self._start_cfg: Config | None = None
@@ -320,12 +344,18 @@ class PlannerNode(Node):
                                 callback_group=MutuallyExclusiveCallbackGroup())
         self._kick = self.create_guard_condition(self._on_kick)
         self.lockstep: LockstepStepper | None = None
+        #: run_node: the guard condition and the coroutine services need a Python executor;
+        #: in lockstep one thread (the step is on every step's critical path), else three
+        self.events_executor_ok = False
+        self.executor_threads = 3
         if self.get_parameter('lockstep').value:
             self.lockstep = LockstepStepper(self, self.get_name(), self._lockstep_step)
+            self.executor_threads = 1
         self._decide_timer = self.create_timer(0.05, self._try_decide, clock=self._steady)
         self.create_timer(self.get_parameter('diagnostics_period_s').value,
                           self._publish_diagnostics, clock=self._steady)
         self.create_timer(0.5, self._update_rate, clock=self._steady)
+        self.create_timer(0.5, self._expire_waiters, clock=self._steady)
 
         self._start_job(SolveJob(kind='initial', reason='initial plan', cfg=self._cfg,
                                  ticket=0, scheme=self.get_parameter('scheme').value))
@@ -517,9 +547,10 @@ class PlannerNode(Node):
         if k >= n_slots:
             return None
         q = self._current.q_xy_m
-        planned_now = cv.planned_xy_at(q, slot_s, t)
-        if self._pose is not None:
-            offset = self._pose[1][:2] - planned_now
+        pose = self._replan_pose()
+        if pose is not None:
+            t_pose = t if self.lockstep is None else max(pose[0] - self._start_s, 0.0)
+            offset = pose[1][:2] - cv.planned_xy_at(q, slot_s, t_pose)
         else:
             offset = np.zeros(2)
         position = q[k] + offset
@@ -537,8 +568,12 @@ class PlannerNode(Node):
         energy = float(min(max(energy, 0.0), sc.capacity_j))
         return k, position, energy
 
+    def _replan_pose(self) -> tuple[float, np.ndarray] | None:
+        """Return the pose to replan from: the latest (free-running), the step's (lockstep)."""
+        return self._pose if self.lockstep is None else self._step_pose
+
     def _energy_sample(self) -> tuple[float | None, float] | None:
-        """The stored energy to replan from: (stamp or None for now, J); None if unknown.
+        """Return the stored energy to replan from: (stamp or None for now, J); None if unknown.
 
         Free-running: the latest ``energy_j``, taken as now.  Lockstep: the sample of the
         previous step (the controller's sample of the current one may or may not be here).
@@ -548,14 +583,44 @@ class PlannerNode(Node):
         prev = self.lockstep.processed_s
         if prev is None:
             return None
-        usable = [sample for sample in self._energy_log if sample[0] <= prev + 1e-9]
-        return usable[-1] if usable else None
+        return _latest_until(self._energy_log, prev)
 
     def _serve(self, ticket: int, success: bool, message: str) -> None:
         with self._lock:
             self._served.append((ticket, success, message))
             del self._served[:-50]
             self._lock.notify_all()
+            waiting = [w for w in self._waiters if w[0] <= ticket]
+            self._waiters = [w for w in self._waiters if w[0] > ticket]
+        for _, _, fut in waiting:
+            if not fut.done():
+                fut.set_result((success, message))
+
+    def _answer_of(self, ticket: int, timeout_s: float) -> Future:
+        """Return a future of the answer (success, text) to ``ticket``; None after ``timeout_s``.
+
+        Awaited by the service callbacks (coroutines): waiting for a solve blocks no
+        executor thread.  The answer is the first one served with a ticket >= ``ticket``.
+        """
+        fut = Future(executor=self.executor)
+        fut.add_done_callback(lambda _: None)    # set_result wakes the executor
+        with self._lock:
+            answer = next(((ok, text) for t, ok, text in self._served if t >= ticket), None)
+            if answer is None:
+                self._waiters.append((ticket, time.monotonic() + timeout_s, fut))
+        if answer is not None:
+            fut.set_result(answer)
+        return fut
+
+    def _expire_waiters(self) -> None:
+        """Answer None to the service calls whose wait has timed out (steady timer)."""
+        now = time.monotonic()
+        with self._lock:
+            expired = [w for w in self._waiters if w[1] <= now]
+            self._waiters = [w for w in self._waiters if w[1] > now]
+        for _, _, fut in expired:
+            if not fut.done():
+                fut.set_result(None)
 
     # --- outcomes -----------------------------------------------------------------------
     def _handle_outcome(self, outcome: SolveOutcome) -> None:
@@ -659,8 +724,8 @@ class PlannerNode(Node):
         end_s = self._start_s + (self._cfg.num_slots + 1) * self._cfg.scenario.slot_s
         return 'ended' if self._now_s() > end_s else 'running'
 
-    def _on_start_service(self, request: Trigger.Request, response: Trigger.Response
-                          ) -> Trigger.Response:
+    async def _on_start_service(self, request: Trigger.Request,
+                                response: Trigger.Response) -> Trigger.Response:
         """``start``: plan from the current pose and stored energy, t0 = now + lead."""
         refusal = self.start_refusal()
         if refusal is not None:
@@ -687,11 +752,8 @@ class PlannerNode(Node):
                                                       self._start_t0_s))
         ticket = self._request(START_REASON)
         timeout = float(cfg.solver.time_limit_s) + 30.0
-        with self._lock:
-            done = self._lock.wait_for(
-                lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
-            answer = next(((ok, text) for t, ok, text in self._served if t >= ticket), None)
-        if not done or answer is None:
+        answer = await self._answer_of(ticket, timeout)
+        if answer is None:
             response.success = False
             response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
         else:
@@ -854,7 +916,11 @@ class PlannerNode(Node):
             return
         self._pose = (stamp, pos)
         if self.lockstep is not None:
-            self.lockstep.poll()    # the deviation is checked in the step of this stamp
+            log = self._pose_log
+            if not log or stamp > log[-1][0]:
+                log.append((stamp, pos))
+                del log[:-ENERGY_LOG_LEN]
+            self.lockstep.poll()    # the deviation is checked in the next step
             return
         self._check_deviation(stamp, pos)
 
@@ -887,26 +953,30 @@ class PlannerNode(Node):
                 self._request('deviation {:.3g} m at mission time {:.3f} s'.format(dev, t))
 
     def _lockstep_step(self, t_s: float) -> bool:
-        """Lockstep tick at t_s: check the pose of t_s, solve a requested replan at t_s.
+        """Lockstep tick at t_s: check the pose of the previous step, solve a replan at t_s.
 
-        Needs the vehicle's pose of t_s and the controller's energy of the previous step.
-        The step is held (not reported) while a solve runs: ROS time stands still, and the
-        plan is published at t_s, whatever the solve's wall time (the runner then waits
-        until the vehicle and the controller have it before the next step).
+        Needs the vehicle's pose and the controller's energy of the previous step (they
+        were published before those nodes reported it, so they are normally here when t_s
+        arrives; samples of t_s that may have arrived too are not used).  The step is held
+        (not reported) while a solve runs: ROS time stands still, and the plan is published
+        at t_s, whatever the solve's wall time (the runner then waits until the vehicle and
+        the controller have it before the next step).
         """
         prev = self.lockstep.processed_s
-        if self._pose is None or self._pose[0] < t_s - 1e-9:
-            return False
-        if prev is not None and self._start_s is not None and (
-                not self._energy_log or self._energy_log[-1][0] < prev - 1e-9):
-            return False
+        if prev is not None:
+            pose = _latest_until(self._pose_log, prev)
+            energy = _latest_until(self._energy_log, prev)
+            if pose is None or pose[0] < prev - 1e-9 or energy is None or \
+                    energy[0] < prev - 1e-9:
+                return False
         with self._lock:
             busy = self._worker is not None or self._outcome is not None
         if busy or not self._decided:
             return False
-        if self._held_s is None or self._held_s < t_s - 1e-9:
+        if prev is not None and (self._held_s is None or self._held_s < t_s - 1e-9):
             self._held_s = t_s      # once per step (a replan adopted at t_s is not rechecked)
-            self._check_deviation(self._pose[0], self._pose[1])
+            self._step_pose = pose
+            self._check_deviation(pose[0], pose[1])
         with self._lock:
             pending = self._pending
         if pending is None:
@@ -918,8 +988,8 @@ class PlannerNode(Node):
         return False
 
     # --- service ------------------------------------------------------------------------
-    def _on_replan_service(self, request: Trigger.Request, response: Trigger.Response
-                           ) -> Trigger.Response:
+    async def _on_replan_service(self, request: Trigger.Request,
+                                 response: Trigger.Response) -> Trigger.Response:
         """Replan and answer with the outcome; while another call waits: refuse as busy."""
         with self._lock:
             busy, self._service_busy = self._service_busy, True
@@ -931,15 +1001,11 @@ class PlannerNode(Node):
         try:
             ticket = self._request('replan service')
             timeout = float(self._cfg.solver.time_limit_s) + 30.0
-            with self._lock:
-                done = self._lock.wait_for(
-                    lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
-                answer = next(((ok, text) for t, ok, text in self._served if t >= ticket),
-                              None)
+            answer = await self._answer_of(ticket, timeout)
         finally:
             with self._lock:
                 self._service_busy = False
-        if not done or answer is None:
+        if answer is None:
             response.success = False
             response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
         else:
