@@ -4,8 +4,9 @@ Shortened scenario (T = 20 s, 41 slots).  The missions run in lockstep (the defa
 runner advances /clock only when vehicle_sim, channel_sim, backscatter_controller and the
 planner have processed the previous step (the planner solves a replan within its step),
 so the bits and energies asserted here do not depend on machine load; one mission
-(Rician fading, recorded) keeps the free-running clock (--no-lockstep).  The summary is what the runner observed on the topics (plan, schedule,
-pose, energy_j, delivered_bits, diagnostics, lockstep/ack).
+(Rician fading, recorded) keeps the free-running clock (--no-lockstep).  The summary is
+what the runner observed on the topics (plan, schedule, pose, energy_j, delivered_bits,
+diagnostics, lockstep/ack).
 """
 
 import json
