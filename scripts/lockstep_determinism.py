@@ -12,7 +12,10 @@ the start-up wall time and the load average when each mission ended.  Cases:
 * ``busy``: ``--busy-runs`` (default ``--runs``) lockstep missions with ``--busy``
   busy-loop processes running;
 * ``free``: with ``--free``, ``--runs`` missions with ``--no-lockstep`` at ``--free-speed``,
-  the free-running clock, for the before/after comparison.
+  the free-running clock, for the before/after comparison;
+* ``before``: ``--runs`` lockstep missions at the first of ``--speeds`` run by the code of
+  another checkout (``--before-tree DIR``, put first on PYTHONPATH), for example the
+  commit before a change, side by side with ``reruns`` in the same run.
 
 Each case runs in the order given by ``--cases``.  The last lines give the range of the
 ``--speed max`` wall times over all cases and the spread of the lockstep missions of all
@@ -38,8 +41,11 @@ BIN = Path(sys.executable).parent
 BUSY_LOOP = 'while True:\n    pass\n'
 
 
-def mission(args, extra: list[str]) -> dict:
-    """Run one mission; return its summary (with the exit status and the case options)."""
+def mission(args, extra: list[str], tree: Path | None = None) -> dict:
+    """Run one mission; return its summary (with the exit status and the case options).
+
+    ``tree``: a checkout whose ``uavbc_ros`` the mission runs (first on PYTHONPATH).
+    """
     with tempfile.TemporaryDirectory(prefix='uavbc_determinism_') as tmp:
         out = Path(tmp) / 'summary.json'
         cmd = [str(BIN / 'uavbc'), 'mission', '--set', 'channel.fading=none', '--quiet',
@@ -49,8 +55,12 @@ def mission(args, extra: list[str]) -> dict:
         if args.domain_id is not None:
             cmd += ['--domain-id', str(args.domain_id)]
         cmd += extra
+        env = dict(os.environ)
+        if tree is not None:
+            env['PYTHONPATH'] = os.pathsep.join(
+                [str(tree)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
         wall0 = time.monotonic()
-        done = subprocess.run(cmd, capture_output=True, text=True, env=dict(os.environ))
+        done = subprocess.run(cmd, capture_output=True, text=True, env=env)
         data = json.loads(out.read_text()) if out.exists() else {}
         data['exit_code'] = done.returncode
         data['runner_wall_s'] = time.monotonic() - wall0
@@ -81,6 +91,7 @@ def describe(name: str, runs: list[dict]) -> dict:
             'startup_wall_s': [r.get('startup_wall_s') for r in ok],
             'step_wall_ms': [r.get('lockstep_step_wall_ms') for r in ok],
             'steps': [r.get('lockstep_steps') for r in ok],
+            'replans': [r.get('replans') for r in ok],
             'load_average': [r.get('load_average') for r in ok],
             'options': [' '.join(r['options']) for r in ok],
         })
@@ -107,6 +118,7 @@ def print_case(result: dict) -> None:
     steps = [s for s in result['step_wall_ms'] if s is not None]
     if steps:
         print('  step wall time   ' + ', '.join('{:.2f} ms'.format(s) for s in steps))
+    print('  replans          ' + ', '.join(str(n) for n in result['replans']))
     print('  load average     ' + ', '.join('n/a' if a is None else '{:.1f}'.format(a)
                                             for a in result['load_average']))
     print('  options          ' + ' | '.join(result['options']), flush=True)
@@ -116,7 +128,7 @@ def main(argv=None) -> int:
     """Run the cases; exit 0 when every mission completed."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--cases', nargs='+', default=['reruns', 'speeds', 'busy'],
-                        choices=['reruns', 'speeds', 'busy', 'free'])
+                        choices=['reruns', 'speeds', 'busy', 'free', 'before'])
     parser.add_argument('--runs', type=int, default=5)
     parser.add_argument('--speeds', nargs='+', default=['max', '4', '20'])
     parser.add_argument('--busy', type=int, default=2, help='busy-loop processes (busy case)')
@@ -128,7 +140,11 @@ def main(argv=None) -> int:
                         help='scenario.duration_s (default: the configuration, 100 s)')
     parser.add_argument('--domain-id', type=int, default=None)
     parser.add_argument('--json', type=Path, default=None)
+    parser.add_argument('--before-tree', type=Path, default=None,
+                        help='checkout whose code the before case runs')
     args = parser.parse_args(argv)
+    if 'before' in args.cases and args.before_tree is None:
+        parser.error('the before case needs --before-tree DIR')
     cases = list(args.cases) + (['free'] if args.free and 'free' not in args.cases else [])
     results, summaries = [], {}
     for case in cases:
@@ -144,6 +160,9 @@ def main(argv=None) -> int:
                         for _ in range(args.busy)]
                 runs = [mission(args, ['--speed', args.speeds[0]])
                         for _ in range(args.busy_runs or args.runs)]
+            elif case == 'before':
+                runs = [mission(args, ['--speed', args.speeds[0]], args.before_tree.resolve())
+                        for _ in range(args.runs)]
             elif case == 'free':
                 runs = [mission(args, ['--no-lockstep', '--speed', args.free_speed])
                         for _ in range(args.runs)]
@@ -155,15 +174,15 @@ def main(argv=None) -> int:
         print_case(result)
         results.append(result)
         summaries[case] = runs
-    fastest = [r for runs in summaries.values() for r in runs
-               if r.get('exit_code') == 0 and r.get('speed') == 'max']
+    fastest = [r for case, runs in summaries.items() for r in runs
+               if case != 'before' and r.get('exit_code') == 0 and r.get('speed') == 'max']
     if fastest:
         walls = [r['wall_time_s'] for r in fastest]
         print('--speed max wall time: {:.1f} .. {:.1f} s over {} missions (max {:.1f} s)'.format(
             min(walls), max(walls), len(walls), max(walls)))
-    every = [r['delivered_bits'] for runs in summaries.values() for r in runs
-             if r.get('exit_code') == 0 and r.get('delivered_bits') is not None
-             and r.get('lockstep')]
+    every = [r['delivered_bits'] for case, runs in summaries.items() for r in runs
+             if case != 'before' and r.get('exit_code') == 0
+             and r.get('delivered_bits') is not None and r.get('lockstep')]
     if every:
         mean = sum(every) / len(every)
         print('lockstep, all cases: {} missions, delivered spread {:.3g} (relative)'.format(

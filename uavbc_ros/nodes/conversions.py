@@ -501,18 +501,10 @@ def planned_xy_at(q_xy_m: np.ndarray, slot_s: float, mission_time_s: float) -> n
     """Return the reference horizontal position at mission time t (s since start), (2,).
 
     Linear between q_n (at n slot_s) and q_{n+1}; q_0 before the start, q_N from N slot_s on
-    (the final hover slot).
+    (the final hover slot).  Defined in :func:`.replan_policy.planned_position`.
     """
-    q = np.asarray(q_xy_m, dtype=float)
-    n_last = q.shape[0] - 1
-    if mission_time_s <= 0.0:
-        return q[0].copy()
-    offset = mission_time_s / slot_s
-    if offset >= n_last:
-        return q[n_last].copy()
-    n = int(math.floor(offset))
-    frac = offset - n
-    return (1.0 - frac) * q[n] + frac * q[n + 1]
+    from .replan_policy import planned_position
+    return planned_position(q_xy_m, slot_s, mission_time_s)
 
 
 # --- diagnostics ------------------------------------------------------------------------

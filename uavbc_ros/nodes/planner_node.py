@@ -78,6 +78,7 @@ except ImportError:     # pragma: no cover - depends on the installation
     MarkerArray = None
 
 from . import conversions as cv
+from . import replan_policy as policy
 from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded, KeyedThrottle
 from .markers import plan_markers, to_marker_array
@@ -264,16 +265,12 @@ class PlannerNode(Node):
         self._last_replan_reason = ''
         self._last_failure = ''
         self._last_refusal = ''
-        self._last_replan_ros_s = -math.inf
+        self._policy = policy.ReplanPolicy()
         self._pose: tuple[float, np.ndarray] | None = None
         self._energy_j: float | None = None
         self._energy_log: list[tuple[float, float]] = []    # lockstep: (stamp, J)
         self._pose_log: list[tuple[float, np.ndarray]] = []  # lockstep: (stamp, xyz)
         self._step_pose: tuple[float, np.ndarray] | None = None  # lockstep: checked pose
-        self._deviation_m = 0.0
-        self._dev_max_m = 0.0
-        self._dev_sum_m = 0.0
-        self._dev_count = 0
         self._rejected: dict[str, int] = {}
         self._held_s: float | None = None      # lockstep: the step whose pose was checked
         self._log_throttle = KeyedThrottle(LOG_THROTTLE_S)
@@ -525,48 +522,28 @@ class PlannerNode(Node):
                         position_xy_m=position, energy_j=energy)
 
     def _replan_state(self) -> tuple[int, np.ndarray, float] | None:
-        """Slot to replan from, predicted position and stored energy there.
+        """Slot to replan from, predicted position and stored energy there (replan_policy).
 
-        The slot is the current one plus a lookahead covering the expected solve time (in
-        ROS time, so it scales with the /clock speed-up).  The position there is the planned
-        one shifted by the current deviation; the energy is the latest ``energy_j`` plus the
-        planned net harvest until then (eq. 7-8, harvest first within a slot).
+        Free-running: the lookahead covers the expected solve time in ROS time (it scales
+        with the /clock speed-up), and the latest pose and energy count as now.  Lockstep:
+        the minimum lookahead, the pose and energy of the previous step at their stamps.
         """
         cfg = self._cfg
         slot_s = cfg.scenario.slot_s
-        n_slots = cfg.num_slots
-        now = self._now_s()
-        t = max(now - self._start_s, 0.0)
-        current = int(math.floor(t / slot_s + 1e-9))
-        ahead = int(self.get_parameter('replan.min_lookahead_slots').value)
-        if self.lockstep is None:
-            # lockstep: ROS time stands still during the solve, no lookahead for it
-            ahead_s = 1.5 * self._solve_wall_s * max(self._rate, 1e-3)
-            ahead = max(ahead, int(math.ceil(ahead_s / slot_s)) + 1)
-        k = current + ahead
-        if k >= n_slots:
-            return None
-        q = self._current.q_xy_m
-        pose = self._replan_pose()
-        if pose is not None:
-            t_pose = t if self.lockstep is None else max(pose[0] - self._start_s, 0.0)
-            offset = pose[1][:2] - cv.planned_xy_at(q, slot_s, t_pose)
-        else:
-            offset = np.zeros(2)
-        position = q[k] + offset
+        t = max(self._now_s() - self._start_s, 0.0)
+        ahead = policy.lookahead_slots(self._policy_settings(), slot_s, self._solve_wall_s,
+                                       self._rate, lockstep=self.lockstep is not None)
         sc = Scenario.from_config(cfg)
+        q = self._current.q_xy_m
         margin = energy_margin_j(sc, q, self._current.tau)
         stored = np.concatenate([[sc.initial_energy_j], margin])  # stored[n]: at n slot_s
-        measured = self._energy_sample()
-        energy = stored[k]
-        if measured is not None:
-            t_e = t if measured[0] is None else max(measured[0] - self._start_s, 0.0)
-            n_e = min(int(math.floor(t_e / slot_s + 1e-9)), n_slots)
-            frac = min(max(t_e / slot_s - n_e, 0.0), 1.0)
-            planned_e = stored[n_e] + frac * (stored[min(n_e + 1, n_slots)] - stored[n_e])
-            energy = measured[1] + (stored[k] - planned_e)
-        energy = float(min(max(energy, 0.0), sc.capacity_j))
-        return k, position, energy
+        pose = self._replan_pose()
+        if pose is not None:
+            pose = (t if self.lockstep is None else pose[0] - self._start_s, pose[1])
+        energy = self._energy_sample()
+        if energy is not None:
+            energy = (t if energy[0] is None else energy[0] - self._start_s, energy[1])
+        return policy.replan_state(q, stored, slot_s, sc.capacity_j, t, ahead, pose, energy)
 
     def _replan_pose(self) -> tuple[float, np.ndarray] | None:
         """Return the pose to replan from: the latest (free-running), the step's (lockstep)."""
@@ -770,7 +747,7 @@ class PlannerNode(Node):
         if replanned:
             self._replans += 1
             self._last_replan_reason = job.reason
-            self._last_replan_ros_s = self._now_s()
+            self._policy.adopted(self._now_s())
         self._publish_plan()
         text = 'plan {} published ({}, {}: {:.6g} bit planned, {} iterations, {:.3g} s)'.format(
             self._plan_id, job.reason, result.status.value, self._planned_bits(),
@@ -930,27 +907,27 @@ class PlannerNode(Node):
             return
         slot_s = self._cfg.scenario.slot_s
         t = stamp - self._start_s
-        end_t = (self._cfg.num_slots + 1) * slot_s
-        if t < 0.0 or t > end_t:
-            if t > end_t and not self._mission_done:
+        if not policy.mission_time_in_range(t, slot_s, self._cfg.num_slots):
+            if t > 0.0 and not self._mission_done:
                 self._mission_done = True
                 self.get_logger().info('mission complete (plan {}, {} replans)'.format(
                     self._plan_id, self._replans))
             return
-        planned = cv.planned_xy_at(self._current.q_xy_m, slot_s, t)
-        dev = float(np.linalg.norm(pos[:2] - planned))
-        self._deviation_m = dev
-        self._dev_max_m = max(self._dev_max_m, dev)
-        self._dev_sum_m += dev
-        self._dev_count += 1
-        if dev > self.get_parameter('replan.deviation_m').value and \
-                stamp - self._last_replan_ros_s >= \
-                self.get_parameter('replan.min_interval_s').value:
-            with self._lock:
-                busy = self._worker is not None or self._pending is not None
-            if not busy:
-                self._last_replan_ros_s = stamp
-                self._request('deviation {:.3g} m at mission time {:.3f} s'.format(dev, t))
+        dev = float(np.linalg.norm(pos[:2] - policy.planned_position(
+            self._current.q_xy_m, slot_s, t)))
+        with self._lock:
+            busy = self._worker is not None or self._pending is not None
+        reason = self._policy.observe(policy.Deviation(stamp, t, dev),
+                                      self._policy_settings(), busy)
+        if reason is not None:
+            self._request(reason)
+
+    def _policy_settings(self) -> policy.ReplanSettings:
+        """Return the ``replan.*`` parameters now (they may change while the node runs)."""
+        return policy.ReplanSettings(
+            deviation_m=float(self.get_parameter('replan.deviation_m').value),
+            min_interval_s=float(self.get_parameter('replan.min_interval_s').value),
+            min_lookahead_slots=int(self.get_parameter('replan.min_lookahead_slots').value))
 
     def _lockstep_step(self, t_s: float) -> bool:
         """Lockstep tick at t_s: check the pose of the previous step, solve a replan at t_s.
@@ -1073,9 +1050,9 @@ class PlannerNode(Node):
             'last_replan_reason': self._last_replan_reason,
             'last_failure': self._last_failure,
             'last_refused_replan': self._last_refusal,
-            'deviation_m': self._deviation_m,
-            'max_deviation_m': self._dev_max_m,
-            'mean_deviation_m': self._dev_sum_m / self._dev_count if self._dev_count else 0.0,
+            'deviation_m': self._policy.deviation_m,
+            'max_deviation_m': self._policy.max_deviation_m,
+            'mean_deviation_m': self._policy.mean_deviation_m,
             'plan_subscribers': self._pub_plan.get_subscription_count(),
             'mission_state': self.mission_state(),
             'schedule_subscribers': self._pub_schedule.get_subscription_count(),
