@@ -48,7 +48,6 @@ from the current state instead of starting a new mission.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import threading
 import time
@@ -65,8 +64,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
@@ -83,7 +81,9 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded, KeyedThrottle
 from .markers import plan_markers, to_marker_array
 from .node_main import run_node
-from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC
+from .pose_input import PoseInput
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
+                  POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
 from .ros_params import (config_from_node, declare_config_parameters,
                          install_config_validator, parameter_overrides)
 from ..core.config import Config, ConfigError, load_config
@@ -92,26 +92,20 @@ from ..core.model import energy_margin_j, Scenario
 from ..core.planner import plan_mission, Planner
 from ..core.replanning import replan
 from ..core.result import PlanResult, PlanStatus
+from ..core.schemes import SCHEMES as SCHEME_REGISTRY
 from ..core.slot_ipm import describe_backend
 
-#: QoS of the latched topics plan and schedule.
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                         history=HistoryPolicy.KEEP_LAST)
+#: QoS of the latched topics plan and schedule (the shared profile of :mod:`.qos`).
+LATCHED_QOS = latched_qos()
 #: QoS of the scalar topics (energy_j, delivered_bits, ...).
-SCALAR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+SCALAR_QOS = stream_qos()
 #: Subscriber QoS of ``pose`` selectable with the ``pose_qos`` parameter.
-POSE_QOS = {
-    'sensor_data': qos_profile_sensor_data,
-    'reliable': QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE,
-                           history=HistoryPolicy.KEEP_LAST),
-}
+POSE_QOS = {choice: pose_subscription_qos(choice) for choice in POSE_QOS_CHOICES}
 #: True constraints that make a plan flyable (the demand P1:c may fail and still be flown).
 FLYABLE_CONSTRAINTS = ('speed', 'endpoints', 'energy_causality', 'tau_bounds', 'eta_bounds',
                        'acceleration')     # only evaluated with scenario.max_accel_mps2 > 0
-SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
+#: The planning schemes (the registry of :mod:`uavbc_ros.core.schemes`, not a copy).
+SCHEMES = SCHEME_REGISTRY
 LOG_THROTTLE_S = 5.0
 #: Reason of the solve requested by the ``start`` service.
 START_REASON = 'start service'
@@ -252,6 +246,7 @@ class PlannerNode(Node):
                                  extra_validator=self._check_node_parameters, base=base)
         self._frame_id = self.get_parameter('frame_id').value
         self._pose_frame_id = self.get_parameter('pose_frame_id').value
+        self._pose_input = PoseInput(self.get_logger(), self._pose_frame_id)
         self._auto_start = bool(self.get_parameter('mission.auto_start').value)
         self._planner = Planner()
 
@@ -291,7 +286,6 @@ class PlannerNode(Node):
         self._served: list[tuple[int, bool, str]] = []
         # service calls awaiting the answer to a ticket: (ticket, deadline monotonic, future)
         self._waiters: list[tuple[int, float, Future]] = []
-        self._last_pose_now = -math.inf
         # --- mission start (mission.auto_start false) ---
         self._start_cfg: Config | None = None
         self._start_t0_s: float | None = None
@@ -869,28 +863,15 @@ class PlannerNode(Node):
             self.lockstep.poll()
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        try:
-            stamp, pos = cv.pose_from_msg(msg, self._pose_frame_id)
-        except ValueError as err:
-            self._reject_msg('pose', str(err))
+        # frame, finite position, stale / future (pose.max_age_s, which may change at run
+        # time) and out of order: the pose input shared with the execution nodes
+        max_age = float(self.get_parameter('pose.max_age_s').value)
+        self._pose_input.gate.max_age_s = max_age
+        self._pose_input.gate.max_future_s = max_age
+        accepted = self._pose_input.accept(msg, self._now_s())
+        if accepted is None:
             return
-        now = self._now_s()
-        if self._pose is not None and now < self._last_pose_now - 1e-9:
-            # the clock jumped back (e.g. a replay restarted): forget the ordering
-            self._pose = None
-        self._last_pose_now = now
-        max_age = self.get_parameter('pose.max_age_s').value
-        if stamp < now - max_age:
-            self._reject_msg('pose', 'stale: stamped {:.3f} s, now {:.3f} s (pose.max_age_s '
-                             '= {:g})'.format(stamp, now, max_age))
-            return
-        if stamp > now + max_age:
-            self._reject_msg('pose', 'stamped {:.3f} s in the future'.format(stamp - now))
-            return
-        if self._pose is not None and stamp < self._pose[0]:
-            self._reject_msg('pose', 'out of order: stamped {:.3f} s before the previous '
-                             'pose'.format(self._pose[0] - stamp))
-            return
+        stamp, pos = accepted
         self._pose = (stamp, pos)
         if self.lockstep is not None:
             log = self._pose_log
@@ -1076,7 +1057,10 @@ class PlannerNode(Node):
             })
             for name, check in res.evaluation.constraints.items():
                 values['constraint.' + name] = constraint_text(check)
-        for topic, count in sorted(self._rejected.items()):
+        rejected = dict(self._rejected)
+        if self._pose_input.rejections:
+            rejected['pose'] = self._pose_input.rejections
+        for topic, count in sorted(rejected.items()):
             values['rejected.' + topic] = count
         return values
 
