@@ -16,7 +16,8 @@ the environment's prefix:
 * ``<prefix>/lib/python3.X/site-packages/uavbc_interfaces`` (the Python message classes),
 * ``<prefix>/lib/libuavbc_interfaces__*.so`` (type support; the ROS wheels put
   ``<prefix>/lib`` on the library path of every Python process of the environment),
-* ``<prefix>/share/uavbc_interfaces`` (the ``.msg`` files, CMake config, ament index).
+* ``<prefix>/share/uavbc_interfaces`` (the ``.msg`` and ``.action`` files, CMake config,
+  ament index).
 
 Usage: ``python scripts/build_interfaces.py --prefix .venv [--build-dir DIR]
 [--package NAME ...]``.  Each package gets its own CMake build directory under
@@ -39,7 +40,7 @@ INTERFACES_DIR = REPO_ROOT / 'interfaces'
 #: Package name -> import check run after its install (in build order).
 PACKAGES = {
     'uavbc_interfaces': 'from uavbc_interfaces.msg import BackscatterCommand, Float64Stamped, '
-                        'Schedule',
+                        'Schedule; from uavbc_interfaces.action import Replan',
     'px4_msgs': 'from px4_msgs.msg import OffboardControlMode, TrajectorySetpoint, '
                 'VehicleLocalPosition',
 }

@@ -29,13 +29,17 @@ function(uavbc_drop_missing_include_dirs)
   endforeach()
 endfunction()
 find_package(builtin_interfaces REQUIRED)
-uavbc_drop_missing_include_dirs(std_msgs builtin_interfaces)
+find_package(action_msgs REQUIRED)
+find_package(unique_identifier_msgs REQUIRED)
+uavbc_drop_missing_include_dirs(std_msgs builtin_interfaces action_msgs unique_identifier_msgs
+  service_msgs)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Float64Stamped.msg"
   "msg/BackscatterCommand.msg"
   "msg/Schedule.msg"
-  DEPENDENCIES std_msgs builtin_interfaces
+  "action/Replan.action"
+  DEPENDENCIES std_msgs builtin_interfaces action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -3,7 +3,7 @@
 <package format="3">
   <name>uavbc_interfaces</name>
   <version>0.1.0</version>
-  <description>Message definitions of uavbc_ros: stamped telemetry and the backscatter command.</description>
+  <description>Message definitions of uavbc_ros: stamped telemetry, the backscatter command, the schedule and the replan action.</description>
   <maintainer email="uavbc-maintainers@example.com">uavbc_ros maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,7 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
   <depend>builtin_interfaces</depend>
   <depend>std_msgs</depend>
+  <depend>action_msgs</depend>
   <exec_depend>rosidl_default_runtime</exec_depend>
   <member_of_group>rosidl_interface_packages</member_of_group>
 

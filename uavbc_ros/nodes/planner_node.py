@@ -20,7 +20,12 @@ is re-optimised from the predicted position and stored energy) when
 * the UB deviates from the planned position at the current mission time by more than
   ``replan.deviation_m`` (at most once per ``replan.min_interval_s`` of ROS time),
 * an accepted parameter changes, or
-* the ``replan`` service (std_srvs/Trigger) is called; its response says what happened.
+* the ``replan`` service (std_srvs/Trigger) is called; its response says what happened, or
+* a ``replan_action`` goal (uavbc_interfaces/action/Replan) arrives: the same with
+  feedback, cancel (the solve stops at its next BCD iteration and is not adopted) and
+  preemption (a new goal aborts the one being served and cancels its solve).
+
+When to replan and from which state is :mod:`.replan_policy` (pure, no rclpy).
 
 Solving never blocks the executor: solves run in a worker thread and their results are
 handed back through a guard condition and published from the executor; the ``replan`` and
@@ -70,6 +75,10 @@ from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
+try:    # built by scripts/build_interfaces.py since the replan action; without it: no action
+    from uavbc_interfaces.action import Replan as ReplanAction
+except ImportError:     # pragma: no cover - an interface package built before the action
+    ReplanAction = None
 try:    # ros-jazzy-visualization-msgs (requirements.txt); without it: no markers
     from visualization_msgs.msg import MarkerArray
 except ImportError:     # pragma: no cover - depends on the installation
@@ -188,6 +197,7 @@ class SolveJob:
     slot_index: int = 0
     position_xy_m: np.ndarray | None = None
     energy_j: float = 0.0
+    cancelled: str = ''   # set (the why) when the solve was cancelled: its plan is not adopted
 
 
 @dataclasses.dataclass
@@ -206,6 +216,21 @@ def _latest_until(log: Sequence[tuple[float, Any]], t_s: float) -> tuple[float, 
         if sample[0] <= t_s + 1e-9:
             return sample
     return None
+
+
+class _Turn:
+    """Awaitable that yields one executor turn unless ``future`` is done (coroutine polling)."""
+
+    def __init__(self, future: Future):
+        self._future = future
+
+    def __await__(self):
+        if not self._future.done():
+            yield
+
+
+def _next_turn(future: Future) -> _Turn:
+    return _Turn(future)
 
 
 def is_flyable(result: PlanResult) -> bool:
@@ -280,6 +305,7 @@ class PlannerNode(Node):
         self._rate_sample: tuple[float, float] | None = None
         # --- worker hand-off (under _lock) ---
         self._worker: threading.Thread | None = None
+        self._running_job: SolveJob | None = None
         self._outcome: SolveOutcome | None = None
         self._ticket = 0
         self._pending: str | None = None
@@ -328,6 +354,9 @@ class PlannerNode(Node):
         self._service_busy = False
         self.create_service(Trigger, 'replan', self._on_replan_service,
                             qos_profile=REPLAN_SERVICE_QOS, callback_group=self._srv_group)
+        self._goals: dict[bytes, tuple[Any, int, float]] = {}  # goal id -> (handle, ticket, t0)
+        self._goal = None   # the goal being served (a new one preempts it)
+        self._replan_action = self._create_replan_action()
         self._pub_preview = None
         if not self._auto_start:
             self._pub_preview = self.create_publisher(Path, 'plan/preview', LATCHED_QOS)
@@ -429,7 +458,35 @@ class PlannerNode(Node):
             thread = threading.Thread(target=self._work, args=(job,), daemon=True,
                                       name='planner-solve')
             self._worker = thread
+            self._running_job = job
         thread.start()
+        self._goal_feedback('solving', job.ticket)
+
+    def cancel_solve(self, ticket: int, why: str) -> bool:
+        """Cancel the replan that will answer ``ticket``; return False if there is none.
+
+        A running replan stops at its next BCD iteration and its plan is not adopted; a
+        request not started yet is dropped.  Either way every request it would have
+        answered gets (False, "replan cancelled (why); keeping plan K").
+        """
+        with self._lock:
+            job = self._running_job if self._worker is not None else None
+            if job is not None and job.ticket >= ticket and job.kind == 'replan':
+                job.cancelled = why
+            elif self._pending is not None and self._ticket >= ticket and \
+                    self._current is not None:
+                job, self._pending = None, None
+                served = self._ticket
+            else:
+                return False
+        if job is not None:
+            self._planner.cancel()
+        else:
+            self._serve(served, False, self._cancel_text(why))
+        return True
+
+    def _cancel_text(self, why: str) -> str:
+        return 'replan cancelled ({}); keeping plan {}'.format(why, self._plan_id)
 
     def _work(self, job: SolveJob) -> None:
         """Worker thread: run one solve, hand the outcome back, wake the executor."""
@@ -596,6 +653,12 @@ class PlannerNode(Node):
     # --- outcomes -----------------------------------------------------------------------
     def _handle_outcome(self, outcome: SolveOutcome) -> None:
         job = outcome.job
+        if job.cancelled:
+            text = self._cancel_text(job.cancelled)
+            self.get_logger().info(text)
+            self._serve(job.ticket, False, text)
+            self._publish_diagnostics()
+            return
         self._solve_wall_s = max(outcome.wall_s, 0.05)
         if job.kind == 'initial' and not self._decided:
             self._initial_outcome = outcome
@@ -969,6 +1032,87 @@ class PlannerNode(Node):
         else:
             response.success, response.message = answer
         return response
+
+    # --- replan action (replan_action) ------------------------------------------------------
+    def _create_replan_action(self):
+        """Create the ``replan_action`` server (None without the interface's action)."""
+        if ReplanAction is None:
+            self.get_logger().warning(
+                'uavbc_interfaces has no Replan action (built before it; rebuild it with '
+                'scripts/build_interfaces.py): no replan_action, the replan service works')
+            return None
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+        return ActionServer(
+            self, ReplanAction, 'replan_action', execute_callback=self._execute_goal,
+            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            handle_accepted_callback=self._on_goal_accepted,
+            cancel_callback=lambda handle: CancelResponse.ACCEPT,
+            callback_group=self._srv_group)
+
+    def _on_goal_accepted(self, handle) -> None:
+        """One goal at a time: a new goal preempts (aborts, cancels the solve of) the old."""
+        old, self._goal = self._goal, handle
+        if old is not None and old.is_active:
+            entry = self._goals.get(bytes(old.goal_id.uuid))
+            old.abort()
+            if entry is not None:
+                self.cancel_solve(entry[1], 'preempted by a new replan_action goal')
+        handle.execute()
+
+    async def _execute_goal(self, handle):
+        """Serve a goal: request a replan, await its answer; cancel stops the solve."""
+        key = bytes(handle.goal_id.uuid)
+        reason = 'replan action' + (': ' + bounded(handle.request.reason)
+                                    if handle.request.reason else '')
+        started = time.monotonic()
+        ticket = self._request(reason)
+        self._goals[key] = (handle, ticket, started)
+        self._send_feedback(handle, 'queued', started)
+        timeout = float(self._cfg.solver.time_limit_s) + 30.0
+        answer = self._answer_of(ticket, timeout)
+        cancelling = False
+        while not answer.done():
+            if handle.is_cancel_requested and not cancelling:
+                cancelling = True
+                if not self.cancel_solve(ticket, 'cancelled by the replan_action client'):
+                    break      # nothing cancellable (an initial plan): answer as it is
+            await _next_turn(answer)
+        self._goals.pop(key, None)
+        result = ReplanAction.Result()
+        got = answer.result() if answer.done() else None
+        if got is None and not answer.done():
+            result.success, result.message = False, self._cancel_text(
+                'cancelled by the replan_action client')
+        elif got is None:
+            result.success = False
+            result.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
+        else:
+            result.success, result.message = bool(got[0]), got[1]
+        result.plan_id = int(self._plan_id)
+        if handle.is_cancel_requested:
+            handle.canceled()
+        elif not handle.is_active:
+            pass        # aborted: preempted by a newer goal
+        elif result.success:
+            handle.succeed()
+        else:
+            handle.abort()
+        return result
+
+    def _send_feedback(self, handle, state: str, started: float) -> None:
+        feedback = ReplanAction.Feedback()
+        feedback.state = state
+        feedback.elapsed_s = time.monotonic() - started
+        try:
+            handle.publish_feedback(feedback)
+        except Exception:       # noqa: BLE001 - the goal ended meanwhile: no feedback
+            pass
+
+    def _goal_feedback(self, state: str, ticket: int) -> None:
+        """Feedback ``state`` to every goal the solve of ``ticket`` answers."""
+        for handle, goal_ticket, started in list(self._goals.values()):
+            if goal_ticket <= ticket and handle.is_active:
+                self._send_feedback(handle, state, started)
 
     # --- outputs ------------------------------------------------------------------------
     def _planned_bits(self) -> float:
