@@ -27,7 +27,7 @@ from uavbc_ros.core.model import (downlink_rate_bps, harvest_power_w, Scenario,
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.backscatter_controller import BackscatterController
 from uavbc_ros.nodes.channel_sim import ChannelSim
-from uavbc_ros.nodes.lockstep import ack_qos
+from uavbc_ros.nodes.lockstep import ack_qos, plan_report_from_msg
 from uavbc_ros.nodes.qos import latched_qos, reliable_pose_qos, sensor_qos, stream_qos
 from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
@@ -326,15 +326,25 @@ def test_controller_lockstep_waits_for_the_channel_and_reports(harness):
     h = harness
     ctrl = _controller(h, lockstep=True)
     rec, pose_pub, harvest_pub, rate_pub = _controller_io(h)
-    acks = []
-    h.node.create_subscription(Header, 'lockstep/ack',
-                               lambda m: acks.append(cv.lockstep_ack_from_msg(m)), ack_qos())
+    acks, reports = [], []
+
+    def on_ack(msg):
+        # step reports; the controller also reports the plan it executes (NAME/plan)
+        report = plan_report_from_msg(msg)
+        if report is None:
+            acks.append(cv.lockstep_ack_from_msg(msg))
+        else:
+            reports.append(report)
+    h.node.create_subscription(Header, 'lockstep/ack', on_ack, ack_qos())
     n = 4
     _latched_inputs(h, np.zeros((n, 2)), np.ones(n), np.full(n, 0.2))
     h.now_s = START_S
     h.settle()
     assert h.wait_for(lambda: ('backscatter_controller', START_S) in acks)
     assert h.wait_for(lambda: ctrl.slot_executor.schedule is not None)
+    # the pair adopted is reported by its plan stamp, to the nanosecond
+    assert h.wait_for(lambda: ctrl._plan is not None and (
+        'backscatter_controller', ctrl._plan.stamp_ns) in reports)
     pose_pub.publish(cv.pose_to_msg((0.0, 0.0, 10.0), START_S))
     assert h.wait_for(lambda: ctrl.pose_fresh or ctrl._pose_xy is not None)
     # the next step is not processed before the channel's samples of the last one
