@@ -131,6 +131,9 @@ LOCKSTEP_NODES = ('vehicle_sim', 'channel_sim', 'backscatter_controller', 'plann
 #: has reported it (a replan then takes effect at the same step in every run).
 LOCKSTEP_PLAN_SOURCE = 'planner'
 LOCKSTEP_PLAN_CONSUMERS = ('vehicle_sim', 'backscatter_controller')
+#: The planner's lockstep watchdog is solver.time_limit_s plus this [s] (at least
+#: --lockstep-timeout): a step in which it solves a replan takes as long as the solve.
+PLANNER_STEP_MARGIN_S = 30.0
 #: Lockstep nodes whose tick at t needs the other nodes' outputs of t (the channel: the
 #: pose and the command of t): the runner publishes the next step before they report t.
 LOCKSTEP_TRAILING = ('channel_sim',)
@@ -577,9 +580,12 @@ class MissionRunner:
         if self.options.lockstep:
             # The ack callbacks run on the spin thread: hand the GIL over quickly.
             sys.setswitchinterval(5e-4)
+            # the planner's step may hold a replan, bounded by solver.time_limit_s
+            planner_timeout = float(self.cfg.solver.time_limit_s) + PLANNER_STEP_MARGIN_S
             clock = LockstepClock(observer, set(LOCKSTEP_NODES), self.options.speed,
                                   self.options.lockstep_timeout_s, self._dead,
-                                  self._death_text, trailing=LOCKSTEP_TRAILING)
+                                  self._death_text, trailing=LOCKSTEP_TRAILING,
+                                  node_timeouts={LOCKSTEP_PLAN_SOURCE: planner_timeout})
         else:
             clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
         failure = ''
@@ -916,8 +922,11 @@ class LockstepClock:
     """
 
     def __init__(self, observer, nodes: set[str], speed: float, timeout_s: float, dead,
-                 death_text, trailing: tuple[str, ...] = ()):
+                 death_text, trailing: tuple[str, ...] = (),
+                 node_timeouts: dict[str, float] | None = None):
         self._observer = observer
+        # longer watchdogs of single nodes (the planner: a replan solve holds its step)
+        self._node_timeouts = dict(node_timeouts or {})
         self._nodes = set(nodes)
         self._trailing = tuple(name for name in trailing if name in self._nodes)
         self._speed = speed
@@ -1026,7 +1035,10 @@ class LockstepClock:
                         '{:g} s (--lockstep-timeout); the mission was stopped'.format(
                             ', '.join(sorted(plans)), 1e-9 * self._observer.plan_reports()[
                                 LOCKSTEP_PLAN_SOURCE], timeout_s))
-            if time.monotonic() - waited_from > timeout_s:
+            waited = time.monotonic() - waited_from
+            if waited > timeout_s and any(
+                    waited > max(timeout_s, self._node_timeouts.get(name, 0.0))
+                    for name in missing):
                 # the node furthest behind (the others may be waiting for its output)
                 acks = self._observer.acks()
                 behind = min(acks.get(name, -math.inf) for name in missing)
