@@ -67,7 +67,8 @@ def node_parameter_rows(module) -> list[dict[str, str]]:
             rows.append({'name': name, 'type': ROS_TYPE[spec.kind],
                          'default': _value_text(spec.default), 'unit': spec.unit,
                          'range': spec.range_text(), 'description': spec.description,
-                         'read_only': 'yes'})
+                         'read_only': 'no' if name in getattr(
+                             module, 'WRITABLE_PARAMETERS', ()) else 'yes'})
             continue
         default, desc = spec
         kind = {bool: 'bool', int: 'int', float: 'float', str: 'str'}[type(default)]

@@ -155,8 +155,8 @@ def test_recorder_declares_only_known_names(tmp_path):
                               ' (no uavbc_ros node has it); did you mean replan.deviation_m?'),
     ('vehicle.wind_mps=3', '--param vehicle.wind_mps must be a list [x, y] of two finite '
                            'numbers, got 3'),
-    ('replan.deviation_m=abc', '--param replan.deviation_m must be a float in [0, 1e+06], '
-                               "got 'abc'"),
+    ('replan.deviation_m=abc', '--param replan.deviation_m must be a finite number >= 0 and '
+                               "<= 1e+06, got 'abc'"),
     ('rate_hz=abc', "--param rate_hz must be a finite number > 0 and <= 10000, got 'abc'"),
 ])
 def test_mission_param_is_checked_before_any_node_starts(param, text, tmp_path, capsys):

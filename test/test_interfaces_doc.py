@@ -57,7 +57,7 @@ def test_shipped_params_file_has_every_key_with_its_default():
         if SCHEMA[key].kind == 'float':
             assert isinstance(value, float), key  # DOUBLE parameters need float literals
     planner = data['/**/planner']['ros__parameters']
-    assert planner == {name: spec[0] for name, spec in NODE_PARAMETERS.items()}
+    assert planner == {name: spec.default for name, spec in NODE_PARAMETERS.items()}
 
 
 def _context_with_params(path: Path) -> rclpy.Context:

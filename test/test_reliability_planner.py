@@ -105,7 +105,7 @@ def test_planner_rejects_bad_messages_and_keeps_its_plan(planner):
             return int(values[-1].get('rejected.' + topic, 0)) if values else 0
         assert probe.spin_until(lambda: rejected('pose') >= 4 and rejected('energy_j') >= 2,
                                 30.0, every=bad_inputs), (diags[-1:], planner.log())
-        assert 'rejected pose message' in planner.log()
+        assert 'ignored pose: ' in planner.log()   # the shared pose input's log line
         assert planner.alive()
         # out of order: a good pose, then one stamped earlier (best effort: the pair is sent
         # again on every turn; the count is read once the bad inputs still in flight and

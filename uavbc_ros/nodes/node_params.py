@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from typing import Any, Mapping
+from typing import Any, Collection, Mapping
 
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
@@ -68,10 +68,13 @@ def check_field_value(name: str, field: Field, value: Any) -> Any:
     return _check(name, field, value)
 
 
-def declare_node_parameters(node: Node, fields: Mapping[str, Field]) -> dict[str, Any]:
-    """Declare ``fields`` (name -> Field) read-only on ``node``; return the checked values.
+def declare_node_parameters(node: Node, fields: Mapping[str, Field],
+                            writable: Collection[str] = ()) -> dict[str, Any]:
+    """Declare ``fields`` (name -> Field) on ``node``; return the checked values.
 
-    Integers given for float parameters are accepted.
+    Read-only, except the names in ``writable`` (which the node re-reads when it uses
+    them; rclpy checks their type and range on every change).  Integers given for float
+    parameters are accepted.
 
     Raises
     ------
@@ -90,8 +93,9 @@ def declare_node_parameters(node: Node, fields: Mapping[str, Field]) -> dict[str
             value = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
                      for v in value]
         try:
-            node.declare_parameter(name, value, parameter_descriptor(name, field, True),
-                                   ignore_override=True)
+            node.declare_parameter(
+                name, value, parameter_descriptor(name, field, name not in writable),
+                ignore_override=True)
         except (InvalidParameterTypeException, InvalidParameterValueException, TypeError):
             raise ConfigError('{} must be {}, got {!r}'.format(
                 name, field.range_text(), value)) from None

@@ -62,11 +62,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -90,12 +88,12 @@ from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded, KeyedThrottle
 from .markers import plan_markers, to_marker_array
 from .node_main import run_node
+from .node_params import declare_node_parameters
 from .pose_input import PoseInput
 from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
                   POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
-from .ros_params import (config_from_node, declare_config_parameters,
-                         install_config_validator, parameter_overrides)
-from ..core.config import Config, ConfigError, load_config
+from .ros_params import config_from_node, declare_config_parameters, install_config_validator
+from ..core.config import Config, ConfigError, Field, load_config
 from ..core.evaluate import delivered_bits_per_slot, evaluate_plan
 from ..core.model import energy_margin_j, Scenario
 from ..core.planner import plan_mission, Planner
@@ -127,59 +125,45 @@ REPLAN_SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
 WORKER_JOIN_S = 2.0
 
 
-def _double(description: str, low: float, high: float, read_only: bool = False
-            ) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(
-                                   from_value=low, to_value=high, step=0.0)])
-
-
-#: Node-specific parameters: name -> (default, descriptor).
-NODE_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    'frame_id': ('map', ParameterDescriptor(
-        description='frame of plan and of the accepted poses (ENU)', read_only=True)),
-    'pose_qos': ('sensor_data', ParameterDescriptor(
-        description='QoS of the pose subscription: sensor_data (best effort) or reliable',
-        additional_constraints='one of sensor_data, reliable', read_only=True)),
-    'config_file': ('', ParameterDescriptor(
-        description='optional YAML config file (uavbc format) loaded before the parameters; '
-        'parameters given directly override it', read_only=True)),
-    'scheme': ('proposed', ParameterDescriptor(
-        description='planning scheme of the initial plan: ' + ', '.join(SCHEMES),
-        additional_constraints='one of ' + ', '.join(SCHEMES), read_only=True)),
-    'replan.deviation_m': (2.0, _double(
-        'replan when the UB is farther than this from the planned position [m]', 0.0, 1e6)),
-    'replan.min_interval_s': (2.0, _double(
-        'minimum ROS time between deviation-triggered replans [s]', 0.0, 1e6)),
-    'replan.min_lookahead_slots': (1, ParameterDescriptor(
-        description='a replan re-optimises from at least this many slots after the current '
-        'one (more when the expected solve time needs it) [slots]',
-        integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])),
-    'pose.max_age_s': (1.0, _double(
-        'poses older than this (ROS time) are rejected as stale [s]', 0.0, 1e6)),
-    'mission.start_time_s': (0.0, _double(
-        'mission start (ROS time); 0 = when the first plan is published [s]', 0.0, 1e12,
-        read_only=True)),
-    'mission.auto_start': (True, ParameterDescriptor(
-        description='true: the mission starts with the first plan; false: a preview plan is '
-        'published on plan/preview and the mission waits for the start service',
-        read_only=True)),
-    'mission.start_lead_s': (2.0, _double(
-        'time from the start service call to the mission start t0 [s]', 0.0, 3600.0,
-        read_only=True)),
-    'pose_frame_id': ('map', ParameterDescriptor(
-        description='frame_id of the accepted poses, ENU axes with the plan origin '
-        '(ArduPilot DDS labels its local ENU pose base_link)', read_only=True)),
-    'resume.wait_s': (0.5, _double(
-        'wall time to listen for a latched schedule of a running mission before starting '
-        'a new one [s]', 0.0, 60.0, read_only=True)),
-    'diagnostics_period_s': (1.0, _double(
-        'wall-clock period of the diagnostics republication [s]', 0.05, 3600.0,
-        read_only=True)),
-    'lockstep': (False, ParameterDescriptor(
-        description=LOCKSTEP_FIELD.description + '; a replan is solved while the step is '
-        'held', additional_constraints='true or false', read_only=True)),
+#: Node-specific parameters: name -> Field (the same Field type as the configuration keys,
+#: declared by :func:`.node_params.declare_node_parameters`).
+NODE_PARAMETERS: dict[str, Field] = {
+    'frame_id': Field('str', 'map', 'frame of plan and of the accepted poses (ENU)'),
+    'pose_qos': Field('str', 'sensor_data', 'QoS of the pose subscription: sensor_data (best '
+                      'effort) or reliable', choices=POSE_QOS_CHOICES),
+    'config_file': Field('str', '', 'optional YAML config file (uavbc format) loaded before '
+                         'the parameters; parameters given directly override it'),
+    'scheme': Field('str', 'proposed', 'planning scheme of the initial plan: '
+                    + ', '.join(SCHEMES), choices=tuple(SCHEMES)),
+    'replan.deviation_m': Field('float', 2.0, 'replan when the UB is farther than this from '
+                                'the planned position', 'm', low=0.0, high=1e6),
+    'replan.min_interval_s': Field('float', 2.0, 'minimum ROS time between deviation-'
+                                   'triggered replans', 's', low=0.0, high=1e6),
+    'replan.min_lookahead_slots': Field(
+        'int', 1, 'a replan re-optimises from at least this many slots after the current one '
+        '(more when the expected solve time needs it)', 'slots', low=1, high=100000),
+    'pose.max_age_s': Field('float', 1.0, 'poses older than this (ROS time) are rejected as '
+                            'stale', 's', low=0.0, high=1e6),
+    'mission.start_time_s': Field('float', 0.0, 'mission start (ROS time); 0 = when the first '
+                                  'plan is published', 's', low=0.0, high=1e12),
+    'mission.auto_start': Field('bool', True, 'true: the mission starts with the first plan; '
+                                'false: a preview plan is published on plan/preview and the '
+                                'mission waits for the start service'),
+    'mission.start_lead_s': Field('float', 2.0, 'time from the start service call to the '
+                                  'mission start t0', 's', low=0.0, high=3600.0),
+    'pose_frame_id': Field('str', 'map', 'frame_id of the accepted poses, ENU axes with the '
+                           'plan origin (ArduPilot DDS labels its local ENU pose base_link)'),
+    'resume.wait_s': Field('float', 0.5, 'wall time to listen for a latched schedule of a '
+                           'running mission before starting a new one', 's', low=0.0,
+                           high=60.0),
+    'diagnostics_period_s': Field('float', 1.0, 'wall-clock period of the diagnostics '
+                                  'republication', 's', low=0.05, high=3600.0),
+    'lockstep': dataclasses.replace(LOCKSTEP_FIELD, description=LOCKSTEP_FIELD.description
+                                    + '; a replan is solved while the step is held'),
 }
+#: The node parameters that may change while the node runs (the others are read-only).
+WRITABLE_PARAMETERS = frozenset({'replan.deviation_m', 'replan.min_interval_s',
+                                 'replan.min_lookahead_slots', 'pose.max_age_s'})
 #: Energy samples kept for lockstep (the one of the previous step is used) [samples].
 ENERGY_LOG_LEN = 16
 
@@ -356,6 +340,7 @@ class PlannerNode(Node):
                             qos_profile=REPLAN_SERVICE_QOS, callback_group=self._srv_group)
         self._goals: dict[bytes, tuple[Any, int, float]] = {}  # goal id -> (handle, ticket, t0)
         self._goal = None   # the goal being served (a new one preempts it)
+        self._action_warned = False
         self._replan_action = self._create_replan_action()
         self._pub_preview = None
         if not self._auto_start:
@@ -387,25 +372,12 @@ class PlannerNode(Node):
 
     # --- parameters -------------------------------------------------------------------
     def _declare_node_parameters(self) -> None:
-        """Declare NODE_PARAMETERS; integers are accepted for float parameters."""
-        overrides = parameter_overrides(self)
-        for name, (default, desc) in NODE_PARAMETERS.items():
-            if name == 'pose_frame_id':  # default: the plan frame, as before this parameter
-                default = overrides.get('frame_id', default)
-            value = overrides.get(name, default)
-            if isinstance(default, float) and isinstance(value, int) and \
-                    not isinstance(value, bool):
-                value = float(value)
-            if type(value) is not type(default):
-                raise ConfigError('{} must be of type {}, got {!r}'.format(
-                    name, type(default).__name__, value))
-            try:
-                self.declare_parameter(name, value, desc, ignore_override=True)
-            except InvalidParameterTypeException:
-                raise ConfigError('{} must be of type {}, got {!r}'.format(
-                    name, type(default).__name__, value)) from None
-            except InvalidParameterValueException as err:
-                raise ConfigError('{}: {}'.format(name, err)) from None
+        """Declare NODE_PARAMETERS (node_params); ``pose_frame_id`` defaults to ``frame_id``."""
+        fields = dict(NODE_PARAMETERS)
+        pose_frame = fields.pop('pose_frame_id')
+        values = declare_node_parameters(self, fields, writable=WRITABLE_PARAMETERS)
+        declare_node_parameters(self, {'pose_frame_id': dataclasses.replace(
+            pose_frame, default=values['frame_id'])})
 
     def _check_node_parameters(self, parameters: Sequence[Parameter]) -> str | None:
         for param in parameters:
@@ -829,6 +801,11 @@ class PlannerNode(Node):
         """After resume.wait_s and the initial solve: start a new mission or resume one."""
         if self._decided:
             return
+        if self._replan_action is None and not self._action_warned:
+            self._action_warned = True
+            self.get_logger().warning(
+                'uavbc_interfaces has no Replan action (built before it; rebuild it with '
+                'scripts/build_interfaces.py): no replan_action, the replan service works')
         waited = time.monotonic() - self._started_mono
         if waited < self.get_parameter('resume.wait_s').value or not self._time_active():
             return
@@ -1037,10 +1014,7 @@ class PlannerNode(Node):
     def _create_replan_action(self):
         """Create the ``replan_action`` server (None without the interface's action)."""
         if ReplanAction is None:
-            self.get_logger().warning(
-                'uavbc_interfaces has no Replan action (built before it; rebuild it with '
-                'scripts/build_interfaces.py): no replan_action, the replan service works')
-            return None
+            return None     # said once the node runs (_try_decide), not amid start-up errors
         from rclpy.action import ActionServer, CancelResponse, GoalResponse
         return ActionServer(
             self, ReplanAction, 'replan_action', execute_callback=self._execute_goal,
