@@ -20,11 +20,27 @@ is re-optimised from the predicted position and stored energy) when
 * the UB deviates from the planned position at the current mission time by more than
   ``replan.deviation_m`` (at most once per ``replan.min_interval_s`` of ROS time),
 * an accepted parameter changes, or
-* the ``replan`` service (std_srvs/Trigger) is called; its response says what happened.
+* the ``replan`` service (std_srvs/Trigger) is called; its response says what happened, or
+* a ``replan_action`` goal (uavbc_interfaces/action/Replan) arrives: the same with
+  feedback, cancel (the solve stops at its next BCD iteration and is not adopted) and
+  preemption (a new goal aborts the one being served and cancels its solve).
+
+When to replan and from which state is :mod:`.replan_policy` (pure, no rclpy).
 
 Solving never blocks the executor: solves run in a worker thread and their results are
-handed back through a guard condition and published from the executor.  A failed or
-infeasible replan keeps the last good plan and says why (diagnostics, log, Trigger response).
+handed back through a guard condition and published from the executor; the ``replan`` and
+``start`` service callbacks are coroutines that await the answer, so no executor thread
+waits for a solve.  A failed or infeasible replan keeps the last good plan and says why
+(diagnostics, log, Trigger response).
+
+Lockstep (parameter ``lockstep``, set by ``uavbc mission``; :mod:`.lockstep`): the node
+reports every ``/clock`` step on ``lockstep/ack``.  In the step at t it checks the deviation
+of the pose of the previous step and solves a requested replan (deviation, service,
+parameter change) while holding the step, so the plan is published at ROS time t whatever
+the solve's wall time, with the lookahead ``replan.min_lookahead_slots`` and the energy of
+the previous step; it also reports the plan stamp, and the runner starts no further step
+until the vehicle and the controller have that plan.  A mission with replans is then
+repeatable.
 
 Resume after a restart: during the first ``resume.wait_s`` seconds (wall clock) the node
 listens to ``schedule`` and ``plan``.  If another writer still offers a latched schedule of a
@@ -37,7 +53,6 @@ from the current state instead of starting a new mission.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import threading
 import time
@@ -47,57 +62,57 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
+try:    # built by scripts/build_interfaces.py since the replan action; without it: no action
+    from uavbc_interfaces.action import Replan as ReplanAction
+except ImportError:     # pragma: no cover - an interface package built before the action
+    ReplanAction = None
 try:    # ros-jazzy-visualization-msgs (requirements.txt); without it: no markers
     from visualization_msgs.msg import MarkerArray
 except ImportError:     # pragma: no cover - depends on the installation
     MarkerArray = None
 
 from . import conversions as cv
+from . import replan_policy as policy
+from .lockstep import LOCKSTEP_FIELD, LockstepStepper
 from .log_throttle import bounded, KeyedThrottle
 from .markers import plan_markers, to_marker_array
 from .node_main import run_node
-from .qos import diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC
-from .ros_params import (config_from_node, declare_config_parameters,
-                         install_config_validator, parameter_overrides)
-from ..core.config import Config, ConfigError, load_config
+from .node_params import declare_node_parameters
+from .pose_input import PoseInput
+from .qos import (diagnostic_name, diagnostics_qos, DIAGNOSTICS_TOPIC, latched_qos,
+                  POSE_QOS_CHOICES, pose_subscription_qos, stream_qos)
+from .ros_params import config_from_node, declare_config_parameters, install_config_validator
+from ..core.config import Config, ConfigError, Field, load_config
 from ..core.evaluate import delivered_bits_per_slot, evaluate_plan
 from ..core.model import energy_margin_j, Scenario
 from ..core.planning.planner import plan_mission, Planner
 from ..core.planning.replanning import replan
 from ..core.planning.result import PlanResult, PlanStatus
+from ..core.planning.schemes import SCHEMES as SCHEME_REGISTRY
 from ..core.solvers.slot_ipm import describe_backend
 
-#: QoS of the latched topics plan and schedule.
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                         history=HistoryPolicy.KEEP_LAST)
+#: QoS of the latched topics plan and schedule (the shared profile of :mod:`.qos`).
+LATCHED_QOS = latched_qos()
 #: QoS of the scalar topics (energy_j, delivered_bits, ...).
-SCALAR_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+SCALAR_QOS = stream_qos()
 #: Subscriber QoS of ``pose`` selectable with the ``pose_qos`` parameter.
-POSE_QOS = {
-    'sensor_data': qos_profile_sensor_data,
-    'reliable': QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.VOLATILE,
-                           history=HistoryPolicy.KEEP_LAST),
-}
+POSE_QOS = {choice: pose_subscription_qos(choice) for choice in POSE_QOS_CHOICES}
 #: True constraints that make a plan flyable (the demand P1:c may fail and still be flown).
 FLYABLE_CONSTRAINTS = ('speed', 'endpoints', 'energy_causality', 'tau_bounds', 'eta_bounds',
                        'acceleration')     # only evaluated with scenario.max_accel_mps2 > 0
-SCHEMES = ('proposed', 'no-cache', 'fixed-tau', 'fixed-trajectory')
+#: The planning schemes (the registry of :mod:`uavbc_ros.core.schemes`, not a copy).
+SCHEMES = SCHEME_REGISTRY
 LOG_THROTTLE_S = 5.0
 #: Reason of the solve requested by the ``start`` service.
 START_REASON = 'start service'
@@ -110,56 +125,47 @@ REPLAN_SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
 WORKER_JOIN_S = 2.0
 
 
-def _double(description: str, low: float, high: float, read_only: bool = False
-            ) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(
-                                   from_value=low, to_value=high, step=0.0)])
-
-
-#: Node-specific parameters: name -> (default, descriptor).
-NODE_PARAMETERS: dict[str, tuple[Any, ParameterDescriptor]] = {
-    'frame_id': ('map', ParameterDescriptor(
-        description='frame of plan and of the accepted poses (ENU)', read_only=True)),
-    'pose_qos': ('sensor_data', ParameterDescriptor(
-        description='QoS of the pose subscription: sensor_data (best effort) or reliable',
-        additional_constraints='one of sensor_data, reliable', read_only=True)),
-    'config_file': ('', ParameterDescriptor(
-        description='optional YAML config file (uavbc format) loaded before the parameters; '
-        'parameters given directly override it', read_only=True)),
-    'scheme': ('proposed', ParameterDescriptor(
-        description='planning scheme of the initial plan: ' + ', '.join(SCHEMES),
-        additional_constraints='one of ' + ', '.join(SCHEMES), read_only=True)),
-    'replan.deviation_m': (2.0, _double(
-        'replan when the UB is farther than this from the planned position [m]', 0.0, 1e6)),
-    'replan.min_interval_s': (2.0, _double(
-        'minimum ROS time between deviation-triggered replans [s]', 0.0, 1e6)),
-    'replan.min_lookahead_slots': (1, ParameterDescriptor(
-        description='a replan re-optimises from at least this many slots after the current '
-        'one (more when the expected solve time needs it) [slots]',
-        integer_range=[IntegerRange(from_value=1, to_value=100000, step=1)])),
-    'pose.max_age_s': (1.0, _double(
-        'poses older than this (ROS time) are rejected as stale [s]', 0.0, 1e6)),
-    'mission.start_time_s': (0.0, _double(
-        'mission start (ROS time); 0 = when the first plan is published [s]', 0.0, 1e12,
-        read_only=True)),
-    'mission.auto_start': (True, ParameterDescriptor(
-        description='true: the mission starts with the first plan; false: a preview plan is '
-        'published on plan/preview and the mission waits for the start service',
-        read_only=True)),
-    'mission.start_lead_s': (2.0, _double(
-        'time from the start service call to the mission start t0 [s]', 0.0, 3600.0,
-        read_only=True)),
-    'pose_frame_id': ('map', ParameterDescriptor(
-        description='frame_id of the accepted poses, ENU axes with the plan origin '
-        '(ArduPilot DDS labels its local ENU pose base_link)', read_only=True)),
-    'resume.wait_s': (0.5, _double(
-        'wall time to listen for a latched schedule of a running mission before starting '
-        'a new one [s]', 0.0, 60.0, read_only=True)),
-    'diagnostics_period_s': (1.0, _double(
-        'wall-clock period of the diagnostics republication [s]', 0.05, 3600.0,
-        read_only=True)),
+#: Node-specific parameters: name -> Field (the same Field type as the configuration keys,
+#: declared by :func:`.node_params.declare_node_parameters`).
+NODE_PARAMETERS: dict[str, Field] = {
+    'frame_id': Field('str', 'map', 'frame of plan and of the accepted poses (ENU)'),
+    'pose_qos': Field('str', 'sensor_data', 'QoS of the pose subscription: sensor_data (best '
+                      'effort) or reliable', choices=POSE_QOS_CHOICES),
+    'config_file': Field('str', '', 'optional YAML config file (uavbc format) loaded before '
+                         'the parameters; parameters given directly override it'),
+    'scheme': Field('str', 'proposed', 'planning scheme of the initial plan: '
+                    + ', '.join(SCHEMES), choices=tuple(SCHEMES)),
+    'replan.deviation_m': Field('float', 2.0, 'replan when the UB is farther than this from '
+                                'the planned position', 'm', low=0.0, high=1e6),
+    'replan.min_interval_s': Field('float', 2.0, 'minimum ROS time between deviation-'
+                                   'triggered replans', 's', low=0.0, high=1e6),
+    'replan.min_lookahead_slots': Field(
+        'int', 1, 'a replan re-optimises from at least this many slots after the current one '
+        '(more when the expected solve time needs it)', 'slots', low=1, high=100000),
+    'pose.max_age_s': Field('float', 1.0, 'poses older than this (ROS time) are rejected as '
+                            'stale', 's', low=0.0, high=1e6),
+    'mission.start_time_s': Field('float', 0.0, 'mission start (ROS time); 0 = when the first '
+                                  'plan is published', 's', low=0.0, high=1e12),
+    'mission.auto_start': Field('bool', True, 'true: the mission starts with the first plan; '
+                                'false: a preview plan is published on plan/preview and the '
+                                'mission waits for the start service'),
+    'mission.start_lead_s': Field('float', 2.0, 'time from the start service call to the '
+                                  'mission start t0', 's', low=0.0, high=3600.0),
+    'pose_frame_id': Field('str', 'map', 'frame_id of the accepted poses, ENU axes with the '
+                           'plan origin (ArduPilot DDS labels its local ENU pose base_link)'),
+    'resume.wait_s': Field('float', 0.5, 'wall time to listen for a latched schedule of a '
+                           'running mission before starting a new one', 's', low=0.0,
+                           high=60.0),
+    'diagnostics_period_s': Field('float', 1.0, 'wall-clock period of the diagnostics '
+                                  'republication', 's', low=0.05, high=3600.0),
+    'lockstep': dataclasses.replace(LOCKSTEP_FIELD, description=LOCKSTEP_FIELD.description
+                                    + '; a replan is solved while the step is held'),
 }
+#: The node parameters that may change while the node runs (the others are read-only).
+WRITABLE_PARAMETERS = frozenset({'replan.deviation_m', 'replan.min_interval_s',
+                                 'replan.min_lookahead_slots', 'pose.max_age_s'})
+#: Energy samples kept for lockstep (the one of the previous step is used) [samples].
+ENERGY_LOG_LEN = 16
 
 
 @dataclasses.dataclass
@@ -175,6 +181,7 @@ class SolveJob:
     slot_index: int = 0
     position_xy_m: np.ndarray | None = None
     energy_j: float = 0.0
+    cancelled: str = ''   # set (the why) when the solve was cancelled: its plan is not adopted
 
 
 @dataclasses.dataclass
@@ -185,6 +192,29 @@ class SolveOutcome:
     result: PlanResult | None
     error: str
     wall_s: float
+
+
+def _latest_until(log: Sequence[tuple[float, Any]], t_s: float) -> tuple[float, Any] | None:
+    """Return the last (stamp, value) of ``log`` (in stamp order) stamped at or before ``t_s``."""
+    for sample in reversed(log):
+        if sample[0] <= t_s + 1e-9:
+            return sample
+    return None
+
+
+class _Turn:
+    """Awaitable that yields one executor turn unless ``future`` is done (coroutine polling)."""
+
+    def __init__(self, future: Future):
+        self._future = future
+
+    def __await__(self):
+        if not self._future.done():
+            yield
+
+
+def _next_turn(future: Future) -> _Turn:
+    return _Turn(future)
 
 
 def is_flyable(result: PlanResult) -> bool:
@@ -225,6 +255,7 @@ class PlannerNode(Node):
                                  extra_validator=self._check_node_parameters, base=base)
         self._frame_id = self.get_parameter('frame_id').value
         self._pose_frame_id = self.get_parameter('pose_frame_id').value
+        self._pose_input = PoseInput(self.get_logger(), self._pose_frame_id)
         self._auto_start = bool(self.get_parameter('mission.auto_start').value)
         self._planner = Planner()
 
@@ -238,14 +269,14 @@ class PlannerNode(Node):
         self._last_replan_reason = ''
         self._last_failure = ''
         self._last_refusal = ''
-        self._last_replan_ros_s = -math.inf
+        self._policy = policy.ReplanPolicy()
         self._pose: tuple[float, np.ndarray] | None = None
         self._energy_j: float | None = None
-        self._deviation_m = 0.0
-        self._dev_max_m = 0.0
-        self._dev_sum_m = 0.0
-        self._dev_count = 0
+        self._energy_log: list[tuple[float, float]] = []    # lockstep: (stamp, J)
+        self._pose_log: list[tuple[float, np.ndarray]] = []  # lockstep: (stamp, xyz)
+        self._step_pose: tuple[float, np.ndarray] | None = None  # lockstep: checked pose
         self._rejected: dict[str, int] = {}
+        self._held_s: float | None = None      # lockstep: the step whose pose was checked
         self._log_throttle = KeyedThrottle(LOG_THROTTLE_S)
         self._mission_done = False
         self._started_mono = time.monotonic()
@@ -258,11 +289,13 @@ class PlannerNode(Node):
         self._rate_sample: tuple[float, float] | None = None
         # --- worker hand-off (under _lock) ---
         self._worker: threading.Thread | None = None
+        self._running_job: SolveJob | None = None
         self._outcome: SolveOutcome | None = None
         self._ticket = 0
         self._pending: str | None = None
         self._served: list[tuple[int, bool, str]] = []
-        self._last_pose_now = -math.inf
+        # service calls awaiting the answer to a ticket: (ticket, deadline monotonic, future)
+        self._waiters: list[tuple[int, float, Future]] = []
         # --- mission start (mission.auto_start false) ---
         self._start_cfg: Config | None = None
         self._start_t0_s: float | None = None
@@ -305,16 +338,29 @@ class PlannerNode(Node):
         self._service_busy = False
         self.create_service(Trigger, 'replan', self._on_replan_service,
                             qos_profile=REPLAN_SERVICE_QOS, callback_group=self._srv_group)
+        self._goals: dict[bytes, tuple[Any, int, float]] = {}  # goal id -> (handle, ticket, t0)
+        self._goal = None   # the goal being served (a new one preempts it)
+        self._action_warned = False
+        self._replan_action = self._create_replan_action()
         self._pub_preview = None
         if not self._auto_start:
             self._pub_preview = self.create_publisher(Path, 'plan/preview', LATCHED_QOS)
             self.create_service(Trigger, 'start', self._on_start_service,
                                 callback_group=MutuallyExclusiveCallbackGroup())
         self._kick = self.create_guard_condition(self._on_kick)
+        self.lockstep: LockstepStepper | None = None
+        #: run_node: the guard condition and the coroutine services need a Python executor;
+        #: in lockstep one thread (the step is on every step's critical path), else three
+        self.events_executor_ok = False
+        self.executor_threads = 3
+        if self.get_parameter('lockstep').value:
+            self.lockstep = LockstepStepper(self, self.get_name(), self._lockstep_step)
+            self.executor_threads = 1
         self._decide_timer = self.create_timer(0.05, self._try_decide, clock=self._steady)
         self.create_timer(self.get_parameter('diagnostics_period_s').value,
                           self._publish_diagnostics, clock=self._steady)
         self.create_timer(0.5, self._update_rate, clock=self._steady)
+        self.create_timer(0.5, self._expire_waiters, clock=self._steady)
 
         self._start_job(SolveJob(kind='initial', reason='initial plan', cfg=self._cfg,
                                  ticket=0, scheme=self.get_parameter('scheme').value))
@@ -326,25 +372,12 @@ class PlannerNode(Node):
 
     # --- parameters -------------------------------------------------------------------
     def _declare_node_parameters(self) -> None:
-        """Declare NODE_PARAMETERS; integers are accepted for float parameters."""
-        overrides = parameter_overrides(self)
-        for name, (default, desc) in NODE_PARAMETERS.items():
-            if name == 'pose_frame_id':  # default: the plan frame, as before this parameter
-                default = overrides.get('frame_id', default)
-            value = overrides.get(name, default)
-            if isinstance(default, float) and isinstance(value, int) and \
-                    not isinstance(value, bool):
-                value = float(value)
-            if type(value) is not type(default):
-                raise ConfigError('{} must be of type {}, got {!r}'.format(
-                    name, type(default).__name__, value))
-            try:
-                self.declare_parameter(name, value, desc, ignore_override=True)
-            except InvalidParameterTypeException:
-                raise ConfigError('{} must be of type {}, got {!r}'.format(
-                    name, type(default).__name__, value)) from None
-            except InvalidParameterValueException as err:
-                raise ConfigError('{}: {}'.format(name, err)) from None
+        """Declare NODE_PARAMETERS (node_params); ``pose_frame_id`` defaults to ``frame_id``."""
+        fields = dict(NODE_PARAMETERS)
+        pose_frame = fields.pop('pose_frame_id')
+        values = declare_node_parameters(self, fields, writable=WRITABLE_PARAMETERS)
+        declare_node_parameters(self, {'pose_frame_id': dataclasses.replace(
+            pose_frame, default=values['frame_id'])})
 
     def _check_node_parameters(self, parameters: Sequence[Parameter]) -> str | None:
         for param in parameters:
@@ -397,7 +430,35 @@ class PlannerNode(Node):
             thread = threading.Thread(target=self._work, args=(job,), daemon=True,
                                       name='planner-solve')
             self._worker = thread
+            self._running_job = job
         thread.start()
+        self._goal_feedback('solving', job.ticket)
+
+    def cancel_solve(self, ticket: int, why: str) -> bool:
+        """Cancel the replan that will answer ``ticket``; return False if there is none.
+
+        A running replan stops at its next BCD iteration and its plan is not adopted; a
+        request not started yet is dropped.  Either way every request it would have
+        answered gets (False, "replan cancelled (why); keeping plan K").
+        """
+        with self._lock:
+            job = self._running_job if self._worker is not None else None
+            if job is not None and job.ticket >= ticket and job.kind == 'replan':
+                job.cancelled = why
+            elif self._pending is not None and self._ticket >= ticket and \
+                    self._current is not None:
+                job, self._pending = None, None
+                served = self._ticket
+            else:
+                return False
+        if job is not None:
+            self._planner.cancel()
+        else:
+            self._serve(served, False, self._cancel_text(why))
+        return True
+
+    def _cancel_text(self, why: str) -> str:
+        return 'replan cancelled ({}); keeping plan {}'.format(why, self._plan_id)
 
     def _work(self, job: SolveJob) -> None:
         """Worker thread: run one solve, hand the outcome back, wake the executor."""
@@ -442,6 +503,10 @@ class PlannerNode(Node):
                 self._worker = None
         if outcome is not None:
             self._handle_outcome(outcome)
+        if self.lockstep is not None:
+            # in lockstep a solve starts only in a held step (_lockstep_step), at its time
+            self.lockstep.poll()
+            return
         with self._lock:
             busy = self._worker is not None
             pending = self._pending
@@ -480,53 +545,92 @@ class PlannerNode(Node):
                         position_xy_m=position, energy_j=energy)
 
     def _replan_state(self) -> tuple[int, np.ndarray, float] | None:
-        """Slot to replan from, predicted position and stored energy there.
+        """Slot to replan from, predicted position and stored energy there (replan_policy).
 
-        The slot is the current one plus a lookahead covering the expected solve time (in
-        ROS time, so it scales with the /clock speed-up).  The position there is the planned
-        one shifted by the current deviation; the energy is the latest ``energy_j`` plus the
-        planned net harvest until then (eq. 7-8, harvest first within a slot).
+        Free-running: the lookahead covers the expected solve time in ROS time (it scales
+        with the /clock speed-up), and the latest pose and energy count as now.  Lockstep:
+        the minimum lookahead, the pose and energy of the previous step at their stamps.
         """
         cfg = self._cfg
         slot_s = cfg.scenario.slot_s
-        n_slots = cfg.num_slots
-        now = self._now_s()
-        t = max(now - self._start_s, 0.0)
-        current = int(math.floor(t / slot_s + 1e-9))
-        ahead_s = 1.5 * self._solve_wall_s * max(self._rate, 1e-3)
-        ahead = max(int(self.get_parameter('replan.min_lookahead_slots').value),
-                    int(math.ceil(ahead_s / slot_s)) + 1)
-        k = current + ahead
-        if k >= n_slots:
-            return None
-        q = self._current.q_xy_m
-        planned_now = cv.planned_xy_at(q, slot_s, t)
-        if self._pose is not None:
-            offset = self._pose[1][:2] - planned_now
-        else:
-            offset = np.zeros(2)
-        position = q[k] + offset
+        t = max(self._now_s() - self._start_s, 0.0)
+        ahead = policy.lookahead_slots(self._policy_settings(), slot_s, self._solve_wall_s,
+                                       self._rate, lockstep=self.lockstep is not None)
         sc = Scenario.from_config(cfg)
+        q = self._current.q_xy_m
         margin = energy_margin_j(sc, q, self._current.tau)
         stored = np.concatenate([[sc.initial_energy_j], margin])  # stored[n]: at n slot_s
-        n_now = min(current, n_slots)
-        frac = min(max(t / slot_s - n_now, 0.0), 1.0)
-        planned_e_now = stored[n_now] + frac * (stored[n_now + 1] - stored[n_now])
-        energy = stored[k]
-        if self._energy_j is not None:
-            energy = self._energy_j + (stored[k] - planned_e_now)
-        energy = float(min(max(energy, 0.0), sc.capacity_j))
-        return k, position, energy
+        pose = self._replan_pose()
+        if pose is not None:
+            pose = (t if self.lockstep is None else pose[0] - self._start_s, pose[1])
+        energy = self._energy_sample()
+        if energy is not None:
+            energy = (t if energy[0] is None else energy[0] - self._start_s, energy[1])
+        return policy.replan_state(q, stored, slot_s, sc.capacity_j, t, ahead, pose, energy)
+
+    def _replan_pose(self) -> tuple[float, np.ndarray] | None:
+        """Return the pose to replan from: the latest (free-running), the step's (lockstep)."""
+        return self._pose if self.lockstep is None else self._step_pose
+
+    def _energy_sample(self) -> tuple[float | None, float] | None:
+        """Return the stored energy to replan from: (stamp or None for now, J); None if unknown.
+
+        Free-running: the latest ``energy_j``, taken as now.  Lockstep: the sample of the
+        previous step (the controller's sample of the current one may or may not be here).
+        """
+        if self.lockstep is None:
+            return None if self._energy_j is None else (None, self._energy_j)
+        prev = self.lockstep.processed_s
+        if prev is None:
+            return None
+        return _latest_until(self._energy_log, prev)
 
     def _serve(self, ticket: int, success: bool, message: str) -> None:
         with self._lock:
             self._served.append((ticket, success, message))
             del self._served[:-50]
             self._lock.notify_all()
+            waiting = [w for w in self._waiters if w[0] <= ticket]
+            self._waiters = [w for w in self._waiters if w[0] > ticket]
+        for _, _, fut in waiting:
+            if not fut.done():
+                fut.set_result((success, message))
+
+    def _answer_of(self, ticket: int, timeout_s: float) -> Future:
+        """Return a future of the answer (success, text) to ``ticket``; None after ``timeout_s``.
+
+        Awaited by the service callbacks (coroutines): waiting for a solve blocks no
+        executor thread.  The answer is the first one served with a ticket >= ``ticket``.
+        """
+        fut = Future(executor=self.executor)
+        fut.add_done_callback(lambda _: None)    # set_result wakes the executor
+        with self._lock:
+            answer = next(((ok, text) for t, ok, text in self._served if t >= ticket), None)
+            if answer is None:
+                self._waiters.append((ticket, time.monotonic() + timeout_s, fut))
+        if answer is not None:
+            fut.set_result(answer)
+        return fut
+
+    def _expire_waiters(self) -> None:
+        """Answer None to the service calls whose wait has timed out (steady timer)."""
+        now = time.monotonic()
+        with self._lock:
+            expired = [w for w in self._waiters if w[1] <= now]
+            self._waiters = [w for w in self._waiters if w[1] > now]
+        for _, _, fut in expired:
+            if not fut.done():
+                fut.set_result(None)
 
     # --- outcomes -----------------------------------------------------------------------
     def _handle_outcome(self, outcome: SolveOutcome) -> None:
         job = outcome.job
+        if job.cancelled:
+            text = self._cancel_text(job.cancelled)
+            self.get_logger().info(text)
+            self._serve(job.ticket, False, text)
+            self._publish_diagnostics()
+            return
         self._solve_wall_s = max(outcome.wall_s, 0.05)
         if job.kind == 'initial' and not self._decided:
             self._initial_outcome = outcome
@@ -626,8 +730,8 @@ class PlannerNode(Node):
         end_s = self._start_s + (self._cfg.num_slots + 1) * self._cfg.scenario.slot_s
         return 'ended' if self._now_s() > end_s else 'running'
 
-    def _on_start_service(self, request: Trigger.Request, response: Trigger.Response
-                          ) -> Trigger.Response:
+    async def _on_start_service(self, request: Trigger.Request,
+                                response: Trigger.Response) -> Trigger.Response:
         """``start``: plan from the current pose and stored energy, t0 = now + lead."""
         refusal = self.start_refusal()
         if refusal is not None:
@@ -654,11 +758,8 @@ class PlannerNode(Node):
                                                       self._start_t0_s))
         ticket = self._request(START_REASON)
         timeout = float(cfg.solver.time_limit_s) + 30.0
-        with self._lock:
-            done = self._lock.wait_for(
-                lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
-            answer = next(((ok, text) for t, ok, text in self._served if t >= ticket), None)
-        if not done or answer is None:
+        answer = await self._answer_of(ticket, timeout)
+        if answer is None:
             response.success = False
             response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
         else:
@@ -675,7 +776,7 @@ class PlannerNode(Node):
         if replanned:
             self._replans += 1
             self._last_replan_reason = job.reason
-            self._last_replan_ros_s = self._now_s()
+            self._policy.adopted(self._now_s())
         self._publish_plan()
         text = 'plan {} published ({}, {}: {:.6g} bit planned, {} iterations, {:.3g} s)'.format(
             self._plan_id, job.reason, result.status.value, self._planned_bits(),
@@ -700,6 +801,11 @@ class PlannerNode(Node):
         """After resume.wait_s and the initial solve: start a new mission or resume one."""
         if self._decided:
             return
+        if self._replan_action is None and not self._action_warned:
+            self._action_warned = True
+            self.get_logger().warning(
+                'uavbc_interfaces has no Replan action (built before it; rebuild it with '
+                'scripts/build_interfaces.py): no replan_action, the replan service works')
         waited = time.monotonic() - self._started_mono
         if waited < self.get_parameter('resume.wait_s').value or not self._time_active():
             return
@@ -784,63 +890,104 @@ class PlannerNode(Node):
 
     def _on_energy(self, msg: Float64Stamped) -> None:
         try:
-            self._energy_j = cv.float_from_msg(msg, 'energy_j', low=0.0)
+            sample = cv.sample_from_msg(msg, 'energy_j', low=0.0)
         except ValueError as err:
             self._reject_msg('energy_j', str(err))
+            return
+        self._energy_j = sample.value
+        if self.lockstep is not None:
+            log = self._energy_log
+            if not log or sample.stamp_s > log[-1][0]:
+                log.append((sample.stamp_s, sample.value))
+                del log[:-ENERGY_LOG_LEN]
+            self.lockstep.poll()
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        try:
-            stamp, pos = cv.pose_from_msg(msg, self._pose_frame_id)
-        except ValueError as err:
-            self._reject_msg('pose', str(err))
+        # frame, finite position, stale / future (pose.max_age_s, which may change at run
+        # time) and out of order: the pose input shared with the execution nodes
+        max_age = float(self.get_parameter('pose.max_age_s').value)
+        self._pose_input.gate.max_age_s = max_age
+        self._pose_input.gate.max_future_s = max_age
+        accepted = self._pose_input.accept(msg, self._now_s())
+        if accepted is None:
             return
-        now = self._now_s()
-        if self._pose is not None and now < self._last_pose_now - 1e-9:
-            # the clock jumped back (e.g. a replay restarted): forget the ordering
-            self._pose = None
-        self._last_pose_now = now
-        max_age = self.get_parameter('pose.max_age_s').value
-        if stamp < now - max_age:
-            self._reject_msg('pose', 'stale: stamped {:.3f} s, now {:.3f} s (pose.max_age_s '
-                             '= {:g})'.format(stamp, now, max_age))
-            return
-        if stamp > now + max_age:
-            self._reject_msg('pose', 'stamped {:.3f} s in the future'.format(stamp - now))
-            return
-        if self._pose is not None and stamp < self._pose[0]:
-            self._reject_msg('pose', 'out of order: stamped {:.3f} s before the previous '
-                             'pose'.format(self._pose[0] - stamp))
-            return
+        stamp, pos = accepted
         self._pose = (stamp, pos)
+        if self.lockstep is not None:
+            log = self._pose_log
+            if not log or stamp > log[-1][0]:
+                log.append((stamp, pos))
+                del log[:-ENERGY_LOG_LEN]
+            self.lockstep.poll()    # the deviation is checked in the next step
+            return
+        self._check_deviation(stamp, pos)
+
+    def _check_deviation(self, stamp: float, pos: np.ndarray) -> None:
+        """Deviation from the plan at ``stamp``; request a replan when it is too large."""
         if self._current is None or self._start_s is None:
             return
         slot_s = self._cfg.scenario.slot_s
         t = stamp - self._start_s
-        end_t = (self._cfg.num_slots + 1) * slot_s
-        if t < 0.0 or t > end_t:
-            if t > end_t and not self._mission_done:
+        if not policy.mission_time_in_range(t, slot_s, self._cfg.num_slots):
+            if t > 0.0 and not self._mission_done:
                 self._mission_done = True
                 self.get_logger().info('mission complete (plan {}, {} replans)'.format(
                     self._plan_id, self._replans))
             return
-        planned = cv.planned_xy_at(self._current.q_xy_m, slot_s, t)
-        dev = float(np.linalg.norm(pos[:2] - planned))
-        self._deviation_m = dev
-        self._dev_max_m = max(self._dev_max_m, dev)
-        self._dev_sum_m += dev
-        self._dev_count += 1
-        if dev > self.get_parameter('replan.deviation_m').value and \
-                stamp - self._last_replan_ros_s >= \
-                self.get_parameter('replan.min_interval_s').value:
-            with self._lock:
-                busy = self._worker is not None or self._pending is not None
-            if not busy:
-                self._last_replan_ros_s = stamp
-                self._request('deviation {:.3g} m at mission time {:.3f} s'.format(dev, t))
+        dev = float(np.linalg.norm(pos[:2] - policy.planned_position(
+            self._current.q_xy_m, slot_s, t)))
+        with self._lock:
+            busy = self._worker is not None or self._pending is not None
+        reason = self._policy.observe(policy.Deviation(stamp, t, dev),
+                                      self._policy_settings(), busy)
+        if reason is not None:
+            self._request(reason)
+
+    def _policy_settings(self) -> policy.ReplanSettings:
+        """Return the ``replan.*`` parameters now (they may change while the node runs)."""
+        return policy.ReplanSettings(
+            deviation_m=float(self.get_parameter('replan.deviation_m').value),
+            min_interval_s=float(self.get_parameter('replan.min_interval_s').value),
+            min_lookahead_slots=int(self.get_parameter('replan.min_lookahead_slots').value))
+
+    def _lockstep_step(self, t_s: float) -> bool:
+        """Lockstep tick at t_s: check the pose of the previous step, solve a replan at t_s.
+
+        Needs the vehicle's pose and the controller's energy of the previous step (they
+        were published before those nodes reported it, so they are normally here when t_s
+        arrives; samples of t_s that may have arrived too are not used).  The step is held
+        (not reported) while a solve runs: ROS time stands still, and the plan is published
+        at t_s, whatever the solve's wall time (the runner then waits until the vehicle and
+        the controller have it before the next step).
+        """
+        prev = self.lockstep.processed_s
+        if prev is not None:
+            pose = _latest_until(self._pose_log, prev)
+            energy = _latest_until(self._energy_log, prev)
+            if pose is None or pose[0] < prev - 1e-9 or energy is None or \
+                    energy[0] < prev - 1e-9:
+                return False
+        with self._lock:
+            busy = self._worker is not None or self._outcome is not None
+        if busy or not self._decided:
+            return False
+        if prev is not None and (self._held_s is None or self._held_s < t_s - 1e-9):
+            self._held_s = t_s      # once per step (a replan adopted at t_s is not rechecked)
+            self._step_pose = pose
+            self._check_deviation(pose[0], pose[1])
+        with self._lock:
+            pending = self._pending
+        if pending is None:
+            return True
+        job = self._capture_job(pending)
+        if job is None:
+            return True
+        self._start_job(job)
+        return False
 
     # --- service ------------------------------------------------------------------------
-    def _on_replan_service(self, request: Trigger.Request, response: Trigger.Response
-                           ) -> Trigger.Response:
+    async def _on_replan_service(self, request: Trigger.Request,
+                                 response: Trigger.Response) -> Trigger.Response:
         """Replan and answer with the outcome; while another call waits: refuse as busy."""
         with self._lock:
             busy, self._service_busy = self._service_busy, True
@@ -852,20 +999,94 @@ class PlannerNode(Node):
         try:
             ticket = self._request('replan service')
             timeout = float(self._cfg.solver.time_limit_s) + 30.0
-            with self._lock:
-                done = self._lock.wait_for(
-                    lambda: any(t >= ticket for t, _, _ in self._served), timeout=timeout)
-                answer = next(((ok, text) for t, ok, text in self._served if t >= ticket),
-                              None)
+            answer = await self._answer_of(ticket, timeout)
         finally:
             with self._lock:
                 self._service_busy = False
-        if not done or answer is None:
+        if answer is None:
             response.success = False
             response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
         else:
             response.success, response.message = answer
         return response
+
+    # --- replan action (replan_action) ------------------------------------------------------
+    def _create_replan_action(self):
+        """Create the ``replan_action`` server (None without the interface's action)."""
+        if ReplanAction is None:
+            return None     # said once the node runs (_try_decide), not amid start-up errors
+        from rclpy.action import ActionServer, CancelResponse, GoalResponse
+        return ActionServer(
+            self, ReplanAction, 'replan_action', execute_callback=self._execute_goal,
+            goal_callback=lambda goal: GoalResponse.ACCEPT,
+            handle_accepted_callback=self._on_goal_accepted,
+            cancel_callback=lambda handle: CancelResponse.ACCEPT,
+            callback_group=self._srv_group)
+
+    def _on_goal_accepted(self, handle) -> None:
+        """One goal at a time: a new goal preempts (aborts, cancels the solve of) the old."""
+        old, self._goal = self._goal, handle
+        if old is not None and old.is_active:
+            entry = self._goals.get(bytes(old.goal_id.uuid))
+            old.abort()
+            if entry is not None:
+                self.cancel_solve(entry[1], 'preempted by a new replan_action goal')
+        handle.execute()
+
+    async def _execute_goal(self, handle):
+        """Serve a goal: request a replan, await its answer; cancel stops the solve."""
+        key = bytes(handle.goal_id.uuid)
+        reason = 'replan action' + (': ' + bounded(handle.request.reason)
+                                    if handle.request.reason else '')
+        started = time.monotonic()
+        ticket = self._request(reason)
+        self._goals[key] = (handle, ticket, started)
+        self._send_feedback(handle, 'queued', started)
+        timeout = float(self._cfg.solver.time_limit_s) + 30.0
+        answer = self._answer_of(ticket, timeout)
+        cancelling = False
+        while not answer.done():
+            if handle.is_cancel_requested and not cancelling:
+                cancelling = True
+                if not self.cancel_solve(ticket, 'cancelled by the replan_action client'):
+                    break      # nothing cancellable (an initial plan): answer as it is
+            await _next_turn(answer)
+        self._goals.pop(key, None)
+        result = ReplanAction.Result()
+        got = answer.result() if answer.done() else None
+        if got is None and not answer.done():
+            result.success, result.message = False, self._cancel_text(
+                'cancelled by the replan_action client')
+        elif got is None:
+            result.success = False
+            result.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
+        else:
+            result.success, result.message = bool(got[0]), got[1]
+        result.plan_id = int(self._plan_id)
+        if handle.is_cancel_requested:
+            handle.canceled()
+        elif not handle.is_active:
+            pass        # aborted: preempted by a newer goal
+        elif result.success:
+            handle.succeed()
+        else:
+            handle.abort()
+        return result
+
+    def _send_feedback(self, handle, state: str, started: float) -> None:
+        feedback = ReplanAction.Feedback()
+        feedback.state = state
+        feedback.elapsed_s = time.monotonic() - started
+        try:
+            handle.publish_feedback(feedback)
+        except Exception:       # noqa: BLE001 - the goal ended meanwhile: no feedback
+            pass
+
+    def _goal_feedback(self, state: str, ticket: int) -> None:
+        """Feedback ``state`` to every goal the solve of ``ticket`` answers."""
+        for handle, goal_ticket, started in list(self._goals.values()):
+            if goal_ticket <= ticket and handle.is_active:
+                self._send_feedback(handle, state, started)
 
     # --- outputs ------------------------------------------------------------------------
     def _planned_bits(self) -> float:
@@ -893,6 +1114,8 @@ class PlannerNode(Node):
             tau=np.clip(res.tau, 0.0, 1.0),
             eta=np.clip(res.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=stamp_ns,
             frame_id=self._frame_id)))
+        if self.lockstep is not None:
+            self.lockstep.report_plan(stamp_ns)
         self._publish_markers()
 
     def marker_specs(self) -> list:
@@ -926,9 +1149,9 @@ class PlannerNode(Node):
             'last_replan_reason': self._last_replan_reason,
             'last_failure': self._last_failure,
             'last_refused_replan': self._last_refusal,
-            'deviation_m': self._deviation_m,
-            'max_deviation_m': self._dev_max_m,
-            'mean_deviation_m': self._dev_sum_m / self._dev_count if self._dev_count else 0.0,
+            'deviation_m': self._policy.deviation_m,
+            'max_deviation_m': self._policy.max_deviation_m,
+            'mean_deviation_m': self._policy.mean_deviation_m,
             'plan_subscribers': self._pub_plan.get_subscription_count(),
             'mission_state': self.mission_state(),
             'schedule_subscribers': self._pub_schedule.get_subscription_count(),
@@ -952,7 +1175,10 @@ class PlannerNode(Node):
             })
             for name, check in res.evaluation.constraints.items():
                 values['constraint.' + name] = constraint_text(check)
-        for topic, count in sorted(self._rejected.items()):
+        rejected = dict(self._rejected)
+        if self._pose_input.rejections:
+            rejected['pose'] = self._pose_input.rejections
+        for topic, count in sorted(rejected.items()):
             values['rejected.' + topic] = count
         return values
 

@@ -115,6 +115,8 @@ class VehicleSim(PlanIntakeNode, Node):
         self._plan_start_s = plan.start_time_s
         self.get_logger().info('SIMULATED vehicle following a plan of {} poses from t = '
                                '{:.3f} s'.format(plan.num_points, plan.start_time_s))
+        if self.lockstep is not None and plan.stamp_ns is not None:
+            self.lockstep.report_plan(plan.stamp_ns)
 
     def _lockstep_step(self, t_s: float) -> bool:
         if self._plan_intake.busy:
