@@ -7,7 +7,16 @@ duration, slot length and the EH model; most use a short horizon (N = 30) to kee
 short.  The demand (P1:c) is left out on both sides: it only decides feasibility (tested
 elsewhere) and both solvers maximise the quantity it bounds; S still sets the cache budget
 sigma S of (P1:b).
+
+IPOPT is most of the cost.  ``test_bcd_reaches_best_ipopt`` (marker ``slow``) solves it
+live for every scenario.  The fast test holds the live BCD plan against the best IPOPT plan
+stored by scripts/gen_ipopt_golden.py (test/fixtures/bcd_vs_ipopt_reference.json.gz), after
+checking that stored plan under today's model and true constraints; a few scenarios are
+solved by IPOPT live.
 """
+
+from pathlib import Path
+import sys
 
 import numpy as np
 import pytest
@@ -18,7 +27,7 @@ from uavbc_ros.core.model import Scenario
 from uavbc_ros.core.planner import plan_mission, Planner
 from uavbc_ros.core.reference_ipopt import best_reference
 
-pytestmark = pytest.mark.slow
+SCRIPTS = Path(__file__).resolve().parents[1] / 'scripts'
 
 RATIO_GOAL = 0.999
 SHORT = {'scenario.duration_s': 15.0}   # N = 30
@@ -98,8 +107,53 @@ def planner():
     return Planner()
 
 
+@pytest.fixture(scope='module')
+def stored():
+    """Best IPOPT plan of every scenario (scripts/gen_ipopt_golden.py, which imports CASES)."""
+    sys.path.insert(0, str(SCRIPTS))
+    import gen_ipopt_golden
+
+    return gen_ipopt_golden.load()['cases']
+
+
+def test_every_scenario_has_a_stored_reference(stored):
+    """The stored file covers exactly these scenarios, with these settings."""
+    assert sorted(stored) == sorted(CASES)
+    assert all(stored[name]['overrides'] == CASES[name] for name in CASES), \
+        'scenarios changed: python scripts/gen_ipopt_golden.py'
+
+
 @pytest.mark.parametrize('name', list(CASES))
-def test_bcd_reaches_best_ipopt(name, planner):
+def test_bcd_reaches_stored_best_ipopt(name, planner, stored):
+    """BCD objective >= 99.9% of the stored best IPOPT plan, re-judged under today's model."""
+    cfg = Config.from_flat(CASES[name])
+    sc = Scenario.from_config(cfg)
+    ref = stored[name]
+    judged = evaluate_plan(sc, np.array(ref['q_xy_m']), np.array(ref['tau']),
+                           np.array(ref['eta']), check_demand=False)
+    assert ref['feasible'] and judged.feasible, judged.failed()
+    assert judged.objective_bits == pytest.approx(ref['objective_bits'], rel=1e-9), \
+        'the model changed: python scripts/gen_ipopt_golden.py'
+    bcd = plan_mission(cfg, planner=planner)
+    again = evaluate_plan(sc, bcd.q_xy_m, bcd.tau, bcd.eta, check_demand=False)
+    assert again.feasible, (bcd.status, bcd.message, again.failed())
+    assert again.objective_bits == pytest.approx(bcd.objective_bits, rel=1e-12)
+    ratio = bcd.objective_bits / judged.objective_bits
+    assert ratio >= RATIO_GOAL, '{}: ratio {:.5f} < {}; BCD {:.7g} bit vs IPOPT {}'.format(
+        name, ratio, RATIO_GOAL, bcd.objective_bits, ref['starts'])
+
+
+#: solved by IPOPT live in the fast set (both EH models, binding (P1:b), a random one).
+LIVE = ('default-leh', 'default-nleh', 'literal-uplink-leh', 'random7-0')
+
+
+def _slow_unless_live(names):
+    return [name if name in LIVE else pytest.param(name, marks=pytest.mark.slow)
+            for name in names]
+
+
+@pytest.mark.parametrize('name', _slow_unless_live(CASES))
+def test_bcd_reaches_best_ipopt(name, planner, stored):
     """BCD objective >= 99.9% of the best feasible IPOPT local optimum (three starts)."""
     cfg = Config.from_flat(CASES[name])
     sc = Scenario.from_config(cfg)
@@ -117,3 +171,6 @@ def test_bcd_reaches_best_ipopt(name, planner):
                                        '' if r.feasible else ' (infeasible)')
                   for r in results))
     assert ratio >= RATIO_GOAL, 'ratio {:.5f} < {}; {}'.format(ratio, RATIO_GOAL, detail)
+    # the stored reference of the fast test is today's IPOPT optimum
+    assert best.objective_bits == pytest.approx(stored[name]['objective_bits'], rel=1e-5), \
+        'python scripts/gen_ipopt_golden.py; {}'.format(detail)

@@ -13,8 +13,6 @@ from uavbc_ros.core.model import energy_margin_j, Scenario, straight_line
 from uavbc_ros.core.reference_ipopt import (best_reference, energy_neutral_tau, repair_energy,
                                             solve_reference, start_plan, symbolic_terms)
 
-pytestmark = pytest.mark.slow
-
 SHORT = {'scenario.duration_s': 10.0, 'cache.demand_bits': 4.0e5}   # N = 20 slots of 0.5 s
 
 CASES = [
@@ -143,6 +141,7 @@ def test_best_reference_and_plan_start():
         solve_reference(cfg, 'spiral')
 
 
+@pytest.mark.slow
 def test_ipopt_agrees_with_slsqp_on_a_tiny_problem():
     """Independent check of the reference itself: scipy SLSQP on N = 4 from many starts."""
     cfg = Config.from_flat({'scenario.duration_s': 2.0, 'scenario.max_speed_mps': 10.0,

@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 
-from conftest import VENV_BIN
+from conftest import REPO_ROOT, VENV_BIN
 import numpy as np
 import pytest
 from scipy import special
@@ -26,10 +26,12 @@ from uavbc_ros.reproduction import lemma1
 from uavbc_ros.reproduction.figures import REPRODUCTION_BASE, SCHEME_COLUMNS, SWEEP_FIGURES
 from uavbc_ros.reproduction.outputs import hover_spots
 from uavbc_ros.reproduction.progress import progress_bar
-from uavbc_ros.reproduction.runner import compute_point, PointCache, PointTask
+from uavbc_ros.reproduction.runner import (code_version, compute_point, PointCache, PointTask,
+                                           run_points)
 from uavbc_ros.reproduction.sensitivity import point_task
 
-pytestmark = pytest.mark.slow
+sys.path.insert(0, str(REPO_ROOT / 'scripts'))
+import gen_reproduce_golden  # noqa: E402,I100  (scripts/gen_reproduce_golden.py)
 
 SWEEP_NAMES = {4: 'T_s', 5: 'S_Mbit', 6: 'P_s_W', 7: 'sigma', 8: 'eta_max'}
 #: relative slack of 'proposed >= benchmark' between two locally optimal plans.
@@ -54,17 +56,75 @@ def _uavbc(*args, timeout=300):
 
 
 @pytest.fixture(scope='session')
-def quick_dir(tmp_path_factory):
-    """Directory with the output of ``uavbc reproduce --figure all --quick``."""
+def golden():
+    """Return the stored plans of the quick reproduction (scripts/gen_reproduce_golden.py)."""
+    return gen_reproduce_golden.load()
+
+
+def _seed_cache(out, points):
+    """Write the stored point summaries into ``out/.cache``, keyed for today's code."""
+    cache = PointCache(out / '.cache', code_version())
+    for point in points:
+        cache.store(gen_reproduce_golden.task_of(point), point['summary'])
+
+
+@pytest.fixture(scope='session')
+def quick_dir(tmp_path_factory, golden):
+    """Directory with the output of ``uavbc reproduce --figure all --quick``.
+
+    The real command runs on its own cache seeded with the stored plans of every point
+    (test/fixtures/reproduce_quick_points.json.gz): it writes every file and checks every
+    claim as it does after a fresh run.  The stored plans are today's plans: the tests
+    ``test_stored_plans_are_todays_plans*`` below replan them.
+    """
     out = tmp_path_factory.mktemp('reproduce_quick')
-    start_s = time.monotonic()
+    _seed_cache(out, golden['points'])
     proc = _uavbc('reproduce', '--figure', 'all', '--quick', '--out', str(out), '--jobs', '2',
                   timeout=540)
-    elapsed_s = time.monotonic() - start_s
     assert proc.returncode == 0, proc.stderr
     assert 'trend claims hold' in proc.stdout
-    assert elapsed_s < 540, 'quick run took {:.0f} s'.format(elapsed_s)
+    # every point came from the stored plans: a point they lack means the figures changed,
+    # and the file must be regenerated (python scripts/gen_reproduce_golden.py)
+    assert '(0 plans computed, {} cached)'.format(len(golden['points'])) in proc.stdout, \
+        proc.stdout
     return out
+
+
+def _replan(points):
+    """Plan ``points`` again (two processes) and list how each differs from its summary."""
+    tasks = {gen_reproduce_golden.task_of(p): p for p in points}
+    done = run_points(list(tasks), None, 2, progress=False)
+    return {'{} {}'.format(p['scheme'], dict(p['flat'])['scenario.duration_s']):
+            gen_reproduce_golden.differences(p, done[t]) for t, p in tasks.items()}
+
+
+def _cheapest_per_scheme(points):
+    """Of each (harvest model, scheme), the point with the fewest slots."""
+    best = {}
+    for point in points:
+        task = gen_reproduce_golden.task_of(point)
+        kind = (dict(point['flat'])['harvest.model'], point['scheme'])
+        if kind not in best or task.cost < best[kind][0]:
+            best[kind] = (task.cost, point)
+    return [point for _, point in best.values()]
+
+
+def test_stored_plans_are_todays_plans_for_one_point_of_each_scheme(golden):
+    """Replan the cheapest stored point of each EH model and scheme (8 plans) live."""
+    points = _cheapest_per_scheme(golden['points'])
+    assert len(points) == 8
+    diffs = _replan(points)
+    assert not any(diffs.values()), 'regenerate with python scripts/gen_reproduce_golden.py ' \
+        'if the change is intended: {}'.format({k: v for k, v in diffs.items() if v})
+
+
+@pytest.mark.slow
+def test_stored_plans_are_todays_plans(golden):
+    """Replan every stored point of the quick reproduction (148 plans, about 40 s CPU)."""
+    diffs = _replan(golden['points'])
+    assert len(diffs) == len(golden['points'])
+    assert not any(diffs.values()), 'regenerate with python scripts/gen_reproduce_golden.py ' \
+        'if the change is intended: {}'.format({k: v for k, v in diffs.items() if v})
 
 
 def _read(path):
@@ -112,8 +172,11 @@ def test_png_files_are_images_with_the_paper_layout(quick_dir, number):
         assert width > 2 * height
     elif number >= 4:
         assert 1.4 * height < width < 2 * height
-    # not a blank canvas: a plot has many distinct colours
-    assert len(np.unique(pixels.reshape(-1, pixels.shape[2]), axis=0)) > 50
+    # not a blank canvas: a plot has many distinct colours (8-bit channels packed into one
+    # integer per pixel, so np.unique sorts numbers, not rows)
+    channels = np.round(pixels * 255.0).astype(np.uint64)
+    packed = sum(channels[..., i] << np.uint64(8 * i) for i in range(channels.shape[2]))
+    assert len(np.unique(packed)) > 50
 
 
 def test_delivered_plus_cached_is_served(quick_dir):
@@ -440,6 +503,7 @@ def test_progress_bar_writes_few_lines_to_a_pipe(tmp_path):
     assert text.endswith('\n')
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_from_the_cache(tmp_path):
     """SIGINT in the middle of a run: exit 130; the rerun only plans what was missing.
 
@@ -474,6 +538,7 @@ def test_interrupted_run_resumes_from_the_cache(tmp_path):
     assert '(0 plans computed, 4 cached)' in again.stdout
 
 
+@pytest.mark.slow
 def test_workers_die_with_a_killed_parent_and_ctrl_c_stops_the_pool(tmp_path):
     """SIGKILL of the parent leaves no worker behind; SIGINT exits 130 with one line."""
     import psutil

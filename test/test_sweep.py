@@ -15,11 +15,9 @@ from uavbc_ros.commands.sweep import CSV_COLUMNS, parse_values, SpecError, sweep
 from uavbc_ros.core.config import load_config
 from uavbc_ros.core.planner import plan_mission, Planner
 
-pytestmark = pytest.mark.slow
-
 VENV_BIN = Path(sys.executable).parent
-#: A small sweep: two altitudes, two schemes, 40 slots each.
-BASE = ['--set', 'scenario.duration_s=20', '--scheme', 'proposed',
+#: A small sweep: two altitudes, two schemes, 20 slots each.
+BASE = ['--set', 'scenario.duration_s=10', '--scheme', 'proposed',
         '--scheme', 'fixed-trajectory']
 
 
@@ -105,6 +103,7 @@ def test_cli_invalid_input_exits_2_with_one_line(args, words, tmp_path):
 
 
 # --- a whole sweep -------------------------------------------------------------------------
+@pytest.mark.slow
 def test_sweep_writes_csv_png_json_and_resumes_from_its_cache(tmp_path):
     """CSV rows equal plan_mission's numbers; a rerun plans nothing; new values only."""
     out = tmp_path / 'sweep'
@@ -121,7 +120,7 @@ def test_sweep_writes_csv_png_json_and_resumes_from_its_cache(tmp_path):
         ('10.0', 'fixed-trajectory')]
     planner = Planner()
     for row in rows:
-        cfg = load_config(overrides={'scenario.duration_s': 20.0,
+        cfg = load_config(overrides={'scenario.duration_s': 10.0,
                                      'scenario.altitude_m': float(row['scenario.altitude_m'])})
         result = plan_mission(cfg, row['scheme'], planner=planner)
         assert float(row['served_bits']) == result.served_bits
@@ -142,7 +141,7 @@ def test_sweep_writes_csv_png_json_and_resumes_from_its_cache(tmp_path):
     assert data['reference_scheme'] == 'proposed'
     assert data['base_config']['scenario']['altitude_m'] == 30.0      # the --set value
     assert [p['config']['scenario.altitude_m'] for p in data['points']] == [8, 8, 10, 10]
-    assert all(p['config']['scenario.duration_s'] == 20.0 for p in data['points'])
+    assert all(p['config']['scenario.duration_s'] == 10.0 for p in data['points'])
     assert [p['served_bits'] for p in data['points']] == [float(r['served_bits'])
                                                           for r in rows]
     again = _uavbc('sweep', '--key', 'scenario.altitude_m', '--values', '8,10', *BASE,
@@ -178,6 +177,7 @@ def test_two_keys_sweep_their_product_and_a_word_key(tmp_path):
     assert (out / 'sweep.png').stat().st_size > 20000
 
 
+@pytest.mark.slow
 def test_dask_cluster_runs_the_plans_with_the_same_results(tmp_path):
     """--dask ADDRESS: a LocalCluster (1 worker, threads) plans the points; same CSV."""
     distributed = pytest.importorskip('dask.distributed')
@@ -202,6 +202,7 @@ def test_dask_cluster_runs_the_plans_with_the_same_results(tmp_path):
     assert rerun.returncode == 0 and '(0 computed, 4 cached)' in rerun.stdout
 
 
+@pytest.mark.slow
 def test_dask_without_a_scheduler_exits_2_naming_the_address(tmp_path):
     """An address where no scheduler listens: status 2, one line naming --dask."""
     proc = _uavbc('sweep', '--key', 'cache.sigma', '--values', '0.5', '--dask',

@@ -1,7 +1,5 @@
 """The tau step (P1^tau / P2^tau): greedy vs an independent LP solver, Theorem 1 as written."""
 
-import itertools
-
 import numpy as np
 import pytest
 
@@ -45,17 +43,31 @@ def test_exact_with_binding_caching_matches_lp(seed):
         prob.objective(tau_lp(prob, include_caching=True)), rel=1e-6)
 
 
-@pytest.mark.slow
 def test_greedy_against_brute_force_vertices():
-    """On a 4-slot instance, greedy matches the best of a fine grid over tau in [0,1]^4."""
+    """On a 4-slot instance, greedy matches the best of a fine grid over tau in [0,1]^4.
+
+    The 21^4 grid points are checked at once: the true constraints of TauProblem written
+    for a batch of candidates, held against ``prob.is_feasible`` on a sample of points and
+    on the best one.
+    """
     rng = np.random.default_rng(7)
     prob = random_problem(rng, 4)
     grid = np.linspace(0.0, 1.0, 21)
-    best = 0.0
-    for cand in itertools.product(grid, repeat=4):
-        tau = np.array(cand)
-        if prob.is_feasible(tau):
-            best = max(best, prob.objective(tau))
+    cands = np.stack(np.meshgrid(grid, grid, grid, grid, indexing='ij'), axis=-1).reshape(-1, 4)
+    energy_scale = max(float(np.sum(prob.harvest_j)) + prob.initial_j, 1e-30)
+    bits_scale = max(float(np.sum(prob.bits_per_tau)), prob.cached_bits, 1.0)
+    margin_j = prob.initial_j + np.cumsum(
+        prob.harvest_j - (prob.harvest_j + prob.circuit_j) * cands, axis=1)
+    caching_bits = prob.cached_bits - cands @ (prob.bits_per_tau - prob.uplink_bits_per_tau)
+    feasible = ((margin_j.min(axis=1) >= -1e-9 * energy_scale)
+                & (caching_bits >= -1e-9 * bits_scale))
+    sample = rng.choice(len(cands), 1000, replace=False)
+    assert [prob.is_feasible(cands[i]) for i in sample] == list(feasible[sample])
+    assert 0 < feasible.sum() < len(cands)          # the energy constraint does cut the grid
+    values = np.where(feasible, cands @ prob.bits_per_tau, -np.inf)
+    top = int(np.argmax(values))
+    assert prob.is_feasible(cands[top])
+    best = prob.objective(cands[top])
     got = prob.objective(tau_greedy(prob))
     assert got >= best - 1e-9 * best
     assert got <= best * 1.10  # the grid optimum is within one grid step of the LP optimum
