@@ -33,7 +33,7 @@ pytestmark = pytest.mark.skipif(not slot_ipm.available(), reason=NOT_BUILT)
 RTOL = 1e-9
 
 
-@pytest.fixture(params=['setup.py', 'fp-contract'])
+@pytest.fixture(params=['setup.py', pytest.param('fp-contract', marks=pytest.mark.slow)])
 def build(request, monkeypatch):
     """Use the library setup.py built, then the FMA-contracted copy (c_build)."""
     if request.param == 'fp-contract':

@@ -36,11 +36,14 @@ CHILD = textwrap.dedent("""
 
 
     sys.meta_path.insert(0, Refuse())
-    if sys.argv[1:] == ['probe']:
+    if sys.argv[1:] == ['probe']:   # only the hook: the core is walked by the main test
         try:
             import rclpy  # noqa: F401
         except ImportError:
             pass
+        loaded = sorted(m for m in sys.modules if m.split('.')[0] in BLOCKED)
+        print(json.dumps({'attempts': attempts, 'loaded': loaded}))
+        sys.exit(0)
     import uavbc_ros.core as core
     imported, failed = [], {}
     for info in pkgutil.walk_packages(core.__path__, prefix='uavbc_ros.core.',

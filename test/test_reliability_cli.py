@@ -18,6 +18,7 @@ import sys
 
 import pytest
 from uavbc_ros.cli import main
+from uavbc_ros.core import slot_ipm
 
 BIN = Path(sys.executable).parent
 BAD_CONFIG_DIR = Path(__file__).resolve().parent / 'fixtures' / 'bad_config'
@@ -233,6 +234,10 @@ def test_unwritable_output_directory_exits_2(tmp_path, capsys):
         locked.chmod(0o700)
 
 
+@pytest.mark.skipif(not slot_ipm.available(), reason=(
+    'the compiled solver uavbc_ros/core/_slot_ipm is not built (run python setup.py '
+    'build_ext --inplace, or pip install -e . with a C compiler): the overflow is in the '
+    "compiled joint step's data, Clarabel's path raises no warning"))
 def test_solver_warnings_are_one_line_each_and_in_the_json(tmp_path, capsys):
     """The RuntimeWarnings of a solve are one stdout line each and the JSON ``warnings``.
 

@@ -4,6 +4,12 @@ The quick reproduction (every figure, the Lemma 1 table and the sensitivity grid
 per test session through the real command line into a temporary directory; the tests read
 its CSV files.  Where a claim of the paper does not hold under our model, the test asserts
 what does hold instead (see docs/reproduction.md).
+
+The command runs on its resumable cache, seeded with the stored plans of its 148 points
+(test/fixtures/reproduce_quick_points.json.gz, written by scripts/gen_reproduce_golden.py):
+it writes and checks everything as after a fresh run, in seconds instead of a minute of
+planning.  One point of each scheme is replanned live in the fast set, every point in a
+test marked ``slow``.
 """
 
 import csv

@@ -35,7 +35,7 @@ NOT_BUILT = ('the compiled solver uavbc_ros/core/_slot_ipm is not built (run pyt
 needs_library = pytest.mark.skipif(not slot_ipm.available(), reason=NOT_BUILT)
 
 
-@pytest.fixture(params=['setup.py', 'fp-contract'])
+@pytest.fixture(params=['setup.py', pytest.param('fp-contract', marks=pytest.mark.slow)])
 def build(request, monkeypatch):
     """Use the library setup.py built, then the FMA-contracted copy (c_build)."""
     if not slot_ipm.available():
