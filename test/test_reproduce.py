@@ -100,8 +100,10 @@ def _replan(points):
     """Plan ``points`` again (two processes) and list how each differs from its summary."""
     tasks = {gen_reproduce_golden.task_of(p): p for p in points}
     done = run_points(list(tasks), None, 2, progress=False)
-    return {'{} {}'.format(p['scheme'], dict(p['flat'])['scenario.duration_s']):
-            gen_reproduce_golden.differences(p, done[t]) for t, p in tasks.items()}
+    return {'{} {} {} ({})'.format(i, p['scheme'], dict(p['flat'])['harvest.model'],
+                                   t.key('label')):
+            gen_reproduce_golden.differences(p, done[t])
+            for i, (t, p) in enumerate(tasks.items())}
 
 
 def _cheapest_per_scheme(points):
