@@ -24,7 +24,8 @@ venv: $(STAMP)
 
 $(RUNTIME_STAMP): requirements.txt constraints.txt setup.py setup.cfg pyproject.toml \
 		package.xml $(wildcard uavbc_ros/core/solvers/*.c uavbc_ros/core/solvers/*.h) \
-		scripts/build_interfaces.py scripts/dedupe_venv.py $(wildcard interfaces/*/msg/*.msg) \
+		scripts/build_interfaces.py scripts/dedupe_venv.py \
+		$(wildcard interfaces/*/msg/*.msg interfaces/*/action/*.action interfaces/*/srv/*.srv) \
 		$(wildcard interfaces/*/CMakeLists.txt interfaces/*/package.xml)
 	@test -x $(BIN)/python || { \
 	  test -n "$(PYTHON)" || { echo 'make: python3.11 or python3.12 is required' >&2; exit 1; }; \
