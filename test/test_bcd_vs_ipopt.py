@@ -171,6 +171,9 @@ def test_bcd_reaches_best_ipopt(name, planner, stored):
                                        '' if r.feasible else ' (infeasible)')
                   for r in results))
     assert ratio >= RATIO_GOAL, 'ratio {:.5f} < {}; {}'.format(ratio, RATIO_GOAL, detail)
-    # the stored reference of the fast test is today's IPOPT optimum
-    assert best.objective_bits == pytest.approx(stored[name]['objective_bits'], rel=1e-5), \
-        'python scripts/gen_ipopt_golden.py; {}'.format(detail)
+    # The stored reference of the fast test is not weaker than today's IPOPT optimum.  IPOPT
+    # is a local solver: a rounding-level change of the model can move it to a neighbouring
+    # local optimum, so the bound is one-sided and 1e-4 (a tenth of the 99.9 % goal's slack).
+    assert best.objective_bits <= stored[name]['objective_bits'] * (1.0 + 1e-4), \
+        'python scripts/gen_ipopt_golden.py; stored {:.7g} bit; {}'.format(
+            stored[name]['objective_bits'], detail)
