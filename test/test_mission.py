@@ -112,6 +112,8 @@ def test_lockstep_missions_with_replans_deliver_the_same_bits(tmp_path):
     for key in ('delivered_bits', 'as_flown_bits', 'planned_bits', 'final_energy_j'):
         assert second[key] == pytest.approx(first[key], rel=1e-9), key
     assert first['delivered_bits'] == pytest.approx(first['as_flown_bits'], rel=5e-4)
+    # the energy buffer can only shorten backscatter: at most the full windows' bits
+    assert first['as_flown_bits'] <= first['as_flown_unlimited_bits'] * (1 + 1e-12)
 
 
 def test_mission_with_rician_fading_reports_the_gap_and_records_a_bag(tmp_path):

@@ -6,7 +6,8 @@
 * issue 20 D5: backscatter time not covered by a fresh rate sample is never credited, not
   even when a positive sample follows (the old rule credited a 10 s outage at once);
 * :func:`lockstep_next_s`: the runner's steps hit every phase boundary;
-* :func:`as_flown_bits` against a brute-force integral.
+* :func:`as_flown_bits` against a brute-force integral, and with the energy buffer against a
+  slot-by-slot simulation.
 """
 
 import math
@@ -19,7 +20,7 @@ from uavbc_ros.core.execution.energy_buffer import BufferParams, DeliveredBits
 from uavbc_ros.core.execution.executor_schedule import Schedule, SlotExecutor
 from uavbc_ros.core.execution.stamped import (as_flown_bits, lockstep_next_s, phase_boundaries_s,
                                               SampleHold, StampedSample)
-from uavbc_ros.core.model import downlink_rate_bps, Scenario
+from uavbc_ros.core.model import downlink_rate_bps, harvest_power_w, Scenario
 
 
 def _hold(samples, timeout_s=1.0):
@@ -142,3 +143,81 @@ def test_as_flown_bits_is_the_integral_over_the_flown_poses():
     planned = float(np.sum(tau * 0.5 * rate(q, eta)))
     assert as_flown_bits(rate, 1.0, 0.5, tau, eta, 1.0 + 0.5 * np.arange(6), q) == \
         pytest.approx(planned, rel=1e-12)
+
+
+def _brute_energy_bits(sc, params, t0, slot_s, tau, eta, stamps, xy, dt=1e-4):
+    """Slot-by-slot energy buffer on a fine grid, written independently of SlotExecutor."""
+    def pose(t):
+        return xy[int(np.clip(np.searchsorted(stamps, t, side='right') - 1, 0, len(xy) - 1))]
+
+    def power(t):
+        return float(harvest_power_w(sc, pose(t)[None, :])[0])
+
+    energy, bits = params.initial_energy_j, 0.0
+
+    def harvest(e, t, d):
+        return min(params.capacity_j, e + power(t) * d)
+    for t in np.arange(stamps[0], t0, dt) + dt / 2:          # before t_0: harvest only
+        energy = harvest(energy, t, dt)
+    for n in range(len(tau)):
+        switch = t0 + (n + 1 - tau[n]) * slot_s
+        for t in np.arange(t0 + n * slot_s, switch, dt) + dt / 2:
+            energy = harvest(energy, t, dt)
+        dry = False
+        for t in np.arange(switch, t0 + (n + 1) * slot_s, dt) + dt / 2:
+            if dry:
+                energy = harvest(energy, t, dt)
+                continue
+            rate = float(downlink_rate_bps(sc, pose(t)[None, :], eta[n])[0])
+            if energy >= params.circuit_power_w * dt:
+                energy -= params.circuit_power_w * dt
+                bits += rate * dt
+            else:
+                granted = energy / params.circuit_power_w
+                bits += rate * granted
+                energy, dry = 0.0, True
+                energy = harvest(energy, t, dt - granted)
+    return bits
+
+
+def test_as_flown_bits_with_a_buffer_that_runs_dry_is_the_slot_by_slot_simulation():
+    # energy causality (eqs. 7-8) on the flown poses: the buffer is emptied in most slots
+    # and the controller's rule (shorten the phase, harvest the rest of it) applies
+    sc = Scenario.from_config(load_config())
+    rng = np.random.default_rng(7)
+    tau = rng.uniform(0.3, 1.0, 6)
+    eta = rng.uniform(0.05, 0.5, 6)
+    stamps = np.sort(rng.uniform(0.9, 4.5, 40))
+    xy = rng.uniform(-50.0, 50.0, (40, 2))
+    p_h = float(np.mean(harvest_power_w(sc, xy)))
+    params = BufferParams(1.0, 0.0, 3.0 * p_h)
+
+    def rate(q, e):
+        return downlink_rate_bps(sc, q, e)
+
+    def harvest(q):
+        return harvest_power_w(sc, q)
+    got = as_flown_bits(rate, 1.0, 0.5, tau, eta, stamps, xy, harvest_power_of_xy=harvest,
+                        buffer_params=params)
+    unlimited = as_flown_bits(rate, 1.0, 0.5, tau, eta, stamps, xy)
+    assert got < 0.9 * unlimited            # the buffer did run dry
+    brute = _brute_energy_bits(sc, params, 1.0, 0.5, tau, eta, stamps, xy)
+    assert got == pytest.approx(brute, rel=1e-3)
+
+
+def test_as_flown_bits_with_ample_energy_is_the_unlimited_value():
+    sc = Scenario.from_config(load_config())
+    rng = np.random.default_rng(8)
+    tau = rng.uniform(0.0, 1.0, 6)
+    eta = rng.uniform(0.05, 0.5, 6)
+    stamps = np.sort(rng.uniform(0.9, 4.5, 40))
+    xy = rng.uniform(-50.0, 50.0, (40, 2))
+
+    def rate(q, e):
+        return downlink_rate_bps(sc, q, e)
+    params = BufferParams(1.0, 1.0, float(sc.circuit_power_w))
+    got = as_flown_bits(rate, 1.0, 0.5, tau, eta, stamps, xy,
+                        harvest_power_of_xy=lambda q: harvest_power_w(sc, q),
+                        buffer_params=params)
+    assert got == pytest.approx(as_flown_bits(rate, 1.0, 0.5, tau, eta, stamps, xy),
+                                rel=1e-12)

@@ -23,8 +23,11 @@ negative) and the planned bits are those of the mission's own planner.
 
 The summary uses the key names and definitions of ``uavbc report``
 (:mod:`uavbc_ros.analysis.vocabulary`), with the older names as aliases.
-The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
-evaluated with the model on the positions actually flown
+The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule (slots
+before a replan are copied from the plan they were flown with) executed with the model on
+the positions actually flown, including the energy buffer rule of eqs. 7-8 (harvest in
+1 - tau, spend P_c in tau, a phase the buffer cannot pay for shortened as by the
+controller); ``as_flown_unlimited_bits`` counts the full backscatter windows instead
 (:func:`uavbc_ros.core.execution.stamped.as_flown_bits`).
 """
 
@@ -55,8 +58,9 @@ from ..analysis.vocabulary import (energy_stats, mission_window_s, replans_from_
                                    with_mission_aliases)
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
+from ..core.execution.energy_buffer import BufferParams
 from ..core.execution.stamped import as_flown_bits
-from ..core.model import downlink_rate_bps, Scenario
+from ..core.model import downlink_rate_bps, harvest_power_w, Scenario
 from ..core.model.acceleration import peak_accel_mps2
 
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -457,22 +461,34 @@ class MissionObserver(Node):
         return float(np.sum(delivered_bits_per_slot(self._sc, plan.q_xy_m, sched.tau,
                                                     sched.eta)))
 
-    def _as_flown(self, sched: cv.Schedule) -> float:
+    def _as_flown(self, sched: cv.Schedule, energy: bool = True) -> float:
+        """Model bits on the flown poses; ``energy``: with the buffer rule (eqs. 7-8)."""
         if not self._pose_log:
             return math.nan
         log = np.asarray(self._pose_log)
+        extra = {}
+        if energy:
+            buf = self.cfg.buffer
+            try:
+                params = BufferParams(float(buf.capacity_j), float(buf.initial_energy_j),
+                                      float(self.cfg.backscatter.circuit_power_w))
+            except ValueError:
+                return math.nan
+            extra = {'harvest_power_of_xy': lambda xy: harvest_power_w(self._sc, xy),
+                     'buffer_params': params}
         return as_flown_bits(lambda xy, eta: downlink_rate_bps(self._sc, xy, eta),
                              sched.start_time_s, sched.slot_s, sched.tau, sched.eta,
-                             log[:, 0], log[:, 1:3])
+                             log[:, 0], log[:, 1:3], **extra)
 
     def summary(self) -> dict[str, Any]:
         """Everything observed, as a JSON-ready dictionary."""
         with self._lock:
-            planned = initial = as_flown = math.nan
+            planned = initial = as_flown = as_flown_unlimited = math.nan
             final_plan = self._plan_of(self._schedules[-1]) if self._schedules else None
             if final_plan is not None:
                 planned = self._bits(final_plan, self._schedules[-1])
                 as_flown = self._as_flown(self._schedules[-1])
+                as_flown_unlimited = self._as_flown(self._schedules[-1], energy=False)
                 if self._first_pair is not None:
                     initial = self._bits(*self._first_pair)
             plan_ids = sorted({s.plan_id for s in self._schedules})
@@ -493,6 +509,7 @@ class MissionObserver(Node):
                 'as_flown_bits': _num(as_flown),
                 'as_flown_gap_percent': _num(100.0 * (delivered - as_flown) / as_flown)
                 if as_flown and math.isfinite(as_flown) else None,
+                'as_flown_unlimited_bits': _num(as_flown_unlimited),
                 'gap_percent': _num(100.0 * gap / planned) if planned and
                 math.isfinite(planned) else None,
                 **energy,

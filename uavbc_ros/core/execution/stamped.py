@@ -11,9 +11,14 @@ cut at every phase boundary of the schedule (slot starts, backscatter starts, Se
 so that the commanded mode is constant within each step.
 
 :func:`as_flown_bits` evaluates the model's bits (Lemma 1 rate, eq. 6 with the planner's
-mean-power channel) on the positions actually flown: for each slot n the backscatter window
-[t_0 + (n + 1 - tau_n) delta_t, t_0 + (n + 1) delta_t) is integrated with the latest pose
-stamped at or before each instant.  It separates the model's discretisation (the plan
+mean-power channel) on the positions actually flown, each instant with the latest pose
+stamped at or before it.  With a harvest model and buffer parameters it includes the model's
+energy causality (eqs. 7-8): slot n harvests P_h at the flown pose for (1 - tau_n) delta_t,
+then backscatters for tau_n delta_t while the buffer pays P_c, and a backscatter phase the
+buffer cannot pay for is shortened as the controller does (the same
+:class:`~.executor_schedule.SlotExecutor` and :class:`~.energy_buffer.EnergyBuffer`).
+Without them it integrates the full windows [t_0 + (n + 1 - tau_n) delta_t,
+t_0 + (n + 1) delta_t) (no energy limit).  It separates the model's discretisation (the plan
 evaluates slot n at q_n while the vehicle moves within the slot) from execution error.
 """
 
@@ -152,14 +157,58 @@ def lockstep_next_s(now_s: float, step_s: float, boundaries_s: np.ndarray | None
     return round(nxt * 1e9) * 1e-9
 
 
+class FlownHold:
+    """Model value at the flown pose held at each instant (``pieces`` as :class:`SampleHold`).
+
+    ``value_of_xy(xy (k, 2), t_s (k,)) -> (k,)`` gives the value at the positions; the
+    pieces' mid times ``t_s`` let a caller pick per-slot parameters (e.g. eta_n).  Poses are
+    (stamps (m,), xy (m, 2)) in stamp order; before the first pose the first one holds.
+    """
+
+    def __init__(self, value_of_xy, pose_stamps_s: np.ndarray, pose_xy_m: np.ndarray):
+        """Hold the model values of the pose log (at least one pose)."""
+        self._value_of_xy = value_of_xy
+        self._stamps = np.asarray(pose_stamps_s, dtype=float)
+        self._xy = np.asarray(pose_xy_m, dtype=float).reshape(-1, 2)
+        if self._stamps.size == 0:
+            raise ValueError('FlownHold needs at least one pose')
+
+    def pieces(self, t0_s: float, t1_s: float) -> list[tuple[float, float, float | None]]:
+        """Split [t0_s, t1_s) at the pose stamps; each piece has the value at its pose."""
+        if not t1_s > t0_s:
+            return []
+        edges, idx = _pose_edges(self._stamps, t0_s, t1_s)
+        mids = 0.5 * (edges[:-1] + edges[1:])
+        values = np.asarray(self._value_of_xy(self._xy[idx], mids), dtype=float)
+        return [(float(lo), float(hi), float(v))
+                for lo, hi, v in zip(edges[:-1], edges[1:], values)]
+
+
+def _pose_edges(stamps: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Edges of [lo, hi) cut at the pose stamps inside, and the pose index of each piece."""
+    inner = stamps[(stamps > lo + STAMP_EPS_S) & (stamps < hi - STAMP_EPS_S)]
+    edges = np.concatenate([[lo], inner, [hi]])
+    idx = np.searchsorted(stamps, edges[:-1] + STAMP_EPS_S, side='right') - 1
+    return edges, np.clip(idx, 0, stamps.size - 1)
+
+
 def as_flown_bits(rate_of_xy, start_time_s: float, slot_s: float, tau: np.ndarray,
-                  eta: np.ndarray, pose_stamps_s: np.ndarray, pose_xy_m: np.ndarray
-                  ) -> float:
-    """Bits of the schedule's backscatter windows at the flown positions (module docstring).
+                  eta: np.ndarray, pose_stamps_s: np.ndarray, pose_xy_m: np.ndarray,
+                  harvest_power_of_xy=None, buffer_params=None,
+                  from_s: float | None = None) -> float:
+    """Bits of the schedule at the flown positions (module docstring).
 
     ``rate_of_xy(xy (k, 2), eta (k,)) -> (k,)`` is the model's rate (e.g.
     :func:`uavbc_ros.core.model.downlink_rate_bps` bound to a scenario); poses are
     (stamps (m,), xy (m, 2)) in stamp order.  Before the first pose the first one holds.
+
+    With ``harvest_power_of_xy(xy (k, 2)) -> (k,)`` (e.g.
+    :func:`uavbc_ros.core.model.harvest_power_w`, eq. 7) and ``buffer_params``
+    (:class:`~.energy_buffer.BufferParams`, eq. 8) the schedule is executed by a
+    :class:`~.executor_schedule.SlotExecutor` on the flown positions: the buffer starts with
+    ``initial_energy_j`` at ``from_s`` (default: the first pose stamp or t_0, the earlier;
+    before t_0 the UB harvests, as the controller) and a backscatter phase it cannot pay for
+    is shortened.  Without them the full backscatter windows count (no energy limit).
     Returns NaN without poses.
     """
     stamps = np.asarray(pose_stamps_s, dtype=float)
@@ -168,16 +217,37 @@ def as_flown_bits(rate_of_xy, start_time_s: float, slot_s: float, tau: np.ndarra
     eta = np.asarray(eta, dtype=float)
     if stamps.size == 0:
         return math.nan
+    if harvest_power_of_xy is not None and buffer_params is not None:
+        return _as_flown_energy_bits(rate_of_xy, harvest_power_of_xy, buffer_params,
+                                     start_time_s, slot_s, tau, eta, stamps, xy, from_s)
     total = 0.0
     for n in range(tau.size):
         if tau[n] <= 0.0:
             continue
         lo = start_time_s + (n + 1.0 - tau[n]) * slot_s
         hi = start_time_s + (n + 1.0) * slot_s
-        inner = stamps[(stamps > lo + STAMP_EPS_S) & (stamps < hi - STAMP_EPS_S)]
-        edges = np.concatenate([[lo], inner, [hi]])
-        idx = np.searchsorted(stamps, edges[:-1] + STAMP_EPS_S, side='right') - 1
-        idx = np.clip(idx, 0, stamps.size - 1)
+        edges, idx = _pose_edges(stamps, lo, hi)
         rates = np.asarray(rate_of_xy(xy[idx], np.full(idx.size, eta[n])), dtype=float)
         total += float(np.sum(rates * np.diff(edges)))
     return total
+
+
+def _as_flown_energy_bits(rate_of_xy, harvest_power_of_xy, buffer_params, start_time_s,
+                          slot_s, tau, eta, stamps, xy, from_s) -> float:
+    """:func:`as_flown_bits` with energy causality: a SlotExecutor on the flown poses."""
+    from .executor_schedule import phase_at, Schedule, SlotExecutor   # (imports this module)
+    schedule = Schedule(float(start_time_s), float(slot_s), 0, tau, eta)
+    executor = SlotExecutor(buffer_params)
+    executor.set_schedule(schedule)
+
+    def rate(xy_k, t_k):
+        eta_k = np.array([phase_at(schedule, float(t)).eta for t in t_k])
+        return rate_of_xy(xy_k, eta_k)
+
+    def harvest(xy_k, _t_k):
+        return harvest_power_of_xy(xy_k)
+
+    begin = min(float(stamps[0]), schedule.start_time_s) if from_s is None else float(from_s)
+    executor.advance(begin, schedule.end_time_s, FlownHold(harvest, stamps, xy),
+                     FlownHold(rate, stamps, xy))
+    return float(executor.bits.bits)
