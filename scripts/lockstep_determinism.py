@@ -5,7 +5,8 @@ Runs the default mission (``channel.fading=none``; ``--duration`` overrides
 ``scenario.duration_s``, default the config's 100 s = 200 slots) several times with
 ``uavbc mission --summary-json`` and prints, per case, the delivered bits, their spread
 (max - min, relative to the mean), delivered - as_flown, the wall time (and its maximum),
-the start-up wall time and the load average when each mission ended.  Cases:
+the start-up wall time, the CPU time of the mission's processes (user + system, the runner
+and its nodes) and the load average when each mission ended.  Cases:
 
 * ``reruns``: ``--runs`` missions at the first of ``--speeds`` (lockstep);
 * ``speeds``: one lockstep mission per entry of ``--speeds`` (``max`` allowed);
@@ -32,6 +33,7 @@ import argparse
 import json
 import os
 from pathlib import Path
+import resource
 import subprocess
 import sys
 import tempfile
@@ -60,10 +62,13 @@ def mission(args, extra: list[str], tree: Path | None = None) -> dict:
             env['PYTHONPATH'] = os.pathsep.join(
                 [str(tree)] + [p for p in env.get('PYTHONPATH', '').split(os.pathsep) if p])
         wall0 = time.monotonic()
+        cpu0 = _children_cpu_s()
         done = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        cpu = _children_cpu_s() - cpu0
         data = json.loads(out.read_text()) if out.exists() else {}
         data['exit_code'] = done.returncode
         data['runner_wall_s'] = time.monotonic() - wall0
+        data['cpu_s'] = cpu
         data['load_average'] = os.getloadavg()[0] if hasattr(os, 'getloadavg') else None
         data['options'] = extra
         if done.returncode != 0:
@@ -71,6 +76,12 @@ def mission(args, extra: list[str], tree: Path | None = None) -> dict:
             print('  mission {} failed ({}): {}'.format(' '.join(extra), done.returncode, text),
                   file=sys.stderr)
         return data
+
+
+def _children_cpu_s() -> float:
+    """User + system CPU time of the waited-for children (and theirs) so far [s]."""
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 
 
 def describe(name: str, runs: list[dict]) -> dict:
@@ -93,6 +104,7 @@ def describe(name: str, runs: list[dict]) -> dict:
             'steps': [r.get('lockstep_steps') for r in ok],
             'replans': [r.get('replans') for r in ok],
             'load_average': [r.get('load_average') for r in ok],
+            'cpu_s': [r.get('cpu_s') for r in ok],
             'options': [' '.join(r['options']) for r in ok],
         })
     return out
@@ -121,6 +133,7 @@ def print_case(result: dict) -> None:
     print('  replans          ' + ', '.join(str(n) for n in result['replans']))
     print('  load average     ' + ', '.join('n/a' if a is None else '{:.1f}'.format(a)
                                             for a in result['load_average']))
+    print('  CPU time         ' + ', '.join('{:.1f} s'.format(c) for c in result['cpu_s']))
     print('  options          ' + ' | '.join(result['options']), flush=True)
 
 

@@ -27,7 +27,8 @@ from uavbc_ros.core.model import (downlink_rate_bps, harvest_power_w, Scenario,
 from uavbc_ros.nodes import conversions as cv
 from uavbc_ros.nodes.backscatter_controller import BackscatterController
 from uavbc_ros.nodes.channel_sim import ChannelSim
-from uavbc_ros.nodes.lockstep import ack_qos, plan_report_from_msg
+from uavbc_ros.nodes.lockstep import (ack_qos, clear_report, clear_report_from_msg, plan_report,
+                                      plan_report_from_msg)
 from uavbc_ros.nodes.qos import latched_qos, reliable_pose_qos, sensor_qos, stream_qos
 from uavbc_ros.nodes.setpoint_bridge import SetpointBridge
 from uavbc_ros.nodes.vehicle_sim import VehicleSim
@@ -791,3 +792,13 @@ def test_big_plans_are_converted_off_the_control_thread(harness):
         assert node.plan_intake.converter_threads, name
         assert threading.get_ident() not in node.plan_intake.converter_threads, name
         assert during[name] > 0, (name, during)
+
+
+def test_clear_reports_are_told_apart_from_acks_and_plan_reports():
+    # lockstep/ack carries three kinds of report: a step's ack, a plan stamp and a clear
+    # report (the step after t needs only the node's ack: the runner does not wait for it)
+    msg = clear_report('planner', 12.35)
+    assert clear_report_from_msg(msg) == ('planner', pytest.approx(12.35, abs=1e-9))
+    assert plan_report_from_msg(msg) is None
+    assert clear_report_from_msg(cv.lockstep_ack('planner', 12.35)) is None
+    assert clear_report_from_msg(plan_report('planner', 5)) is None

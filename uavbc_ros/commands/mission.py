@@ -138,6 +138,9 @@ PLANNER_STEP_MARGIN_S = 30.0
 #: Lockstep nodes whose tick at t needs the other nodes' outputs of t (the channel: the
 #: pose and the command of t): the runner publishes the next step before they report t.
 LOCKSTEP_TRAILING = ('channel_sim',)
+#: The lockstep nodes that may send a clear report (:mod:`uavbc_ros.nodes.lockstep`): the
+#: runner does not wait for their ack of a step they cleared in advance.
+LOCKSTEP_CLEARING = ('planner',)
 #: Default lockstep step of ROS time [s] (vehicle_sim's 20 Hz pose rate); every step is
 #: also cut at the phase boundaries of the schedule, so the mode is constant within a step.
 LOCKSTEP_STEP_S = 0.05
@@ -996,9 +999,11 @@ class LockstepClock:
                 time.sleep(pause)
         prev_s = self._now_s if self._published else None
         required = {name: t_s for name in self._nodes}
+        cleared = None
         if prev_s is not None:
             required.update({name: prev_s for name in self._trailing})
-        return self._step(t_s, required, self._timeout_s)
+            cleared = {name: prev_s for name in LOCKSTEP_CLEARING if name in self._nodes}
+        return self._step(t_s, required, self._timeout_s, cleared)
 
     def finish(self) -> str:
         """Wait until every node has reported the current step; '' or the failure."""
@@ -1006,17 +1011,19 @@ class LockstepClock:
         self._finished_wall = time.monotonic()
         return failure
 
-    def _step(self, t_s: float, required: dict[str, float] | None, timeout_s: float) -> str:
+    def _step(self, t_s: float, required: dict[str, float] | None, timeout_s: float,
+              cleared: dict[str, float] | None = None) -> str:
         self._now_s = t_s
         self._published = True
         self._send()
         self.steps += 1
-        return self._wait(required or {name: t_s for name in self._nodes}, timeout_s)
+        return self._wait(required or {name: t_s for name in self._nodes}, timeout_s, cleared)
 
-    def _wait(self, required: dict[str, float], timeout_s: float) -> str:
+    def _wait(self, required: dict[str, float], timeout_s: float,
+              cleared: dict[str, float] | None = None) -> str:
         waited_from = time.monotonic()
         while True:
-            missing = self._observer.wait_acks_until(required, LOCKSTEP_RESEND_S)
+            missing = self._observer.wait_acks_until(required, LOCKSTEP_RESEND_S, cleared)
             plans = set()
             if not missing and LOCKSTEP_PLAN_SOURCE in required:
                 plans = self._observer.wait_plans(

@@ -16,6 +16,14 @@ the controller) reports its plan stamp on the same topic (frame_id = node name +
 after the one in which the planner published a plan until every consumer has reported that
 plan: a replan takes effect at the next step, whatever the latency.
 
+Clear reports: a node whose tick at the step after t can only acknowledge (the planner,
+when the pose and energy of t show no replan due) may say so in advance, as soon as it has
+processed t and its inputs of t: frame_id = node name + ``/clear``, stamp = t.  The runner
+then does not wait for that node's ack of the next step (the node still processes it and
+acks it), which takes the node off the critical path of the steps in which it cannot
+replan.  The node must then do nothing in that step that others would have to wait for
+(a replan requested meanwhile waits for the step after it).
+
 With ``lockstep: false`` (the default, and on a real vehicle) nothing here is created: the
 node runs on its ``rate_hz`` timer exactly as without lockstep.
 """
@@ -38,6 +46,8 @@ from ..core.execution.stamped import STAMP_EPS_S
 ACK_TOPIC = 'lockstep/ack'
 #: Suffix of the node name in a plan report (see the module docstring).
 PLAN_REPORT_SUFFIX = '/plan'
+#: Suffix of the node name in a clear report (see the module docstring).
+CLEAR_REPORT_SUFFIX = '/clear'
 #: The node parameter that switches lockstep on (declared read-only by each simulated node).
 LOCKSTEP_FIELD = Field('bool', False, 'tick once per /clock step and report the processed ROS '
                        'time on lockstep/ack (set by uavbc mission)', '')
@@ -66,10 +76,17 @@ class LockstepStepper:
     that waits for the outputs of the current one (``channel_sim``) has reported it.
     """
 
-    def __init__(self, node: Node, name: str, step: Callable[[float], bool]):
-        """Subscribe to ``/clock`` and create the ack publisher on ``node``."""
+    def __init__(self, node: Node, name: str, step: Callable[[float], bool],
+                 on_processed: Callable[[float], None] | None = None):
+        """Subscribe to ``/clock`` and create the ack publisher on ``node``.
+
+        ``on_processed(t)`` is called after each step t has been reported.
+        """
         self._name = name
         self._step = step
+        self._on_processed = on_processed
+        self._clear_report: Header | None = None
+        self.cleared_s: float | None = None
         self._sent: list[tuple] = []   # (publisher, message) of the last processed step
         self._pending: collections.deque[float] = collections.deque()
         self._plan_report: Header | None = None
@@ -97,6 +114,9 @@ class LockstepStepper:
                 if self._plan_report is not None:
                     self._pub.publish(self._plan_report)
                 self._pub.publish(cv.lockstep_ack(self._name, self.processed_s))
+                if self._clear_report is not None and self.cleared_s is not None and \
+                        self.cleared_s >= self.processed_s - STAMP_EPS_S:
+                    self._pub.publish(self._clear_report)
             return
         if not self._pending or t_s > self._pending[-1] + STAMP_EPS_S:
             self._pending.append(t_s)
@@ -116,6 +136,14 @@ class LockstepStepper:
         self._plan_report = plan_report(self._name, stamp_ns)
         self._pub.publish(self._plan_report)
 
+    def report_clear(self, t_s: float) -> None:
+        """Report that the step after ``t_s`` (processed) needs nothing but this node's ack."""
+        if self.cleared_s is not None and t_s <= self.cleared_s + STAMP_EPS_S:
+            return
+        self.cleared_s = t_s
+        self._clear_report = clear_report(self._name, t_s)
+        self._pub.publish(self._clear_report)
+
     def poll(self) -> None:
         """Run the pending ticks, in order, while their inputs are there; report each."""
         while self._pending:
@@ -128,6 +156,20 @@ class LockstepStepper:
             self.processed_s = t_s
             self.steps += 1
             self._pub.publish(cv.lockstep_ack(self._name, t_s))
+            if self._on_processed is not None:
+                self._on_processed(t_s)
+
+
+def clear_report(node_name: str, t_s: float) -> Header:
+    """Clear report of ``node_name`` on ``lockstep/ack``: the step after t_s needs only its ack."""
+    return Header(frame_id=node_name + CLEAR_REPORT_SUFFIX, stamp=cv.time_to_msg(t_s))
+
+
+def clear_report_from_msg(msg: Header) -> tuple[str, float] | None:
+    """Clear report -> (node name, processed ROS time [s]); None for another report."""
+    if not msg.frame_id.endswith(CLEAR_REPORT_SUFFIX):
+        return None
+    return msg.frame_id[:-len(CLEAR_REPORT_SUFFIX)], cv.time_from_msg(msg.stamp)
 
 
 def plan_report(node_name: str, stamp_ns: int) -> Header:

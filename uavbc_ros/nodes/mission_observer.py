@@ -50,7 +50,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
-from .lockstep import ack_qos, ACK_TOPIC, clock_qos, plan_report_from_msg
+from .lockstep import ack_qos, ACK_TOPIC, clear_report_from_msg, clock_qos, plan_report_from_msg
 from .plan_intake import plan_from_cdr
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from .qos import DIAGNOSTICS_TOPIC
@@ -95,6 +95,7 @@ class MissionObserver(Node):
         self.lockstep = lockstep
         self._acks: dict[str, float] = {}
         self._plan_reports: dict[str, int] = {}   # node -> latest plan stamp reported [ns]
+        self._clears: dict[str, float] = {}   # node -> latest clear report [s] (lockstep)
         self._ack_cond = threading.Condition()
         self._pose_log: list[tuple[float, float, float]] = []
         self._sc = Scenario.from_config(cfg)
@@ -159,14 +160,21 @@ class MissionObserver(Node):
         """
         return self.wait_acks_until({name: t_s for name in names}, timeout_s)
 
-    def wait_acks_until(self, required: dict[str, float], timeout_s: float) -> set[str]:
+    def wait_acks_until(self, required: dict[str, float], timeout_s: float,
+                        cleared: dict[str, float] | None = None) -> set[str]:
         """Wait up to ``timeout_s`` (wall) until each node has processed its time.
 
-        ``required`` maps node name -> ROS time; returns the nodes still missing.
+        ``required`` maps node name -> ROS time; returns the nodes still missing.  A node
+        of ``cleared`` (name -> ROS time) also counts once it has sent a clear report of at
+        least that time (:mod:`.lockstep`: it has nothing but an ack to do in the step).
         """
+        cleared = cleared or {}
+
         def missing() -> set[str]:
             return {n for n, t_s in required.items()
-                    if self._acks.get(n, -math.inf) < t_s - 1e-9}
+                    if self._acks.get(n, -math.inf) < t_s - 1e-9
+                    and not (n in cleared
+                             and self._clears.get(n, -math.inf) >= cleared[n] - 1e-9)}
         with self._ack_cond:
             self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
             return missing()
@@ -209,6 +217,13 @@ class MissionObserver(Node):
             with self._ack_cond:
                 if report[1] > self._plan_reports.get(report[0], -1):
                     self._plan_reports[report[0]] = report[1]
+                    self._ack_cond.notify_all()
+            return
+        clear = clear_report_from_msg(msg)
+        if clear is not None:
+            with self._ack_cond:
+                if clear[1] > self._clears.get(clear[0], -math.inf):
+                    self._clears[clear[0]] = clear[1]
                     self._ack_cond.notify_all()
             return
         name, t_s = cv.lockstep_ack_from_msg(msg)

@@ -40,7 +40,9 @@ parameter change) while holding the step, so the plan is published at ROS time t
 the solve's wall time, with the lookahead ``replan.min_lookahead_slots`` and the energy of
 the previous step; it also reports the plan stamp, and the runner starts no further step
 until the vehicle and the controller have that plan.  A mission with replans is then
-repeatable.
+repeatable.  The check of the next step needs only the pose and the energy of the step
+processed last: as soon as they are here the node makes it and, when no replan is due,
+sends a clear report, so that the runner does not wait for its ack of the next step.
 
 Resume after a restart: during the first ``resume.wait_s`` seconds (wall clock) the node
 listens to ``schedule`` and ``plan``.  If another writer still offers a latched schedule of a
@@ -277,6 +279,7 @@ class PlannerNode(Node):
         self._step_pose: tuple[float, np.ndarray] | None = None  # lockstep: checked pose
         self._rejected: dict[str, int] = {}
         self._held_s: float | None = None      # lockstep: the step whose pose was checked
+        self._checked_prev_s: float | None = None   # lockstep: stamp of the pose checked
         self._log_throttle = KeyedThrottle(LOG_THROTTLE_S)
         self._mission_done = False
         self._started_mono = time.monotonic()
@@ -354,7 +357,8 @@ class PlannerNode(Node):
         self.events_executor_ok = False
         self.executor_threads = 3
         if self.get_parameter('lockstep').value:
-            self.lockstep = LockstepStepper(self, self.get_name(), self._lockstep_step)
+            self.lockstep = LockstepStepper(self, self.get_name(), self._lockstep_step,
+                                            on_processed=lambda _t: self._pre_clear())
             self.executor_threads = 1
         self._decide_timer = self.create_timer(0.05, self._try_decide, clock=self._steady)
         self.create_timer(self.get_parameter('diagnostics_period_s').value,
@@ -901,6 +905,7 @@ class PlannerNode(Node):
                 log.append((sample.stamp_s, sample.value))
                 del log[:-ENERGY_LOG_LEN]
             self.lockstep.poll()
+            self._pre_clear()
 
     def _on_pose(self, msg: PoseStamped) -> None:
         # frame, finite position, stale / future (pose.max_age_s, which may change at run
@@ -919,6 +924,7 @@ class PlannerNode(Node):
                 log.append((stamp, pos))
                 del log[:-ENERGY_LOG_LEN]
             self.lockstep.poll()    # the deviation is checked in the next step
+            self._pre_clear()       # ... or now, when the step after this one is known
             return
         self._check_deviation(stamp, pos)
 
@@ -973,8 +979,10 @@ class PlannerNode(Node):
             return False
         if prev is not None and (self._held_s is None or self._held_s < t_s - 1e-9):
             self._held_s = t_s      # once per step (a replan adopted at t_s is not rechecked)
-            self._step_pose = pose
-            self._check_deviation(pose[0], pose[1])
+            self._check_step_pose(prev, pose)
+        if prev is not None and self.lockstep.cleared_s is not None and \
+                self.lockstep.cleared_s >= prev - 1e-9:
+            return True     # cleared in advance (_pre_clear): a request since waits a step
         with self._lock:
             pending = self._pending
         if pending is None:
@@ -984,6 +992,42 @@ class PlannerNode(Node):
             return True
         self._start_job(job)
         return False
+
+    def _check_step_pose(self, prev_s: float, pose: tuple[float, np.ndarray]) -> None:
+        """Check the deviation of the pose of step ``prev_s``, once per step."""
+        if self._checked_prev_s is not None and self._checked_prev_s >= prev_s - 1e-9:
+            return
+        self._checked_prev_s = prev_s
+        self._step_pose = pose
+        self._check_deviation(pose[0], pose[1])
+
+    def _pre_clear(self) -> None:
+        """Lockstep: report in advance that the next step needs no replan (clear report).
+
+        The check of the next step uses only the pose and the energy of the step processed
+        last, so once they are here the node knows whether it will hold the next step.  When
+        it will not, the runner need not wait for its ack of that step (:mod:`.lockstep`).
+        The check is the same as :meth:`_lockstep_step` would make (and is not repeated).
+        """
+        stepper = self.lockstep
+        if stepper is None or stepper.waiting_for_s() is not None:
+            return
+        prev = stepper.processed_s
+        if prev is None or (stepper.cleared_s is not None and stepper.cleared_s >= prev - 1e-9):
+            return
+        pose = _latest_until(self._pose_log, prev)
+        energy = _latest_until(self._energy_log, prev)
+        if pose is None or pose[0] < prev - 1e-9 or energy is None or energy[0] < prev - 1e-9:
+            return
+        with self._lock:
+            busy = self._worker is not None or self._outcome is not None
+        if busy or not self._decided:
+            return
+        self._check_step_pose(prev, pose)
+        with self._lock:
+            pending = self._pending
+        if pending is None:
+            stepper.report_clear(prev)
 
     # --- service ------------------------------------------------------------------------
     async def _on_replan_service(self, request: Trigger.Request,
