@@ -23,8 +23,11 @@ negative) and the planned bits are those of the mission's own planner.
 
 The summary uses the key names and definitions of ``uavbc report``
 (:mod:`uavbc_ros.analysis.vocabulary`), with the older names as aliases.
-The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule's bits
-evaluated with the model on the positions actually flown
+The poses are also kept (stamp, x, y) for ``as_flown_bits``: the final schedule (slots
+before a replan are copied from the plan they were flown with) executed with the model on
+the positions actually flown, including the energy buffer rule of eqs. 7-8 (harvest in
+1 - tau, spend P_c in tau, a phase the buffer cannot pay for shortened as by the
+controller); ``as_flown_unlimited_bits`` counts the full backscatter windows instead
 (:func:`uavbc_ros.core.execution.stamped.as_flown_bits`).
 """
 
@@ -47,7 +50,7 @@ from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
-from .lockstep import ack_qos, ACK_TOPIC, clock_qos, plan_report_from_msg
+from .lockstep import ack_qos, ACK_TOPIC, clear_report_from_msg, clock_qos, plan_report_from_msg
 from .plan_intake import plan_from_cdr
 from .planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from .qos import DIAGNOSTICS_TOPIC
@@ -55,8 +58,9 @@ from ..analysis.vocabulary import (energy_stats, mission_window_s, replans_from_
                                    with_mission_aliases)
 from ..core.config import Config
 from ..core.evaluate import delivered_bits_per_slot
+from ..core.execution.energy_buffer import BufferParams
 from ..core.execution.stamped import as_flown_bits
-from ..core.model import downlink_rate_bps, Scenario
+from ..core.model import downlink_rate_bps, harvest_power_w, Scenario
 from ..core.model.acceleration import peak_accel_mps2
 
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -91,6 +95,7 @@ class MissionObserver(Node):
         self.lockstep = lockstep
         self._acks: dict[str, float] = {}
         self._plan_reports: dict[str, int] = {}   # node -> latest plan stamp reported [ns]
+        self._clears: dict[str, float] = {}   # node -> latest clear report [s] (lockstep)
         self._ack_cond = threading.Condition()
         self._pose_log: list[tuple[float, float, float]] = []
         self._sc = Scenario.from_config(cfg)
@@ -155,14 +160,21 @@ class MissionObserver(Node):
         """
         return self.wait_acks_until({name: t_s for name in names}, timeout_s)
 
-    def wait_acks_until(self, required: dict[str, float], timeout_s: float) -> set[str]:
+    def wait_acks_until(self, required: dict[str, float], timeout_s: float,
+                        cleared: dict[str, float] | None = None) -> set[str]:
         """Wait up to ``timeout_s`` (wall) until each node has processed its time.
 
-        ``required`` maps node name -> ROS time; returns the nodes still missing.
+        ``required`` maps node name -> ROS time; returns the nodes still missing.  A node
+        of ``cleared`` (name -> ROS time) also counts once it has sent a clear report of at
+        least that time (:mod:`.lockstep`: it has nothing but an ack to do in the step).
         """
+        cleared = cleared or {}
+
         def missing() -> set[str]:
             return {n for n, t_s in required.items()
-                    if self._acks.get(n, -math.inf) < t_s - 1e-9}
+                    if self._acks.get(n, -math.inf) < t_s - 1e-9
+                    and not (n in cleared
+                             and self._clears.get(n, -math.inf) >= cleared[n] - 1e-9)}
         with self._ack_cond:
             self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
             return missing()
@@ -205,6 +217,13 @@ class MissionObserver(Node):
             with self._ack_cond:
                 if report[1] > self._plan_reports.get(report[0], -1):
                     self._plan_reports[report[0]] = report[1]
+                    self._ack_cond.notify_all()
+            return
+        clear = clear_report_from_msg(msg)
+        if clear is not None:
+            with self._ack_cond:
+                if clear[1] > self._clears.get(clear[0], -math.inf):
+                    self._clears[clear[0]] = clear[1]
                     self._ack_cond.notify_all()
             return
         name, t_s = cv.lockstep_ack_from_msg(msg)
@@ -457,22 +476,34 @@ class MissionObserver(Node):
         return float(np.sum(delivered_bits_per_slot(self._sc, plan.q_xy_m, sched.tau,
                                                     sched.eta)))
 
-    def _as_flown(self, sched: cv.Schedule) -> float:
+    def _as_flown(self, sched: cv.Schedule, energy: bool = True) -> float:
+        """Model bits on the flown poses; ``energy``: with the buffer rule (eqs. 7-8)."""
         if not self._pose_log:
             return math.nan
         log = np.asarray(self._pose_log)
+        extra = {}
+        if energy:
+            buf = self.cfg.buffer
+            try:
+                params = BufferParams(float(buf.capacity_j), float(buf.initial_energy_j),
+                                      float(self.cfg.backscatter.circuit_power_w))
+            except ValueError:
+                return math.nan
+            extra = {'harvest_power_of_xy': lambda xy: harvest_power_w(self._sc, xy),
+                     'buffer_params': params}
         return as_flown_bits(lambda xy, eta: downlink_rate_bps(self._sc, xy, eta),
                              sched.start_time_s, sched.slot_s, sched.tau, sched.eta,
-                             log[:, 0], log[:, 1:3])
+                             log[:, 0], log[:, 1:3], **extra)
 
     def summary(self) -> dict[str, Any]:
         """Everything observed, as a JSON-ready dictionary."""
         with self._lock:
-            planned = initial = as_flown = math.nan
+            planned = initial = as_flown = as_flown_unlimited = math.nan
             final_plan = self._plan_of(self._schedules[-1]) if self._schedules else None
             if final_plan is not None:
                 planned = self._bits(final_plan, self._schedules[-1])
                 as_flown = self._as_flown(self._schedules[-1])
+                as_flown_unlimited = self._as_flown(self._schedules[-1], energy=False)
                 if self._first_pair is not None:
                     initial = self._bits(*self._first_pair)
             plan_ids = sorted({s.plan_id for s in self._schedules})
@@ -493,6 +524,7 @@ class MissionObserver(Node):
                 'as_flown_bits': _num(as_flown),
                 'as_flown_gap_percent': _num(100.0 * (delivered - as_flown) / as_flown)
                 if as_flown and math.isfinite(as_flown) else None,
+                'as_flown_unlimited_bits': _num(as_flown_unlimited),
                 'gap_percent': _num(100.0 * gap / planned) if planned and
                 math.isfinite(planned) else None,
                 **energy,
