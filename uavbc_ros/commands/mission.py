@@ -218,10 +218,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         cfg = config_from_args(args)
         options = options_from_args(args)
+        runner_class = MissionRunner
+        if int(cfg.fleet.size) > 1:     # a fleet: namespaces ub0, ub1, ... (mission_fleet)
+            from uavbc_ros.commands.mission_fleet import check_fleet_options, FleetMissionRunner
+            check_fleet_options(cfg, options)
+            runner_class = FleetMissionRunner
     except ConfigError as err:
         return fail(str(err))
     try:
-        runner = MissionRunner(cfg, options)
+        runner = runner_class(cfg, options)
     except OSError as err:   # the temporary log directory (a full /tmp)
         return fail('cannot create a log directory: {}'.format(err.strerror or err),
                     EXIT_FAILED)
@@ -232,7 +237,11 @@ def run(args: argparse.Namespace) -> int:
         return fail(str(err), EXIT_FAILED)
     # Issue 20 D11: on a full disk every output fails alone, with one line; the summary is
     # kept wherever it can be written (the JSON goes to stdout if its file cannot be).
-    stdout_error = emit(format_summary(summary))
+    text = format_summary(summary)
+    if summary.get('fleet'):
+        from uavbc_ros.commands.mission_fleet import format_fleet_summary
+        text += '\n' + format_fleet_summary(summary['fleet'])
+    stdout_error = emit(text)
     if options.summary_json is not None:
         text = json.dumps(summary, indent=2, sort_keys=True)
         error = write_output(options.summary_json, text + '\n')

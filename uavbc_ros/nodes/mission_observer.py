@@ -85,8 +85,10 @@ START_TOL_S = 1e-3
 class MissionObserver(Node):
     """Clock source and passive observer of one mission (module docstring)."""
 
-    def __init__(self, cfg: Config, context: Context, lockstep: bool = False):
-        super().__init__('uavbc_mission', context=context)
+    def __init__(self, cfg: Config, context: Context, lockstep: bool = False,
+                 namespace: str | None = None):
+        # namespace: UB k's ``ub<k>`` in a fleet mission (every topic below is relative)
+        super().__init__('uavbc_mission', context=context, namespace=namespace)
         self.cfg = cfg
         self.lockstep = lockstep
         self._acks: dict[str, float] = {}
@@ -165,6 +167,11 @@ class MissionObserver(Node):
         with self._ack_cond:
             self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
             return missing()
+
+    def pose_log(self) -> np.ndarray:
+        """Every pose received, as rows (stamp [s], x [m], y [m]); shape (P, 3)."""
+        with self._lock:
+            return np.asarray(self._pose_log, dtype=float).reshape(-1, 3)
 
     def delivered_stamp_s(self) -> float:
         """Stamp of the latest ``delivered_bits`` received (-inf before the first)."""
