@@ -11,6 +11,7 @@ PACKAGE_NAME = 'uavbc_ros'
 NODE_ENTRY_POINTS = {
     'recorder': 'uavbc_ros.nodes.recorder_node:main',
     'planner': 'uavbc_ros.nodes.planner_node:main',
+    'fleet_planner': 'uavbc_ros.nodes.fleet_planner_node:main',
     'backscatter_controller': 'uavbc_ros.nodes.backscatter_controller:main',
     'channel_sim': 'uavbc_ros.nodes.channel_sim:main',
     'vehicle_sim': 'uavbc_ros.nodes.vehicle_sim:main',
