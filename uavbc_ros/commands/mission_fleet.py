@@ -122,11 +122,22 @@ class FleetMissionRunner(base.MissionRunner):
             raise MissionError('configuration file: {}'.format(error))
         data.setdefault('/planner', {'ros__parameters': {}})['ros__parameters'][
             'config_file'] = str(cfg_path)
+        if self.options.bag_dir is not None:
+            # one bag for the whole fleet: every UB's topics, namespaced, and /diagnostics
+            data['/recorder'] = {'ros__parameters': {
+                'topics': self.recorded_topics(), 'config_file': str(cfg_path)}}
         error = base.write_output(path, yaml.safe_dump(data, sort_keys=False,
                                                        default_flow_style=None))
         if error:
             raise MissionError('parameter file: {}'.format(error))
         return path
+
+    def recorded_topics(self) -> list[str]:
+        """Topics of the fleet's bag: ``ub<k>/<topic>`` per UB, and ``/diagnostics``."""
+        from uavbc_ros.analysis.topics import MISSION_TOPICS
+        topics = ['{}/{}'.format(ub_namespace(k), spec.name) for k in range(self.size)
+                  for spec in MISSION_TOPICS if not spec.absolute]
+        return topics + [spec.record_name for spec in MISSION_TOPICS if spec.absolute]
 
     @staticmethod
     def _command(name: str, module: str) -> list[str]:
@@ -142,6 +153,9 @@ class FleetMissionRunner(base.MissionRunner):
             for name, module in UB_NODES.items():
                 self._start('{}/{}'.format(ns, name), module, params_file,
                             ['-r', '__ns:=/{}'.format(ns)])
+        if self.options.bag_dir is not None:
+            self._start(base.RECORDER[0], base.RECORDER[1], params_file,
+                        ['-p', 'bag_dir:={}'.format(self.options.bag_dir)])
 
     @staticmethod
     def _ub_of(name: str) -> int | None:
@@ -284,6 +298,7 @@ class FleetMissionRunner(base.MissionRunner):
         """Every UB's nodes up and matched, the first step reported, every plan latched."""
         deadline = time.monotonic() + self.options.startup_timeout_s
         required = self._required_names()
+        recorded = base.RECORDER_READY_TOPICS + ('pose',) if self.options.bag_dir else ()
         ready_since = None
         while time.monotonic() < deadline:
             failure = self._dead_or_foreign()
@@ -299,6 +314,8 @@ class FleetMissionRunner(base.MissionRunner):
                           and all(nodes <= obs.subscriber_nodes(t)
                                   for t, nodes in base.READY_SUBSCRIPTIONS.items())
                           and obs.count_publishers(ACK_TOPIC) >= len(base.LOCKSTEP_NODES)
+                          and all(base.RECORDER[0] in obs.subscriber_nodes(t)
+                                  for t in recorded)
                           for obs in self.observers))
             if up:
                 ready_since = ready_since or time.monotonic()
