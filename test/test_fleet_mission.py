@@ -1,5 +1,8 @@
 """Fleet missions with ``uavbc mission --set fleet.size=2`` over real DDS (issue 21, nodes).
 
+The first mission is recorded into one bag, and ``uavbc report`` on it reports every UB
+and draws the fleet together.
+
 One fleet planner, and per UB a vehicle_sim, channel_sim and backscatter_controller in
 namespace ``ub<k>``; lockstep (the default), so the bits and energies asserted do not
 depend on machine load.  Shortened scenario (T = 20 s, 41 slots, no fading, the plan and
@@ -35,13 +38,14 @@ def uavbc(*args: str) -> list[str]:
 
 def test_fleet_mission_flies_both_ubs_and_summarises_them(tmp_path):
     summary = tmp_path / 'summary.json'
+    bag = tmp_path / 'bag'
     done = subprocess.run(uavbc('mission', *FLEET, '--speed', 'max', '--summary-json',
-                                str(summary), *domain_args()),
+                                str(summary), '--bag', str(bag), *domain_args()),
                           capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout + done.stderr
     data = json.loads(summary.read_text())
     assert data['ok'] and data['mission_completed'] and data['nodes_ok']
-    assert set(data['nodes']) == {'planner'} | {
+    assert set(data['nodes']) == {'planner', 'recorder'} | {
         'ub{}/{}'.format(k, n) for k in (0, 1)
         for n in ('vehicle_sim', 'channel_sim', 'backscatter_controller')}
     fleet = data['fleet']
@@ -67,6 +71,32 @@ def test_fleet_mission_flies_both_ubs_and_summarises_them(tmp_path):
     track = max(u['max_deviation_m'] for u in fleet['ubs'])
     assert fleet['min_separation_flown_m'] >= fleet['min_separation_m'] - 2.0 * track - 1e-6
     assert 'ub0' in done.stdout and 'ub1' in done.stdout and 'fleet' in done.stdout
+    # one bag holds the whole fleet; the report draws every UB together
+    assert data['nodes']['recorder']['ok']
+    out = tmp_path / 'report'
+    report = subprocess.run(uavbc('report', str(bag), '--out', str(out)), capture_output=True,
+                            text=True, timeout=300)
+    assert report.returncode == 0, report.stdout + report.stderr
+    rep = json.loads((out / 'summary.json').read_text())
+    assert rep['fleet']['namespaces'] == ['/ub0', '/ub1']
+    for k, ub in enumerate(rep['fleet']['ubs']):
+        assert ub['namespace'] == '/ub{}'.format(k)
+        assert ub['delivered_bits'] == pytest.approx(fleet['ubs'][k]['delivered_bits'],
+                                                     rel=1e-9)
+        assert ub['planned_bits'] == pytest.approx(fleet['ubs'][k]['planned_bits'], rel=1e-6)
+        assert all((out / name).is_file() for name in ub['plots'])
+    assert rep['planned_bits'] == pytest.approx(fleet['planned_bits'], rel=1e-6)
+    assert rep['fleet']['max_tau_sum'] <= 1.0 + 1e-9
+    assert rep['fleet']['min_separation_flown_m'] == pytest.approx(
+        fleet['min_separation_flown_m'], abs=0.05)
+    for name in ('fleet_trajectory.png', 'fleet_schedule.png'):
+        assert name in rep['plots'] and (out / name).stat().st_size > 10_000
+    # one namespace of the fleet's bag, as for one UB
+    one = subprocess.run(uavbc('report', str(bag), '--out', str(tmp_path / 'ub1'),
+                               '--namespace', 'ub1', '--no-plots'), capture_output=True,
+                         text=True, timeout=300)
+    assert one.returncode == 0, one.stderr
+    assert json.loads((tmp_path / 'ub1' / 'summary.json').read_text())['namespace'] == '/ub1'
 
 
 def _children(pid: int) -> list[int]:

@@ -6,6 +6,10 @@ Reads the bag with ``rosbags`` only (no ROS runtime), prints a table, writes
 ``--config``/``--set`` when given, else the configuration the recorder stored in the bag,
 else the defaults; the summary says which (``config_source``).  Bad bags exit with status 2
 and one line on stderr.
+
+A bag of several UB namespaces (a fleet mission) without ``--namespace`` is reported UB by
+UB and as a fleet (:mod:`.report_fleet`): ``fleet_trajectory.png`` and ``fleet_schedule.png``
+draw every UB together, each UB's four plots go to ``DIR/ub<k>/``.
 """
 
 from __future__ import annotations
@@ -15,7 +19,8 @@ import json
 from pathlib import Path
 import sys
 
-from ..analysis.bag import BagError
+from ..analysis.bag import BagError, read_info
+from ..analysis.fleet import mission_namespaces
 from ..analysis.mission import (config_from_bag, format_table, load_mission, planned_curves,
                                 scenario_for, summarize)
 from ..commands.common import collected_warnings, output_path_error
@@ -50,6 +55,14 @@ def run(args: argparse.Namespace) -> int:
     bad_output = output_path_error(dirs={'--out': args.out})
     if bad_output:
         return _error(bad_output)
+    if args.namespace is None:
+        try:
+            namespaces = mission_namespaces(read_info(args.bag))
+        except BagError as err:
+            return _error(str(err))
+        if len(namespaces) > 1:     # a fleet: every UB, and the fleet plots (report_fleet)
+            from .report_fleet import run_fleet
+            return run_fleet(args, namespaces, _error)
     try:
         data = load_mission(args.bag, args.namespace)
     except BagError as err:
