@@ -189,3 +189,27 @@ def test_a_fleet_needs_lockstep_and_the_sim_vehicle():
                                 *domain_args()), capture_output=True, text=True, timeout=60)
     assert done.returncode == 2 and 'lockstep' in done.stderr, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1
+
+
+def test_replans_of_one_ub_keep_the_fleet_time_sharing_and_separation(tmp_path):
+    # A replan threshold below the vehicles' tracking error (about 0.06 m with the
+    # acceleration limit) makes the planner replan single UBs during the mission; each
+    # replan is planned against the other UBs' plans in force.
+    summary = tmp_path / 'summary.json'
+    done = subprocess.run(uavbc('mission', *FLEET, '--speed', 'max', '--param',
+                                'replan.deviation_m=0.02', '--param',
+                                'replan.min_interval_s=3.0', '--summary-json', str(summary),
+                                *domain_args()),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    data = json.loads(summary.read_text())
+    fleet = data['fleet']
+    # (a replan may be refused: a UB found closer than d_min to another at the replan
+    # slot cannot be separated there; the plans in force are then kept)
+    assert sum(ub['replans'] for ub in fleet['ubs']) >= 1, fleet['ubs']
+    # on the final (replanned) plans and schedules
+    assert fleet['max_tau_sum'] <= 1.0 + 1e-9
+    assert fleet['planned_min_separation_m'] >= fleet['min_separation_m'] - 1e-6
+    for ub in fleet['ubs']:
+        assert ub['energy_never_negative'] and ub['min_energy_j'] >= 0.0
+        assert ub['mission_completed']

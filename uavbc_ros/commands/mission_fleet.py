@@ -19,8 +19,9 @@ The summary keeps the single-UB keys (for the fleet: planned, delivered and as-f
 summed over the UBs, the minimum energy over the UBs, the rest of UB 0) and adds
 ``fleet``: ``size``, ``ubs`` (the single-UB summary of each UB, with ``ub`` and
 ``namespace``), the fleet totals, ``min_separation_flown_m`` (closest horizontal distance
-between two UBs' poses at the same ROS time in the mission window), the planned
-``max_tau_sum`` (time sharing: <= 1) and ``lost_ubs``.
+between two UBs' poses at the same ROS time), of the final schedules and plans (after any
+replan) ``max_tau_sum`` (time sharing: <= 1) and ``planned_min_separation_m`` (>= d_min),
+and ``lost_ubs``.
 """
 
 from __future__ import annotations
@@ -438,6 +439,7 @@ class FleetMissionRunner(base.MissionRunner):
             'min_separation_m': float(self.fsc.min_separation_m),
             'min_separation_flown_m': self._closest_flown_m(),
             'max_tau_sum': self._max_tau_sum(),
+            'planned_min_separation_m': self._closest_planned_m(),
             'lost_ubs': sorted(self.lost),
             'ubs': ubs,
         }
@@ -480,6 +482,14 @@ class FleetMissionRunner(base.MissionRunner):
             by = np.interp(t, b[:, 0], b[:, 2])
             best = min(best, float(np.min(np.hypot(a[inside, 1] - bx, a[inside, 2] - by))))
         return best if math.isfinite(best) else None
+
+    def _closest_planned_m(self) -> float | None:
+        """Closest distance of two UBs' final plans in one slot [m] (separation of plans)."""
+        from uavbc_ros.core.fleet.evaluate import separation_m
+        qs = [obs.final_plan_xy() for obs in getattr(self, 'observers', [])]
+        if len(qs) != self.size or any(q is None for q in qs) or len({q.shape for q in qs}) > 1:
+            return None
+        return float(np.min(separation_m(qs)))
 
     def _max_tau_sum(self) -> float | None:
         """Largest sum over the UBs of the final schedules' tau in one slot (<= 1)."""

@@ -12,8 +12,14 @@ are published latched (the QoS of the single-UB planner) in UB k's namespace:
   reports for its UB: plan_subscribers, schedule_subscribers, planned bits, the per-UB
   constraints) and one ``/planner`` for the fleet (time_sharing, separation, demand).
 
-It subscribes to ``ub<k>/pose`` and ``ub<k>/energy_j`` (the deviation of each UB from its
-plan is reported in its status).  Each UB's controller, channel and vehicle nodes run in
+It subscribes to ``ub<k>/pose`` and ``ub<k>/energy_j``.  When UB k deviates from its plan
+by more than ``replan.deviation_m`` (at most once per ``replan.min_interval_s`` of ROS time
+per UB), UB k alone is replanned from ``replan.min_lookahead_slots`` slots ahead against the
+others' fixed plans (core ``replan_ub``: the share the others leave in each slot, the
+separation from their paths), so the time sharing and the separation of the fleet hold on
+the new plans; UB k's new plan and schedule are published with the next plan_id, the
+others' stay as they are.  A replan that fails or is infeasible keeps the plans (counted
+in ``failed_replans`` of UB k's status).  Each UB's controller, channel and vehicle nodes run in
 namespace ``ub<k>`` and see their own ``plan`` and ``schedule`` (``uavbc mission --set
 fleet.size=2``, ``ros2 launch uavbc_ros uavbc.launch.py fleet_size:=2``).
 
@@ -25,6 +31,7 @@ others' (docs/design.md, "Fleets").  For K = 1 the mission runs the single-UB ``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import threading
@@ -47,7 +54,18 @@ from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Config, ConfigError, load_config
 from ..core.evaluate import delivered_bits_per_slot
 from ..core.fleet.planner import FleetResult, plan_fleet
+from ..core.fleet.replan import replan_ub
 from ..core.fleet.scenario import FleetScenario
+from ..core.model import energy_margin_j
+from ..core.planning.planner import SolverOptions
+
+
+#: The single-UB planner's replan parameters (same names and defaults).
+REPLAN_PARAMETERS = (
+    ('replan.deviation_m', 2.0, 'replan a UB deviating more than this from its plan [m]'),
+    ('replan.min_interval_s', 2.0, 'shortest ROS time between two replans of one UB [s]'),
+    ('replan.min_lookahead_slots', 1, 'the replan starts this many slots ahead'),
+)
 
 
 def ub_namespace(k: int) -> str:
@@ -70,6 +88,8 @@ class FleetPlannerNode(Node):
             description='period of /diagnostics [s]', read_only=True))
         self.declare_parameter('mission.start_time_s', 0.0, ParameterDescriptor(
             description='mission start [s ROS time]; 0: the first publication'))
+        for name, default, text in REPLAN_PARAMETERS:
+            self.declare_parameter(name, default, ParameterDescriptor(description=text))
         config_file = self.get_parameter('config_file').value
         base = load_config(config_file) if config_file else None
         declare_config_parameters(self, defaults=base)
@@ -88,6 +108,14 @@ class FleetPlannerNode(Node):
         self._plan_id = -1
         self._deviation_m = [0.0] * self._size
         self._energy_j = [math.nan] * self._size
+        self._pose: list[np.ndarray | None] = [None] * self._size
+        self._last_replan_s = [-math.inf] * self._size
+        self._replans = [0] * self._size
+        self._failed_replans = [0] * self._size
+        self._last_failure = [''] * self._size
+        self._replanning = False
+        self._replanned: tuple | None = None
+        self._stamp_ns = 0
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._pub_plan, self._pub_schedule = [], []
         for k in range(self._size):
@@ -129,27 +157,95 @@ class FleetPlannerNode(Node):
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _publish_ub(self, k: int, plan) -> None:
+        sc = self._cfg.scenario
+        self._stamp_ns = max(int(self.get_clock().now().nanoseconds), self._stamp_ns + 1)
+        self._pub_plan[k].publish(cv.plan_to_path(plan.q_xy_m, sc.altitude_m, self._start_s,
+                                                  sc.slot_s, self._frame_id,
+                                                  stamp_ns=self._stamp_ns))
+        self._pub_schedule[k].publish(cv.schedule_to_msg(cv.Schedule(
+            start_time_s=self._start_s, slot_s=sc.slot_s, plan_id=self._plan_id,
+            tau=np.clip(plan.tau, 0.0, 1.0),
+            eta=np.clip(plan.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=self._stamp_ns,
+            frame_id=self._frame_id)))
+
     def _try_publish(self) -> None:
-        """Publish every UB's plan once the plan is ready and ROS time runs."""
+        """Publish every UB's plan once the plan is ready and ROS time runs; replans."""
         with self._lock:
             result = self._result
+            replanned, self._replanned = self._replanned, None
+        if replanned is not None:
+            self._adopt_replan(*replanned)
         if result is None or self._plan_id >= 0 or self.get_clock().now().nanoseconds <= 0:
             return
         pinned = float(self.get_parameter('mission.start_time_s').value)
         self._start_s = pinned if pinned > 0.0 else self._now_s()
         self._plan_id = 0
-        sc = self._cfg.scenario
-        stamp_ns = int(self.get_clock().now().nanoseconds)
         for k, plan in enumerate(result.plans):
-            self._pub_plan[k].publish(cv.plan_to_path(plan.q_xy_m, sc.altitude_m,
-                                                      self._start_s, sc.slot_s,
-                                                      self._frame_id, stamp_ns=stamp_ns))
-            self._pub_schedule[k].publish(cv.schedule_to_msg(cv.Schedule(
-                start_time_s=self._start_s, slot_s=sc.slot_s, plan_id=self._plan_id,
-                tau=np.clip(plan.tau, 0.0, 1.0),
-                eta=np.clip(plan.eta, 0.0, np.nextafter(1.0, 0.0)), stamp_ns=stamp_ns,
-                frame_id=self._frame_id)))
+            self._publish_ub(k, plan)
         self.get_logger().info('plan {} published for {} UBs'.format(self._plan_id, self._size))
+        self._publish_diagnostics()
+
+    # --- replanning one UB -------------------------------------------------------------
+    def _maybe_replan(self, k: int, t_s: float) -> None:
+        if self._replanning or self._start_s is None or self._result is None:
+            return
+        if self._deviation_m[k] <= float(self.get_parameter('replan.deviation_m').value):
+            return
+        if t_s - self._last_replan_s[k] < float(
+                self.get_parameter('replan.min_interval_s').value):
+            return
+        slot_s = self._cfg.scenario.slot_s
+        current = int(math.floor(max(t_s - self._start_s, 0.0) / slot_s + 1e-9))
+        m = current + max(int(self.get_parameter('replan.min_lookahead_slots').value), 1)
+        if m >= self._cfg.num_slots:
+            return
+        plans = list(self._result.plans)
+        plan, sc = plans[k], self._fsc.ubs[k]
+        planned_now = cv.planned_xy_at(plan.q_xy_m, slot_s, t_s - self._start_s)
+        position = plan.q_xy_m[m] + (self._pose[k] - planned_now)
+        stored = np.concatenate([[sc.initial_energy_j],
+                                 energy_margin_j(sc, plan.q_xy_m, plan.tau)])
+        energy = float(stored[m])
+        if math.isfinite(self._energy_j[k]):
+            energy = self._energy_j[k] + float(stored[m] - stored[min(current,
+                                                                      stored.size - 1)])
+        energy = float(min(max(energy, 0.0), sc.capacity_j))
+        self._replanning = True
+        self._last_replan_s[k] = t_s
+        reason = 'UB {} deviates {:.3g} m from its plan'.format(k, self._deviation_m[k])
+        job = (k, m, position, energy, plans, reason)
+        threading.Thread(target=self._replan_worker, args=job, daemon=True,
+                         name='fleet-replan').start()
+
+    def _replan_worker(self, k: int, m: int, position, energy: float, plans, reason: str
+                       ) -> None:
+        try:
+            out = replan_ub(self._fsc, plans, k, m, position, energy,
+                            SolverOptions.from_config(self._cfg))
+            outcome = (k, out, reason, '')
+        except Exception as err:    # noqa: BLE001 - reported, the plans are kept
+            outcome = (k, None, reason, ' '.join(str(err).split()))
+        with self._lock:
+            self._replanned = outcome
+
+    def _adopt_replan(self, k: int, out, reason: str, error: str) -> None:
+        self._replanning = False
+        if out is None or not out.feasible:
+            self._failed_replans[k] += 1
+            self._last_failure[k] = '{}: {}'.format(reason, error or out.message)
+            self.get_logger().error('replan failed ({}); keeping plan {}'.format(
+                self._last_failure[k], self._plan_id))
+            return
+        with self._lock:
+            self._result = dataclasses.replace(self._result, plans=out.plans)
+        self._plan_id += 1
+        self._replans[k] += 1
+        self._publish_ub(k, out.plans[k])
+        self.get_logger().info('plan {} published for UB {} ({}; from slot {}, max sum tau '
+                               '{:.6g})'.format(self._plan_id, k, reason, out.first_slot,
+                                                float(np.max(np.sum([p.tau for p in out.plans],
+                                                                    axis=0)))))
         self._publish_diagnostics()
 
     # --- inputs ------------------------------------------------------------------------
@@ -158,11 +254,14 @@ class FleetPlannerNode(Node):
         if result is None or start is None:
             return
         t_s = cv.time_from_msg(msg.header.stamp)
-        q = result.plans[k].q_xy_m
-        slot = (t_s - start) / self._cfg.scenario.slot_s
-        n = int(min(max(slot, 0.0), q.shape[0] - 1))
         xy = np.array([msg.pose.position.x, msg.pose.position.y])
-        self._deviation_m[k] = float(np.linalg.norm(xy - q[n]))
+        if not np.all(np.isfinite(xy)):
+            return
+        planned = cv.planned_xy_at(result.plans[k].q_xy_m, self._cfg.scenario.slot_s,
+                                   t_s - start)
+        self._pose[k] = xy
+        self._deviation_m[k] = float(np.linalg.norm(xy - planned))
+        self._maybe_replan(k, t_s)
 
     def _on_energy(self, k: int, msg: Float64Stamped) -> None:
         self._energy_j[k] = float(msg.data)
@@ -173,14 +272,16 @@ class FleetPlannerNode(Node):
         values = {'plan_id': self._plan_id, 'ub': k,
                   'plan_subscribers': self._pub_plan[k].get_subscription_count(),
                   'schedule_subscribers': self._pub_schedule[k].get_subscription_count(),
-                  'deviation_m': self._deviation_m[k], 'replans': 0, 'failed_replans': 0}
+                  'deviation_m': self._deviation_m[k], 'replans': self._replans[k],
+                  'failed_replans': self._failed_replans[k],
+                  'last_failure': self._last_failure[k]}
         result = self._result
         if result is not None:
             plan = result.plans[k]
             values.update({
                 'status': plan.status.value, 'feasible': bool(plan.evaluation.feasible),
                 'planned_bits': float(np.sum(delivered_bits_per_slot(
-                    plan.scenario, plan.q_xy_m, plan.tau, plan.eta)))})
+                    self._fsc.ubs[k], plan.q_xy_m, plan.tau, plan.eta)))})
             for name, check in plan.evaluation.constraints.items():
                 values['constraint.' + name] = constraint_text(check)
         if self._start_s is not None:

@@ -341,6 +341,12 @@ class MissionObserver(Node):
             if plan is not None:
                 self._first_pair = (plan, self._schedules[0])
 
+    def final_plan_xy(self) -> np.ndarray | None:
+        """q_0..q_N of the plan of the latest schedule, shape (N + 1, 2), or None."""
+        with self._lock:
+            plan = self._plan_of(self._schedules[-1]) if self._schedules else None
+            return None if plan is None else np.array(plan.q_xy_m, dtype=float)
+
     def _plan_of(self, sched: cv.Schedule) -> cv.PathPlan | None:
         """Return the plan with the plan stamp of ``sched`` (legacy: the latest plan)."""
         if sched.stamp_ns is None:

@@ -9,7 +9,9 @@ The BCD is the fleet's with one UB: separated trajectory step, then the exact ti
 and eta on the new path, accepted by a line search judged by the true constraints of the
 remaining mission (UB k's own constraints from p and E, the time sharing with the others'
 taus, the separation from their paths), so the plan never gets worse than its warm start.
-Slots before m are copied from the previous plan, as the single-UB replan does.
+Slots before m are copied from the previous plan, as the single-UB replan does; the new
+plan's ``scenario`` is UB k's whole-mission scenario (its arrays are the whole horizon),
+its ``evaluation`` that of the remaining slots.
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ class UbReplan:
     others unchanged); ``evaluation``: the fleet's true constraints on the remaining
     slots m..N (UB ``ub`` judged from its position and energy, the others on their plans);
     ``feasible`` says whether every one of them holds (else keep the previous plans).
-    The others' own verdicts are those of their whole (unchanged) plans.
+    The others' own verdicts are those of their last planning (``plans[j].evaluation``).
     """
 
     plans: list[PlanResult]
@@ -79,11 +81,11 @@ def replan_ub(fsc: FleetScenario, plans: Sequence[PlanResult], ub: int, slot_ind
             used += np.asarray(plans[j].tau[m:], dtype=float)
     share = np.clip(1.0 - used, 0.0, 1.0)
     d_min = fsc.min_separation_m if fsc.size > 1 else 0.0
-    # the others' plans do not change: their own verdicts are those of their whole plans
+    # the others' plans do not change, nor do their own verdicts (those of their last
+    # planning: each plan is judged from the state it was planned from)
     rest = FleetScenario(tuple(sc if j == k else fsc.ubs[j] for j in range(fsc.size)),
                          fsc.min_separation_m)
-    fixed = {j: evaluate_plan(fsc.ubs[j], plans[j].q_xy_m, plans[j].tau, plans[j].eta,
-                              check_demand=False) for j in range(fsc.size) if j != k}
+    fixed = {j: plans[j].evaluation for j in range(fsc.size) if j != k}
 
     def blocks(q: np.ndarray):
         eta = np.full(sc.num_slots + 1, sc.eta_max)
@@ -137,6 +139,6 @@ def replan_ub(fsc: FleetScenario, plans: Sequence[PlanResult], ub: int, slot_ind
                      eta=np.concatenate([prev.eta[:m], eta]),
                      evaluation=ev.ubs[k], history_bits=[ev.ubs[k].objective_bits],
                      iterations=iterations, solve_time_s=0.0, scheme='fleet',
-                     message=message, first_slot=m, scenario=sc)
+                     message=message, first_slot=m, scenario=fsc.ubs[k])
     out = [new if j == k else plans[j] for j in range(fsc.size)]
     return UbReplan(out, k, m, ev, share, iterations, message)
