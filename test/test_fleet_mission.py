@@ -213,3 +213,22 @@ def test_replans_of_one_ub_keep_the_fleet_time_sharing_and_separation(tmp_path):
     for ub in fleet['ubs']:
         assert ub['energy_never_negative'] and ub['min_energy_j'] >= 0.0
         assert ub['mission_completed']
+
+
+def test_an_unseparable_fleet_is_not_flown_exit_3_naming_the_key(tmp_path):
+    # The two UBs swap places at 0.55 m/s in 20 s: no path keeps them 5 m apart.  The
+    # explicit start / end lists reach the nodes through the configuration file.
+    summary = tmp_path / 'summary.json'
+    done = subprocess.run(uavbc('mission', '--set', 'scenario.duration_s=20', '--set',
+                                'fleet.size=2', '--set', 'fleet.start_xy_m=[[0,0],[10,0]]',
+                                '--set', 'fleet.end_xy_m=[[10,0],[0,0]]', '--set',
+                                'fleet.min_separation_m=5', '--set',
+                                'scenario.max_speed_mps=0.55', '--speed', 'max', '--quiet',
+                                '--summary-json', str(summary), *domain_args()),
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 3, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'fleet.min_separation_m' in lines[0], done.stderr
+    data = json.loads(summary.read_text())
+    assert 'fleet.min_separation_m' in data['fleet']['infeasible'] and not data['ok']
+    assert all(info['ok'] for info in data['nodes'].values()), data['nodes']

@@ -44,7 +44,8 @@ or a schedule of another mission start or with a plan_id that goes back) stops t
 every node is stopped, the summary says ``foreign_planner`` and the run fails (exit 1).
 
 Exit status: 0 when every node ran and stopped cleanly, 1 when a node failed (died, exited
-non-zero, or had to be killed) or the mission did not complete, 2 on bad input.
+non-zero, or had to be killed) or the mission did not complete, 2 on bad input, 3 when the
+planner of a fleet (``fleet.size`` > 1, :mod:`.mission_fleet`) found no flyable plan.
 """
 
 from __future__ import annotations
@@ -75,6 +76,8 @@ import yaml
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
+#: A fleet (fleet.size > 1) whose planner found no flyable plan (as ``uavbc plan``).
+EXIT_INFEASIBLE = 3
 #: ROS time at which the runner's /clock starts (0 would mean "no clock yet" to the nodes).
 SIM_START_S = 1.0
 #: Wall time between freezing /clock and sending SIGINT to the nodes [s].
@@ -255,6 +258,8 @@ def run(args: argparse.Namespace) -> int:
         return fail('{}; the summary is in --summary-json {}'.format(
             stdout_error, options.summary_json) if options.summary_json is not None
             else stdout_error + ': the summary is lost', EXIT_FAILED)
+    if (summary.get('fleet') or {}).get('infeasible'):
+        return EXIT_INFEASIBLE      # the fleet planner found no flyable plan
     return EXIT_OK if summary['ok'] else EXIT_FAILED
 
 

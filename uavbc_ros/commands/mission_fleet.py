@@ -108,11 +108,21 @@ class FleetMissionRunner(base.MissionRunner):
         super().__init__(cfg, options)
         self.size = self.fsc.size
         self.lost: dict[int, str] = {}
+        #: the planner's reason when it refused to fly its plan (exit 3)
+        self.infeasible = ''
 
     # --- processes ----------------------------------------------------------------------
     def _write_params(self) -> Path:
         path = super()._write_params()
         data = yaml.safe_load(path.read_text())
+        # the fleet lists are configuration keys only (rcl cannot parse nested lists in a
+        # params file); the fleet planner and the recorder read them from config_file
+        from uavbc_ros.core.config import SCHEMA
+        from uavbc_ros.nodes.ros_params import NOT_ROS_KINDS
+        for section in data.values():
+            params = section.get('ros__parameters', {})
+            for key in [k for k in params if k in SCHEMA and SCHEMA[k].kind in NOT_ROS_KINDS]:
+                del params[key]
         for k, sc in enumerate(self.fsc.ubs):
             data['/{}/vehicle_sim'.format(ub_namespace(k))] = {'ros__parameters': {
                 'scenario.start_xy_m': [float(v) for v in sc.start_xy_m]}}
@@ -339,6 +349,10 @@ class FleetMissionRunner(base.MissionRunner):
             failure = self._dead_or_foreign()
             if failure:
                 return failure
+            diag = self.observers[0].planner_diagnostics()
+            if diag.get('plan_refused') == 'true':
+                self.infeasible = diag.get('_message') or 'fleet plan not flown'
+                return self.infeasible
             up = all(obs.has_schedule() and all(
                 got >= w for got, w in zip(obs.planner_matches(), want))
                 for obs in self.observers)
@@ -441,6 +455,7 @@ class FleetMissionRunner(base.MissionRunner):
             'max_tau_sum': self._max_tau_sum(),
             'planned_min_separation_m': self._closest_planned_m(),
             'lost_ubs': sorted(self.lost),
+            'infeasible': self.infeasible or None,
             'ubs': ubs,
         }
         fleet['gap_bits'] = (fleet['delivered_bits'] - fleet['planned_bits']

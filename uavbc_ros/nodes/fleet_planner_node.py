@@ -48,7 +48,8 @@ from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from . import conversions as cv
 from .node_main import run_node
-from .planner_node import constraint_text, LATCHED_QOS, POSE_QOS, SCALAR_QOS
+from .planner_node import (constraint_text, FLYABLE_CONSTRAINTS, LATCHED_QOS, POSE_QOS,
+                           SCALAR_QOS)
 from .qos import diagnostics_qos, DIAGNOSTICS_TOPIC
 from .ros_params import config_from_node, declare_config_parameters
 from ..core.config import Config, ConfigError, load_config
@@ -104,6 +105,7 @@ class FleetPlannerNode(Node):
         self._lock = threading.Lock()
         self._result: FleetResult | None = None
         self._failure = ''
+        self._refused = False
         self._start_s: float | None = None
         self._plan_id = -1
         self._deviation_m = [0.0] * self._size
@@ -145,6 +147,20 @@ class FleetPlannerNode(Node):
         except Exception as err:    # noqa: BLE001 - reported, the node keeps running
             with self._lock:
                 self._failure = 'fleet plan failed: {}'.format(' '.join(str(err).split()))
+            self.get_logger().error(self._failure)
+            return
+        refused = [name for name, check in result.evaluation.constraints.items()
+                   if name != 'demand' and not check.holds] + [
+            'ub{}.{}'.format(k, name) for k, plan in enumerate(result.plans)
+            for name in FLYABLE_CONSTRAINTS
+            if name in plan.evaluation.constraints
+            and not plan.evaluation.constraints[name].holds]
+        if refused:
+            # not flyable (the demand alone may fail, as for one UB): nothing is published
+            with self._lock:
+                self._failure = 'fleet plan not flown: {}'.format(
+                    result.message or 'constraints {} do not hold'.format(', '.join(refused)))
+                self._refused = True
             self.get_logger().error(self._failure)
             return
         with self._lock:
@@ -269,7 +285,7 @@ class FleetPlannerNode(Node):
     # --- diagnostics -------------------------------------------------------------------
     def ub_values(self, k: int) -> dict:
         """Key/values of UB k's status (the single-UB planner's names)."""
-        values = {'plan_id': self._plan_id, 'ub': k,
+        values = {'plan_id': self._plan_id, 'ub': k, 'plan_refused': self._refused,
                   'plan_subscribers': self._pub_plan[k].get_subscription_count(),
                   'schedule_subscribers': self._pub_schedule[k].get_subscription_count(),
                   'deviation_m': self._deviation_m[k], 'replans': self._replans[k],

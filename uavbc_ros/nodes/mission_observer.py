@@ -252,6 +252,11 @@ class MissionObserver(Node):
             self._foreign = self._foreign or reason
             return self._foreign
 
+    def planner_diagnostics(self) -> dict[str, str]:
+        """Key/values of this namespace's planner status (``_message``: its message)."""
+        with self._lock:
+            return dict(self._planner_diag)
+
     def planner_matches(self) -> tuple[int, int]:
         """Subscriptions matched by the planner's plan and schedule publishers."""
         with self._lock:
