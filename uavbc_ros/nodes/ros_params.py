@@ -255,8 +255,11 @@ def config_to_ros_yaml_dict(cfg: Config, node_pattern: str = '/**',
     """``{node_pattern: {'ros__parameters': {...}}}`` for a ``--params-file`` YAML.
 
     Dotted keys are written flat (``scenario.altitude_m: 10.0``), which rcl accepts; floats
-    stay floats so the DOUBLE parameters get DOUBLE values.
+    stay floats so the DOUBLE parameters get DOUBLE values.  The keys of
+    :data:`NOT_ROS_KINDS` (the fleet lists) are left out: they are no ROS parameters, and
+    rcl cannot parse a list of [x, y] lists in a params file.
     """
-    params = {key: to_ros_value(key, value) for key, value in cfg.flat().items()}
+    params = {key: to_ros_value(key, value) for key, value in cfg.flat().items()
+              if SCHEMA[key].kind not in NOT_ROS_KINDS}
     params.update(extra or {})
     return {node_pattern: {'ros__parameters': params}}
