@@ -62,7 +62,9 @@ def _profile_nodes(context, *args, **kwargs):
     try:
         size = int(size_text)
     except ValueError:
-        raise RuntimeError('fleet_size:={}: must be an integer >= 1'.format(size_text)) from None
+        size = 0
+    if size < 1:
+        raise RuntimeError('fleet_size:={}: must be an integer >= 1'.format(size_text))
     if size > 1:
         return _fleet_nodes(context, profile, size, params_file, sim_time)
     nodes = [Node(package=PACKAGE, executable=exe, name=exe, namespace=namespace,
