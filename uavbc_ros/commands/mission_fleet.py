@@ -46,6 +46,8 @@ import yaml
 FLEET_PLANNER = ('planner', 'uavbc_ros.nodes.fleet_planner_node')
 #: Per-UB nodes: name -> module (started once per UB, in its namespace).
 UB_NODES = {name: module for name, module in base.MISSION_NODES.items() if name != 'planner'}
+#: The lockstep nodes of one UB (the fleet planner does not take part in lockstep).
+UB_LOCKSTEP_NODES = tuple(name for name in base.LOCKSTEP_NODES if name in UB_NODES)
 
 
 def ub_namespace(k: int) -> str:
@@ -242,9 +244,10 @@ class FleetMissionRunner(base.MissionRunner):
         sys.setswitchinterval(5e-4)
         self._acks = FleetAcks(self.observers)
         nodes = {'{}/{}'.format(ub_namespace(k), name)
-                 for k in range(self.size) for name in base.LOCKSTEP_NODES}
+                 for k in range(self.size) for name in UB_LOCKSTEP_NODES}
         trailing = tuple('{}/{}'.format(ub_namespace(k), name)
-                         for k in range(self.size) for name in base.LOCKSTEP_TRAILING)
+                         for k in range(self.size) for name in base.LOCKSTEP_TRAILING
+                         if name in UB_LOCKSTEP_NODES)
         clock = base.LockstepClock(self._acks, nodes, self.options.speed,
                                    self.options.lockstep_timeout_s, self._fatal_dead,
                                    self._death_text, trailing=trailing)
@@ -320,11 +323,11 @@ class FleetMissionRunner(base.MissionRunner):
                     *next(iter(self.lost.items())))
             obs0 = self.observers[0]
             up = (required <= obs0.node_names()
-                  and set(base.LOCKSTEP_NODES) <= obs0.subscriber_nodes('/clock')
+                  and set(UB_LOCKSTEP_NODES) <= obs0.subscriber_nodes('/clock')
                   and all(all(obs.count_publishers(t) >= 1 for t in base.READY_PUBLISHERS)
                           and all(nodes <= obs.subscriber_nodes(t)
                                   for t, nodes in base.READY_SUBSCRIPTIONS.items())
-                          and obs.count_publishers(ACK_TOPIC) >= len(base.LOCKSTEP_NODES)
+                          and obs.count_publishers(ACK_TOPIC) >= len(UB_LOCKSTEP_NODES)
                           and all(base.RECORDER[0] in obs.subscriber_nodes(t)
                                   for t in recorded)
                           for obs in self.observers))
