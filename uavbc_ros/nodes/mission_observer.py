@@ -89,8 +89,10 @@ START_TOL_S = 1e-3
 class MissionObserver(Node):
     """Clock source and passive observer of one mission (module docstring)."""
 
-    def __init__(self, cfg: Config, context: Context, lockstep: bool = False):
-        super().__init__('uavbc_mission', context=context)
+    def __init__(self, cfg: Config, context: Context, lockstep: bool = False,
+                 namespace: str | None = None):
+        # namespace: UB k's ``ub<k>`` in a fleet mission (every topic below is relative)
+        super().__init__('uavbc_mission', context=context, namespace=namespace)
         self.cfg = cfg
         self.lockstep = lockstep
         self._acks: dict[str, float] = {}
@@ -178,6 +180,11 @@ class MissionObserver(Node):
         with self._ack_cond:
             self._ack_cond.wait_for(lambda: not missing(), timeout=timeout_s)
             return missing()
+
+    def pose_log(self) -> np.ndarray:
+        """Every pose received, as rows (stamp [s], x [m], y [m]); shape (P, 3)."""
+        with self._lock:
+            return np.asarray(self._pose_log, dtype=float).reshape(-1, 3)
 
     def delivered_stamp_s(self) -> float:
         """Stamp of the latest ``delivered_bits`` received (-inf before the first)."""
@@ -299,6 +306,11 @@ class MissionObserver(Node):
             self._foreign = self._foreign or reason
             return self._foreign
 
+    def planner_diagnostics(self) -> dict[str, str]:
+        """Key/values of this namespace's planner status (``_message``: its message)."""
+        with self._lock:
+            return dict(self._planner_diag)
+
     def planner_matches(self) -> tuple[int, int]:
         """Subscriptions matched by the planner's plan and schedule publishers."""
         with self._lock:
@@ -389,6 +401,12 @@ class MissionObserver(Node):
             plan = self._plan_of(self._schedules[0])
             if plan is not None:
                 self._first_pair = (plan, self._schedules[0])
+
+    def final_plan_xy(self) -> np.ndarray | None:
+        """q_0..q_N of the plan of the latest schedule, shape (N + 1, 2), or None."""
+        with self._lock:
+            plan = self._plan_of(self._schedules[-1]) if self._schedules else None
+            return None if plan is None else np.array(plan.q_xy_m, dtype=float)
 
     def _plan_of(self, sched: cv.Schedule) -> cv.PathPlan | None:
         """Return the plan with the plan stamp of ``sched`` (legacy: the latest plan)."""
