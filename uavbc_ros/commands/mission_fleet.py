@@ -85,20 +85,30 @@ class FleetAcks:
                         for name, t_s in obs.acks().items()})
         return out
 
-    def wait_acks_until(self, required: dict[str, float], timeout_s: float) -> set[str]:
-        """Wait until each live node has processed its time; the live nodes still missing."""
-        deadline = time.monotonic() + timeout_s
+    def _by_ub(self, times: dict[str, float]) -> dict[int, dict[str, float]]:
+        """Split ``ub<k>/<node>`` -> time into UB k -> node -> time (live UBs only)."""
         groups: dict[int, dict[str, float]] = {}
-        for name, t_s in required.items():
+        for name, t_s in times.items():
             ns, node = name.split('/', 1)
             k = int(ns[2:])
             if k not in self.lost:
                 groups.setdefault(k, {})[node] = t_s
+        return groups
+
+    def wait_acks_until(self, required: dict[str, float], timeout_s: float,
+                        cleared: dict[str, float] | None = None) -> set[str]:
+        """Wait until each live node has processed its time; the live nodes still missing.
+
+        ``cleared`` as in :meth:`MissionObserver.wait_acks_until`, with namespaced names.
+        """
+        deadline = time.monotonic() + timeout_s
+        clears = self._by_ub(cleared or {})
         missing = set()
-        for k, group in groups.items():
+        for k, group in self._by_ub(required).items():
             left = max(deadline - time.monotonic(), 0.0)
             missing |= {'{}/{}'.format(ub_namespace(k), node)
-                        for node in self.observers[k].wait_acks_until(group, left)}
+                        for node in self.observers[k].wait_acks_until(
+                            group, left, clears.get(k))}
         return missing
 
 
