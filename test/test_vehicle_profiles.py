@@ -301,15 +301,20 @@ def _launch_module(monkeypatch):
     return module
 
 
+def _declared(description) -> dict:
+    """Return the launch arguments and their defaults (what `ros2 launch` gives unset)."""
+    return {a.args[0]: a.kwargs['default_value'] for a in description.args[0]
+            if isinstance(a, _Recorded) and a.args and isinstance(a.args[0], str)}
+
+
 @pytest.mark.parametrize('name', VEHICLES)
 def test_launch_file_starts_the_profile_nodes(monkeypatch, name):
     module = _launch_module(monkeypatch)
     description = module.generate_launch_description()
-    declared = {a.args[0]: a.kwargs['default_value'] for a in description.args[0]
-                if isinstance(a, _Recorded) and a.args and isinstance(a.args[0], str)}
+    declared = _declared(description)
     assert declared['vehicle'] == 'sim'
     opaque = next(a for a in description.args[0] if 'function' in a.kwargs)
-    _Config.values = {'vehicle': name}
+    _Config.values = dict(declared, vehicle=name)
     nodes = opaque.kwargs['function'](None)
     profile = get_profile(name)
     by_exe = {n.kwargs['executable']: n.kwargs for n in nodes}
@@ -327,7 +332,7 @@ def test_launch_file_refuses_an_unknown_vehicle(monkeypatch):
     module = _launch_module(monkeypatch)
     description = module.generate_launch_description()
     opaque = next(a for a in description.args[0] if 'function' in a.kwargs)
-    _Config.values = {'vehicle': 'pixhawk'}
+    _Config.values = dict(_declared(description), vehicle='pixhawk')
     with pytest.raises(RuntimeError, match='vehicle:=pixhawk: unknown vehicle profile '
                                            "'pixhawk': allowed are sim, mavros, ardupilot, px4"):
         opaque.kwargs['function'](None)

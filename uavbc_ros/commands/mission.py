@@ -565,12 +565,14 @@ class MissionRunner:
                 node.proc.wait()
 
     # --- the mission --------------------------------------------------------------------
+    # run() is the skeleton of every mission (rclpy context, signals, the observer's spin
+    # thread, the clock, start, flight, orderly stop, summary); a fleet overrides the hooks
+    # below it (commands/mission_fleet.py), so both share one shutdown order.
     def run(self) -> dict[str, Any]:
         """Run the mission; returns the summary dictionary (``ok`` says if it succeeded)."""
         import rclpy
         from rclpy.context import Context
         from rclpy.signals import SignalHandlerOptions
-        from uavbc_ros.nodes.mission_observer import MissionObserver
 
         wall0 = time.monotonic()
         params_file = self._write_params()
@@ -583,25 +585,19 @@ class MissionRunner:
                    signal_handler_options=SignalHandlerOptions.NO)
         previous = {sig: signal.signal(sig, _raise_interrupt)
                     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-        observer = MissionObserver(self.cfg, context, lockstep=self.options.lockstep)
-        executor = _observer_executor(context, self.options.lockstep)
+        lockstep = self._lockstep()
+        observer = self._first_observer(context)
+        executor = _observer_executor(context, lockstep)
         executor.add_node(observer)
         spinning = threading.Event()
         spinning.set()
         spin = threading.Thread(target=_spin, args=(executor, spinning), daemon=True,
                                 name='mission-spin')
         spin.start()
-        if self.options.lockstep:
+        if lockstep:
             # The ack callbacks run on the spin thread: hand the GIL over quickly.
             sys.setswitchinterval(5e-4)
-            # the planner's step may hold a replan, bounded by solver.time_limit_s
-            planner_timeout = float(self.cfg.solver.time_limit_s) + PLANNER_STEP_MARGIN_S
-            clock = LockstepClock(observer, set(LOCKSTEP_NODES), self.options.speed,
-                                  self.options.lockstep_timeout_s, self._dead,
-                                  self._death_text, trailing=LOCKSTEP_TRAILING,
-                                  node_timeouts={LOCKSTEP_PLAN_SOURCE: planner_timeout})
-        else:
-            clock = ClockDriver(observer, self.options.speed, self.options.clock_hz)
+        clock = self._make_clock(observer)
         failure = ''
         self._observer = observer
         self._foreign_checked = -math.inf
@@ -609,52 +605,91 @@ class MissionRunner:
             busy = self._domain_busy(observer)
             if busy:
                 raise MissionError(busy)
-            clock.start()
-            for name, module, extra in vehicle_profiles.mission_processes(
-                    self.options.vehicle, MISSION_NODES):
-                self._start(name, module, params_file, extra)
-            if self.options.bag_dir is not None:
-                self._start(RECORDER[0], RECORDER[1], params_file,
-                            ['-p', 'bag_dir:={}'.format(self.options.bag_dir)])
-            failure = self._wait_ready(observer, clock)
-            if not failure:
-                failure = self._fly(observer, clock)
+            failure = self._start_and_fly(context, executor, params_file, observer, clock)
         except KeyboardInterrupt:
             failure = 'interrupted; the nodes were stopped'
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
             clock.stop()
-            observer.freeze()
+            observers = self._all_observers(observer)
+            for obs in observers:
+                obs.freeze()
             # Sim time is frozen now, so the nodes' timers stop publishing; a quiet moment
             # before SIGINT avoids rclpy's race between shutdown and taking a message.  In
             # lockstep nothing of the simulated nodes is in flight once the last step is
             # reported and its bit count is in.
-            time.sleep(LOCKSTEP_QUIET_S if self.options.lockstep else QUIET_BEFORE_STOP_S)
+            time.sleep(LOCKSTEP_QUIET_S if lockstep else QUIET_BEFORE_STOP_S)
             self._stop_all()
             spinning.clear()
             spin.join(timeout=5.0)
             executor.shutdown()
-            observer.destroy_node()
+            for obs in observers:
+                obs.destroy_node()
             rclpy.try_shutdown(context=context)
-        summary = observer.summary()
+        summary = self._run_summary(observer)
         summary.update(self._node_report(failure))
         summary['wall_time_s'] = time.monotonic() - wall0
         summary['speed'] = 'max' if math.isinf(self.options.speed) else self.options.speed
-        summary['lockstep'] = bool(self.options.lockstep)
-        if self.options.lockstep:
+        summary['lockstep'] = lockstep
+        if lockstep:
             summary.update(clock.flight_stats(wall0))
         summary['domain_id'] = self.options.domain_id
         summary['bag_dir'] = str(self.options.bag_dir) if self.options.bag_dir else None
         self._check_recording(summary)
         summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed']
-                             and not summary['recording_failure'])
+                             and not summary['recording_failure'] and self._run_ok())
         if summary['ok'] and self._own_log_dir:
             shutil.rmtree(self.log_dir, ignore_errors=True)
             summary['log_dir'] = None
         else:
             summary['log_dir'] = str(self.log_dir)
         return summary
+
+    # hooks of run(), one UB (the fleet runner overrides them)
+    def _lockstep(self) -> bool:
+        return bool(self.options.lockstep)
+
+    def _first_observer(self, context):
+        """Return the observer that run() spins first (it also publishes /clock)."""
+        from uavbc_ros.nodes.mission_observer import MissionObserver
+        return MissionObserver(self.cfg, context, lockstep=self.options.lockstep)
+
+    def _all_observers(self, observer) -> list:
+        """Return every observer that run() must freeze and destroy."""
+        return [observer]
+
+    def _make_clock(self, observer):
+        """Return the mission's clock: lockstep steps or the free-running /clock."""
+        if not self.options.lockstep:
+            return ClockDriver(observer, self.options.speed, self.options.clock_hz)
+        # the planner's step may hold a replan, bounded by solver.time_limit_s
+        planner_timeout = float(self.cfg.solver.time_limit_s) + PLANNER_STEP_MARGIN_S
+        return LockstepClock(observer, set(LOCKSTEP_NODES), self.options.speed,
+                             self.options.lockstep_timeout_s, self._dead,
+                             self._death_text, trailing=LOCKSTEP_TRAILING,
+                             node_timeouts={LOCKSTEP_PLAN_SOURCE: planner_timeout})
+
+    def _start_and_fly(self, context, executor, params_file: Path, observer, clock) -> str:
+        """Start the node processes, wait until they are ready, fly; '' or the failure."""
+        clock.start()
+        for name, module, extra in vehicle_profiles.mission_processes(
+                self.options.vehicle, MISSION_NODES):
+            self._start(name, module, params_file, extra)
+        if self.options.bag_dir is not None:
+            self._start(RECORDER[0], RECORDER[1], params_file,
+                        ['-p', 'bag_dir:={}'.format(self.options.bag_dir)])
+        failure = self._wait_ready(observer, clock)
+        if not failure:
+            failure = self._fly(observer, clock)
+        return failure
+
+    def _run_summary(self, observer) -> dict[str, Any]:
+        return observer.summary()
+
+    def _run_ok(self) -> bool:
+        """Return whether the rest of the run is ok (a fleet: no UB lost)."""
+        return True
 
     def _check_recording(self, summary: dict[str, Any]) -> None:
         """With --bag: a recording the recorder reported stopped, or one without metadata.

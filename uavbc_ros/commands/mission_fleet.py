@@ -225,91 +225,49 @@ class FleetMissionRunner(base.MissionRunner):
                         .format(self.options.domain_id, reason))
         return ''
 
-    # --- the mission --------------------------------------------------------------------
-    def run(self) -> dict[str, Any]:
-        """Run the fleet mission; returns the summary (``ok`` says if it succeeded)."""
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.signals import SignalHandlerOptions
-        from uavbc_ros.nodes.mission_observer import MissionObserver
-        import signal
-        import threading
+    # --- the mission: the hooks of base.MissionRunner.run() -----------------------------
+    def _lockstep(self) -> bool:
+        return True
 
-        wall0 = time.monotonic()
-        params_file = self._write_params()
-        context = Context()
-        rclpy.init(context=context, domain_id=self.options.domain_id,
-                   signal_handler_options=SignalHandlerOptions.NO)
-        previous = {sig: signal.signal(sig, base._raise_interrupt)
-                    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
-        first = MissionObserver(self.cfg, context, lockstep=True, namespace=ub_namespace(0))
-        self.observers = [first]
-        executor = base._observer_executor(context, True)
-        executor.add_node(first)
-        spinning = threading.Event()
-        spinning.set()
-        spin = threading.Thread(target=base._spin, args=(executor, spinning), daemon=True,
-                                name='mission-spin')
-        spin.start()
-        sys.setswitchinterval(5e-4)
+    def _first_observer(self, context):
+        """Return UB 0's observer (it publishes /clock); the others join in _start_and_fly."""
+        from uavbc_ros.nodes.mission_observer import MissionObserver
+        self.observers = [MissionObserver(self.cfg, context, lockstep=True,
+                                          namespace=ub_namespace(0))]
+        return self.observers[0]
+
+    def _all_observers(self, observer) -> list:
+        return list(self.observers)
+
+    def _make_clock(self, observer):
+        """Return one lockstep /clock over every UB's acks."""
         self._acks = FleetAcks(self.observers)
         nodes = {'{}/{}'.format(ub_namespace(k), name)
                  for k in range(self.size) for name in UB_LOCKSTEP_NODES}
         trailing = tuple('{}/{}'.format(ub_namespace(k), name)
                          for k in range(self.size) for name in base.LOCKSTEP_TRAILING
                          if name in UB_LOCKSTEP_NODES)
-        clock = base.LockstepClock(self._acks, nodes, self.options.speed,
-                                   self.options.lockstep_timeout_s, self._fatal_dead,
-                                   self._death_text, trailing=trailing)
-        failure = ''
-        self._observer = first
-        self._foreign_checked = -math.inf
-        try:
-            busy = self._domain_busy(first)
-            if busy:
-                raise MissionError(busy)
-            for k in range(1, self.size):
-                obs = MissionObserver(self.cfg, context, lockstep=True,
-                                      namespace=ub_namespace(k))
-                self.observers.append(obs)
-                executor.add_node(obs)
-            self._start_fleet(params_file)
-            failure = self._wait_ready_fleet(clock)
-            if not failure:
-                failure = self._fly_fleet(clock)
-        except KeyboardInterrupt:
-            failure = 'interrupted; the nodes were stopped'
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-            for obs in self.observers:
-                obs.freeze()
-            time.sleep(base.LOCKSTEP_QUIET_S)
-            self._stop_all()
-            spinning.clear()
-            spin.join(timeout=5.0)
-            executor.shutdown()
-            for obs in self.observers:
-                obs.destroy_node()
-            rclpy.try_shutdown(context=context)
-        summary = self._fleet_summary()
-        summary.update(self._node_report(failure))
-        summary['wall_time_s'] = time.monotonic() - wall0
-        summary['speed'] = 'max' if math.isinf(self.options.speed) else self.options.speed
-        summary['lockstep'] = True
-        summary.update(clock.flight_stats(wall0))
-        summary['domain_id'] = self.options.domain_id
-        summary['bag_dir'] = str(self.options.bag_dir) if self.options.bag_dir else None
-        self._check_recording(summary)
-        summary['ok'] = bool(summary['nodes_ok'] and summary['mission_completed']
-                             and not summary['recording_failure'] and not self.lost)
-        if summary['ok'] and self._own_log_dir:
-            import shutil
-            shutil.rmtree(self.log_dir, ignore_errors=True)
-            summary['log_dir'] = None
-        else:
-            summary['log_dir'] = str(self.log_dir)
-        return summary
+        return base.LockstepClock(self._acks, nodes, self.options.speed,
+                                  self.options.lockstep_timeout_s, self._fatal_dead,
+                                  self._death_text, trailing=trailing)
+
+    def _start_and_fly(self, context, executor, params_file: Path, observer, clock) -> str:
+        from uavbc_ros.nodes.mission_observer import MissionObserver
+        for k in range(1, self.size):
+            obs = MissionObserver(self.cfg, context, lockstep=True, namespace=ub_namespace(k))
+            self.observers.append(obs)
+            executor.add_node(obs)
+        self._start_fleet(params_file)
+        failure = self._wait_ready_fleet(clock)
+        if not failure:
+            failure = self._fly_fleet(clock)
+        return failure
+
+    def _run_summary(self, observer) -> dict[str, Any]:
+        return self._fleet_summary()
+
+    def _run_ok(self) -> bool:
+        return not self.lost
 
     def _required_names(self) -> set[str]:
         names = {FLEET_PLANNER[0]} | set(UB_NODES)
