@@ -47,10 +47,10 @@ plan: $(RUNTIME_STAMP)
 	$(BIN)/uavbc plan --out plan.json
 
 test: $(STAMP)
-	PYTHONDONTWRITEBYTECODE=1 $(BIN)/python -m pytest -q --durations=20 test
+	PYTHONDONTWRITEBYTECODE=1 $(BIN)/python -m pytest -q --durations=20 --run-slow test
 
 lint: $(STAMP)
-	$(BIN)/python -m pytest -q -m linter test
+	$(BIN)/python -m pytest -q -m linter --run-slow test
 
 bench: $(STAMP)
 	$(BIN)/uavbc bench

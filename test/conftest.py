@@ -19,3 +19,42 @@ os.environ.setdefault('PYTHONFAULTHANDLER', '1')
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
+
+
+def pytest_addoption(parser):
+    """``--run-slow``: also run the tests marked ``slow`` (``make test`` and the CI do)."""
+    parser.addoption('--run-slow', action='store_true', default=False,
+                     help='also run the tests marked slow (seconds each: subprocesses, '
+                          'full-strength plans, IPOPT, builds, lint); make test does')
+
+
+def _runs_slow(config) -> bool:
+    """Tell whether the slow tier is wanted: --run-slow, a -m naming it, or a node id."""
+    if config.getoption('--run-slow') or 'slow' in (config.getoption('markexpr') or ''):
+        return True
+    return any('::' in str(arg) for arg in config.args)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Deselect the ``slow`` tier unless it is wanted (:func:`_runs_slow`).
+
+    ``pytest -m "not ros"`` is then the unit layer, well under a minute; ``make test``
+    passes ``--run-slow`` and runs every test.  A test named by its node id always runs.
+    """
+    if _runs_slow(config):
+        return
+    slow = [item for item in items if item.get_closest_marker('slow') is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if item.get_closest_marker('slow') is None]
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    """Say how many slow tests were deselected, and how to run them."""
+    if _runs_slow(config):
+        return
+    count = sum(1 for item in terminalreporter.stats.get('deselected', [])
+                if item.get_closest_marker('slow') is not None)
+    if count:
+        terminalreporter.write_line('{} slow tests deselected: --run-slow runs them too '
+                                    '(make test does)'.format(count))

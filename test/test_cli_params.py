@@ -33,6 +33,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from spin_thread import SpinThread
 from uavbc_ros.cli import main as uavbc_main
 from uavbc_ros.core.config import SCHEMA
 from uavbc_ros.nodes import conversions as cv
@@ -200,8 +201,7 @@ class _Ros:
         self.probe = rclpy.create_node('probe', namespace=namespace, context=self.context)
         self.executor.add_node(self.probe)
         self.nodes = [self.probe]
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
+        self._spin = SpinThread(self.executor)
 
     def add(self, node):
         self.executor.add_node(node)
@@ -209,11 +209,10 @@ class _Ros:
         return node
 
     def close(self):
-        self.executor.shutdown()
+        self._spin.stop()
         for node in self.nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
 
 @pytest.fixture

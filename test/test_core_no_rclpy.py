@@ -13,6 +13,7 @@ import sys
 import textwrap
 
 from package_info import REPO_ROOT
+import pytest
 
 CHILD = textwrap.dedent("""
     import importlib
@@ -73,6 +74,7 @@ def test_hook_blocks_rclpy():
     assert 'rclpy' not in report['loaded']
 
 
+@pytest.mark.slow
 def test_every_core_module_imports_without_rclpy():
     """Every module under uavbc_ros/core imports and none touches rclpy or ROS messages."""
     report = _run_child()

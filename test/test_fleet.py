@@ -6,11 +6,11 @@ against the single-UB planner, and bad input via the CLI.
 
 import json
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 
+from uavbc_ros.cli import main as uavbc_main
 from uavbc_ros.core.config import Config, ConfigError
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.fleet import evaluate_fleet, FleetPlanner, FleetScenario, plan_fleet
@@ -141,10 +141,10 @@ def test_fleet_plan_meets_every_true_constraint(size):
     assert result.benchmarks['independent']['objective_bits'] > 0.0
 
 
-def test_fleet_json_per_ub(tmp_path):
+def test_fleet_json_per_ub(tmp_path, capsys):
     """Check that uavbc plan --set fleet.size=2 writes the fleet JSON with one entry per UB."""
     out = tmp_path / 'plan.json'
-    proc = _cli('plan', '--set', 'fleet.size=2', '--set', 'scenario.duration_s=10',
+    proc = _cli(capsys, 'plan', '--set', 'fleet.size=2', '--set', 'scenario.duration_s=10',
                 '--set', 'cache.demand_bits=5e5', '--out', str(out))
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
@@ -156,11 +156,11 @@ def test_fleet_json_per_ub(tmp_path):
     assert set(data['benchmarks']) == {'best_single', 'independent'}
 
 
-def test_k1_json_is_unchanged(tmp_path):
+def test_k1_json_is_unchanged(tmp_path, capsys):
     """The default (K = 1) JSON has exactly today's fields."""
     out = tmp_path / 'plan.json'
-    proc = _cli('plan', '--set', 'scenario.duration_s=10', '--set', 'cache.demand_bits=5e5',
-                '--out', str(out))
+    proc = _cli(capsys, 'plan', '--set', 'scenario.duration_s=10',
+                '--set', 'cache.demand_bits=5e5', '--out', str(out))
     assert proc.returncode == 0, proc.stderr
     data = json.loads(out.read_text())
     cfg = Config.from_flat(SHORT)
@@ -169,9 +169,12 @@ def test_k1_json_is_unchanged(tmp_path):
     assert data['q_xy_m'] == expected['q_xy_m'] and data['tau'] == expected['tau']
 
 
-def _cli(*args):
-    return subprocess.run([sys.executable, '-m', 'uavbc_ros.cli', *args], capture_output=True,
-                          text=True, timeout=600)
+def _cli(capsys, *args):
+    """Run ``uavbc ARGS`` in-process; its exit status and output as a CompletedProcess."""
+    capsys.readouterr()
+    code = uavbc_main(list(args))
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(args, code, out, err)
 
 
 @pytest.mark.parametrize('sets,code,key', [
@@ -184,12 +187,12 @@ def _cli(*args):
       'fleet.min_separation_m=15', 'scenario.duration_s=2', 'scenario.max_speed_mps=10'],
      3, 'fleet.min_separation_m'),
 ])
-def test_bad_fleet_input_exits_with_one_line_naming_the_key(sets, code, key):
+def test_bad_fleet_input_exits_with_one_line_naming_the_key(sets, code, key, capsys):
     """K < 1, wrong list lengths, starts / ends too close, infeasible separation."""
     args = ['plan']
     for item in sets:
         args += ['--set', item]
-    proc = _cli(*args)
+    proc = _cli(capsys, *args)
     assert proc.returncode == code, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and key in lines[0], proc.stderr

@@ -7,7 +7,6 @@ that starts at the vehicle's position (``evaluate_plan``, P1/P2 constraints).
 """
 
 import re
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -18,6 +17,7 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
+from spin_thread import SpinThread
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
@@ -55,8 +55,7 @@ class Ros:
             self.probe.create_subscription(kind, topic, self.got[topic].append, LATCHED_QOS)
         self.probe.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                        self.got['diagnostics'].append, diagnostics_qos())
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
+        self._spin = SpinThread(self.executor)
 
     def add_planner(self, **overrides) -> PlannerNode:
         params = [Parameter(k.replace('__', '.'), value=v) for k, v in overrides.items()]
@@ -67,11 +66,10 @@ class Ros:
         return node
 
     def close(self):
-        self.executor.shutdown()
+        self._spin.stop()
         for node in self.nodes + [self.probe]:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
 
 def wait_for(predicate, timeout_s=60.0, every=None):

@@ -105,6 +105,7 @@ def _imported_top_level_modules(*folders: str) -> dict:
     return found
 
 
+@pytest.mark.slow
 def test_every_imported_ros_package_is_declared_and_installable():
     """Each ROS package the code imports is in package.xml and in requirements.txt.
 

@@ -7,7 +7,6 @@ Wall-clock ROS time (no sim time): the scenario is long enough (60 s) for the te
 
 import math
 import re
-import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -18,6 +17,7 @@ import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
+from spin_thread import SpinThread
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
@@ -43,8 +43,7 @@ class Ros:
         self.probe = rclpy.create_node('probe', namespace=namespace, context=self.context)
         self.executor.add_node(self.probe)
         self.received = {'plan': [], 'schedule': [], 'diagnostics': []}
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
+        self._spin = SpinThread(self.executor)
 
     def add_planner(self, **overrides) -> PlannerNode:
         params = [Parameter(k.replace('__', '.'), value=v) for k, v in overrides.items()]
@@ -63,11 +62,10 @@ class Ros:
                                        self.received['diagnostics'].append, diagnostics_qos())
 
     def close(self):
-        self.executor.shutdown()
+        self._spin.stop()
         for node in self.nodes + [self.probe]:
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
 
 def wait_for(predicate, timeout_s=60.0):
@@ -275,3 +273,27 @@ def test_markers_are_latched_for_a_late_subscriber(ros, planner):
         return any(m.ns == 'ub' and abs(m.pose.position.x - 0.5) < 1e-9
                    for m in got[-1].markers)
     assert wait_for(ub_shown, 15.0), 'the UB marker did not appear'
+
+
+def test_a_destroyed_planner_leaves_the_ros_graph(request):
+    """``destroy_node`` takes the planner out of the graph, replan_action server and all.
+
+    rclpy's ``Node.destroy_node`` leaves waitables alone, and the action server holds the
+    node's handle: the planner stayed discoverable in the process, and a later
+    ``uavbc mission`` refused the domain ("uavbc node(s) planner already running").
+    """
+    namespace = '/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower())
+    watcher = Ros('/graph_watcher')
+    try:
+        def planner_seen():
+            return ('planner', namespace) in watcher.probe.get_node_names_and_namespaces()
+        env = Ros(namespace)
+        try:
+            node = env.add_planner(scenario__duration_s=DURATION_S, resume__wait_s=0.2)
+            assert wait_for(lambda: node.diagnostic_values()['plan_id'] == 0), 'no plan'
+            assert wait_for(planner_seen, 60.0), 'the watcher never discovered the planner'
+        finally:
+            env.close()
+        assert wait_for(lambda: not planner_seen(), 30.0), 'the planner is still in the graph'
+    finally:
+        watcher.close()

@@ -86,6 +86,7 @@ def _doc_blocks() -> list:
     return re.findall(r'^```python\n(.*?)^```', DOC.read_text(), re.M | re.S)
 
 
+@pytest.mark.slow
 def test_doc_examples_run(tmp_path):
     """Every ``python`` block of docs/python_api.md runs, in order, in one interpreter."""
     blocks = _doc_blocks()

@@ -7,13 +7,13 @@ cancelled or preempted, whatever the machine's load.
 """
 
 import re
-import threading
 import time
 
 import pytest
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
+from spin_thread import SpinThread
 
 from uavbc_ros.nodes.planner_node import PlannerNode
 
@@ -47,8 +47,7 @@ class Env:
             self.executor.add_node(node)
         self.client = ActionClient(self.probe, Replan, 'replan_action')
         self.feedback = []
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
-        self._thread.start()
+        self._spin = SpinThread(self.executor)
 
     def send(self, reason: str = ''):
         assert self.client.wait_for_server(timeout_sec=30.0), 'no replan_action server'
@@ -60,12 +59,11 @@ class Env:
         return handle
 
     def close(self):
-        self.executor.shutdown()
+        self._spin.stop()
         self.client.destroy()
         for node in (self.planner, self.probe):
             node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)
 
 
 def wait_for(predicate, timeout_s=60.0):

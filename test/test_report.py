@@ -26,11 +26,16 @@ CLOSE = ('planned_bits', 'energy_mean_j', 'harvest_time_s', 'deviation_max_m',
 @pytest.mark.parametrize('with_positions, layout', [(True, 'legacy'), (False, 'legacy'),
                                                     (True, 'current'), (False, 'current')])
 def test_report_numbers_on_independent_bag(tmp_path, capsys, with_positions, layout):
-    """The same numbers from a bag of the legacy layout and one of the current types."""
+    """The same numbers from a bag of the legacy layout and one of the current types.
+
+    The numbers do not depend on the plots: one case draws them (and checks the files).
+    """
     bag = tmp_path / 'bag'
     expected = write_mission_bag(bag, with_positions=with_positions, layout=layout)
     out = tmp_path / 'out'
-    assert uavbc_main(['report', str(bag), '--out', str(out)]) == 0
+    plots = with_positions and layout == 'current'
+    assert uavbc_main(['report', str(bag), '--out', str(out)]
+                      + ([] if plots else ['--no-plots'])) == 0
     printed = capsys.readouterr().out
     summary = json.loads((out / 'summary.json').read_text())
     for key in EXACT:
@@ -46,6 +51,9 @@ def test_report_numbers_on_independent_bag(tmp_path, capsys, with_positions, lay
     assert '{:,.0f} bit'.format(expected['delivered_bits']) in printed
     assert 'replans' in printed and 'positions: {}'.format(expected['positions_source']) in printed
     for name in ('trajectory.png', 'schedule.png', 'energy.png', 'delivered_bits.png'):
+        if not plots:
+            assert not (out / name).exists(), name
+            continue
         assert (out / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
         assert (out / name).stat().st_size > 10_000, name
 
@@ -65,6 +73,7 @@ def test_report_config_from_command_line_changes_planned_bits(tmp_path):
     assert not (strong / 'trajectory.png').exists()
 
 
+@pytest.mark.slow
 def test_report_runs_without_any_ros_runtime(tmp_path):
     bag = tmp_path / 'bag'
     expected = write_mission_bag(bag)

@@ -26,6 +26,7 @@ import numpy as np
 import pytest
 from scipy import special
 
+from uavbc_ros.cli import main as uavbc_main
 from uavbc_ros.core.config import Config
 from uavbc_ros.core.model import EULER_GAMMA
 from uavbc_ros.reproduction import lemma1
@@ -74,19 +75,11 @@ def _seed_cache(out, points):
         cache.store(gen_reproduce_golden.task_of(point), point['summary'])
 
 
-@pytest.fixture(scope='session')
-def quick_dir(tmp_path_factory, golden):
-    """Directory with the output of ``uavbc reproduce --figure all --quick``.
-
-    The real command runs on its own cache seeded with the stored plans of every point
-    (test/fixtures/reproduce_quick_points.json.gz): it writes every file and checks every
-    claim as it does after a fresh run.  The stored plans are today's plans: the tests
-    ``test_stored_plans_are_todays_plans*`` below replan them.
-    """
-    out = tmp_path_factory.mktemp('reproduce_quick')
+def _quick_reproduction(out, golden, *options):
+    """Run ``uavbc reproduce --figure all --quick`` on a cache seeded with the stored plans."""
     _seed_cache(out, golden['points'])
     proc = _uavbc('reproduce', '--figure', 'all', '--quick', '--out', str(out), '--jobs', '2',
-                  timeout=540)
+                  *options, timeout=540)
     assert proc.returncode == 0, proc.stderr
     assert 'trend claims hold' in proc.stdout
     # every point came from the stored plans: a point they lack means the figures changed,
@@ -94,6 +87,26 @@ def quick_dir(tmp_path_factory, golden):
     assert '(0 plans computed, {} cached)'.format(len(golden['points'])) in proc.stdout, \
         proc.stdout
     return out
+
+
+@pytest.fixture(scope='session')
+def quick_dir(tmp_path_factory, golden):
+    """Directory with the output of ``uavbc reproduce --figure all --quick --no-plots``.
+
+    The real command runs on its own cache seeded with the stored plans of every point
+    (test/fixtures/reproduce_quick_points.json.gz): it writes every file but the PNGs and
+    checks every claim as it does after a fresh run.  The stored plans are today's plans:
+    the tests ``test_stored_plans_are_todays_plans*`` below replan them.
+    """
+    out = _quick_reproduction(tmp_path_factory.mktemp('reproduce_quick'), golden, '--no-plots')
+    assert not list(out.glob('*.png')), '--no-plots wrote PNG files'
+    return out
+
+
+@pytest.fixture(scope='session')
+def quick_plots_dir(tmp_path_factory, golden):
+    """Return the directory of the same run with its PNGs (drawing them is the slow part)."""
+    return _quick_reproduction(tmp_path_factory.mktemp('reproduce_quick_plots'), golden)
 
 
 def _replan(points):
@@ -163,15 +176,16 @@ def test_sweep_csv_columns_are_exactly_the_scheme_names(quick_dir, number):
     assert list(x) == list(SWEEP_FIGURES[number].quick_values)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('number', [2, 3, 4, 5, 6, 7, 8])
-def test_png_files_are_images_with_the_paper_layout(quick_dir, number):
+def test_png_files_are_images_with_the_paper_layout(quick_plots_dir, number):
     """Every figure is a PNG; Figs 3-8 have the two EH models side by side (wider than tall).
 
     Figs 4-8 add a row of relative-gain panels below the absolute values.
     """
     from matplotlib import image
 
-    path = quick_dir / 'fig{}.png'.format(number)
+    path = quick_plots_dir / 'fig{}.png'.format(number)
     assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     pixels = image.imread(str(path))
     height, width = pixels.shape[:2]
@@ -589,14 +603,19 @@ def test_workers_die_with_a_killed_parent_and_ctrl_c_stops_the_pool(tmp_path):
     (['--set', 'radio.path_loss_exponent=9'], 'radio.path_loss_exponent'),
     (['--jobs', '0'], '--jobs'),
 ])
-def test_bad_input_is_a_one_line_usage_error(tmp_path, args, word):
-    """Exit 2 with one line naming the bad option, never a traceback."""
-    proc = _uavbc('reproduce', '--out', str(tmp_path), *args, timeout=60)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and word in lines[0] and 'Traceback' not in proc.stderr
+def test_bad_input_is_a_one_line_usage_error(tmp_path, args, word, capsys):
+    """Exit 2 with one line naming the bad option, never a traceback (run in-process).
+
+    The installed command's shell path (no traceback) is tested in test_reliability_cli.
+    """
+    assert uavbc_main(['reproduce', '--out', str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and word in lines[0] and 'Traceback' not in err
+    assert not list(tmp_path.iterdir()), 'bad input wrote output'
 
 
+@pytest.mark.slow
 def test_core_reproduction_imports_without_rclpy():
     """The reproduction package is numerical-core code: importing it loads no rclpy."""
     code = ('import sys; import uavbc_ros.reproduction.reproduce; '

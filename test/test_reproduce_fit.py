@@ -8,13 +8,11 @@ alpha (a short 10 s horizon, so each of its plans takes a fraction of a second).
 import dataclasses
 import json
 import math
-import os
 from pathlib import Path
-import subprocess
 
-from conftest import VENV_BIN
 import pytest
 
+from uavbc_ros.cli import main as uavbc_main
 from uavbc_ros.core.config import Config
 from uavbc_ros.reproduction import fit as ft
 from uavbc_ros.reproduction.figures import (assumption_values, FIG6, FIG7, FITTED,
@@ -138,15 +136,14 @@ def test_fit_is_a_named_target_outside_all():
     assert parse_selection('7,fit') == ['7', 'fit']
 
 
-def test_cli_warns_about_an_overridden_set_and_reports_every_value(tmp_path):
+def test_cli_warns_about_an_overridden_set_and_reports_every_value(tmp_path, capsys):
     """``--figure 2`` plans nothing: the warning names the key, the report lists values."""
     out = tmp_path / 'out'
-    proc = subprocess.run(
-        [str(VENV_BIN / 'uavbc'), 'reproduce', '--figure', '2', '--out', str(out),
-         '--set', 'harvest.efficiency=0.9', '--set', 'radio.bandwidth_hz=2e6',
-         '--no-progress'], capture_output=True, text=True, timeout=120, env=dict(os.environ))
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.strip().splitlines() == [
+    assert uavbc_main(['reproduce', '--figure', '2', '--out', str(out),
+                       '--set', 'harvest.efficiency=0.9', '--set', 'radio.bandwidth_hz=2e6',
+                       '--no-progress']) == 0
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [
         'uavbc reproduce: warning: --set harvest.efficiency = 0.9 is overridden by fig2 '
         '(caption: 0.7)']
     report = (out / 'report.md').read_text()

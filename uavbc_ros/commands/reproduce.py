@@ -46,6 +46,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--no-cache', action='store_true',
                         help='recompute every plan (the cache is neither read nor written)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
+    parser.add_argument('--no-plots', action='store_true',
+                        help='write the CSV files, claims and report but no PNG files')
     parser.add_argument('--seed', type=int, default=0, help='seed of the Lemma 1 Monte Carlo')
 
 
@@ -70,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         rep = run_reproduction(selection, args.out, base, quick=args.quick, jobs=jobs,
                                progress=not args.no_progress, use_cache=not args.no_cache,
                                seed=args.seed, assumptions=args.assumptions,
-                               user_keys=user_keys)
+                               user_keys=user_keys, plots=not args.no_plots)
     except OSError as err:
         print('uavbc reproduce: cannot write to {}: {}'.format(args.out, err),
               file=sys.stderr)

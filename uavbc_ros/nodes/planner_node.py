@@ -497,6 +497,11 @@ class PlannerNode(Node):
         self._planner.shutdown()      # a running solve stops at its next BCD iteration
         if worker is not None and worker is not threading.current_thread():
             worker.join(timeout=WORKER_JOIN_S)
+        # rclpy's Node.destroy_node leaves waitables alone, and the action server holds
+        # the node's handle: without this the node stays in the ROS graph of the process
+        if self._replan_action is not None:
+            self._replan_action.destroy()
+            self._replan_action = None
         super().destroy_node()
 
     def _on_kick(self) -> None:

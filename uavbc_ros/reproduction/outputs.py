@@ -73,13 +73,16 @@ def harvest_curves(fig: HarvestFigure, base: Config) -> tuple[np.ndarray, np.nda
     return p_in_w, energies[0], energies[1]
 
 
-def write_fig2(fig: HarvestFigure, base: Config, out_dir: Path) -> list[Path]:
-    """``fig2.csv`` and ``fig2.png``: harvested energy versus input power."""
+def write_fig2(fig: HarvestFigure, base: Config, out_dir: Path,
+               plots: bool = True) -> list[Path]:
+    """``fig2.csv`` and (``plots``) ``fig2.png``: harvested energy versus input power."""
     p_in_w, linear_j, nonlinear_j = harvest_curves(fig, base)
     csv_path = out_dir / 'fig2.csv'
     write_csv(csv_path, ('input_power_mW', 'linear_mJ', 'nonlinear_mJ'),
               [[_shown(p * 1e3), _fmt(a * 1e3), _fmt(b * 1e3)]
                for p, a, b in zip(p_in_w, linear_j, nonlinear_j)])
+    if not plots:
+        return [csv_path]
     figure = Figure(figsize=(7.0, 4.2))
     ax = figure.subplots()
     ax.plot(p_in_w * 1e3, linear_j * 1e3, 'r-', marker='o', markevery=10,
@@ -99,9 +102,9 @@ def write_fig2(fig: HarvestFigure, base: Config, out_dir: Path) -> list[Path]:
 
 # --- Fig 3 -------------------------------------------------------------------------------
 def write_fig3(fig: TrajectoryFigure, base: Config,
-               summaries: dict[tuple[float, str], dict[str, Any]], out_dir: Path
-               ) -> list[Path]:
-    """``fig3.csv`` (trajectories), ``fig3_status.csv`` and ``fig3.png``."""
+               summaries: dict[tuple[float, str], dict[str, Any]], out_dir: Path,
+               plots: bool = True) -> list[Path]:
+    """``fig3.csv`` (trajectories), ``fig3_status.csv`` and (``plots``) ``fig3.png``."""
     rows, status_rows = [], []
     for duration_s in fig.durations_s:
         status_rows.append([_shown(duration_s)] + [summaries[duration_s, c]['status']
@@ -116,6 +119,8 @@ def write_fig3(fig: TrajectoryFigure, base: Config,
     paths = [out_dir / 'fig3.csv', out_dir / 'fig3_status.csv', out_dir / 'fig3.png']
     write_csv(paths[0], ('T_s', 'scheme', 'n', 't_s', 'x_m', 'y_m', 'tau', 'eta'), rows)
     write_csv(paths[1], ('T_s',) + tuple(fig.columns), status_rows)
+    if not plots:
+        return paths[:2]
     cfg = base.updated(fig.fixed)
     slot_s = fig.fixed['scenario.slot_s']
     source, dest = cfg.scenario.source_xy_m, cfg.scenario.destination_xy_m
@@ -178,9 +183,9 @@ def hover_spots(q_xy_m: np.ndarray, radius_m: float = 0.05, min_slots: int = 3,
 
 # --- Figs 4-8 ----------------------------------------------------------------------------
 def write_sweep(fig: SweepFigure, values: Sequence[float],
-                summaries: dict[tuple[float, str], dict[str, Any]], out_dir: Path
-                ) -> list[Path]:
-    """``figN.csv``, ``figN_delivered.csv``, ``figN_status.csv`` and ``figN.png``."""
+                summaries: dict[tuple[float, str], dict[str, Any]], out_dir: Path,
+                plots: bool = True) -> list[Path]:
+    """``figN.csv``, ``figN_delivered.csv``, ``figN_status.csv`` and (``plots``) ``figN.png``."""
     header = (fig.sweep_name,) + tuple(c + MBIT_SUFFIX for c in fig.columns)
     served, delivered, status = [], [], []
     for value in values:
@@ -193,6 +198,8 @@ def write_sweep(fig: SweepFigure, values: Sequence[float],
     write_csv(paths[0], header, served)
     write_csv(paths[1], header, delivered)
     write_csv(paths[2], (fig.sweep_name,) + tuple(fig.columns), status)
+    if not plots:
+        return paths[:3]
     figure = Figure(figsize=(12.0, 7.2))
     axes = figure.subplots(2, 2, sharex=True, gridspec_kw={'height_ratios': (2.0, 1.0)})
     x = np.asarray(values, dtype=float)

@@ -206,13 +206,14 @@ def _fig3_tasks(base: Config) -> dict[tuple[float, str], PointTask]:
 def run_reproduction(selection: Sequence[str], out_dir: Path, base: Config, quick: bool,
                      jobs: int, progress: bool = True, use_cache: bool = True,
                      seed: int = 0, assumptions: str = 'fitted',
-                     user_keys: Mapping[str, str] | None = None) -> Reproduction:
+                     user_keys: Mapping[str, str] | None = None,
+                     plots: bool = True) -> Reproduction:
     """Plan, write and check every target of ``selection`` (see :func:`parse_selection`).
 
     ``assumptions`` picks the unstated inputs (:data:`.figures.ASSUMPTION_SETS`);
     ``user_keys`` maps the keys given by ``--set``/``--config`` to their origin: they win
     over the assumption set, and the figures' own values win over them (with a warning in
-    ``Reproduction.warnings``).
+    ``Reproduction.warnings``).  ``plots=False`` writes every file but the PNGs.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -243,18 +244,18 @@ def run_reproduction(selection: Sequence[str], out_dir: Path, base: Config, quic
             rep.values[target] = figure_values(target, base, bases[int(target)], quick,
                                                user_keys, assumptions)
     if '2' in selection:
-        rep.paths += write_fig2(FIG2, bases[2], out_dir)
+        rep.paths += write_fig2(FIG2, bases[2], out_dir, plots)
         rep.claims.append(_fig2_claim(bases[2]))
     if '3' in selection:
         summaries = {k: done[t] for k, t in groups['3'].items()}
-        rep.paths += write_fig3(FIG3, bases[3], summaries, out_dir)
+        rep.paths += write_fig3(FIG3, bases[3], summaries, out_dir, plots)
         rep.claims += _fig3_claims(bases[3], summaries)
     for number, fig in SWEEP_FIGURES.items():
         if str(number) not in selection:
             continue
         values = fig.sweep_values(quick)
         summaries = {k: done[t] for k, t in groups[str(number)].items()}
-        rep.paths += write_sweep(fig, values, summaries, out_dir)
+        rep.paths += write_sweep(fig, values, summaries, out_dir, plots)
         table = {c: [summaries[v, c]['served_bits'] / 1e6 for v in values]
                  for c in fig.columns}
         rep.claims += _sweep_claims(fig, bases[number], values, table)
