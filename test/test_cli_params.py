@@ -26,14 +26,13 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
+from inprocess_ros import InProcessRos
 import pytest
 from rcl_interfaces.msg import Log, Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from spin_thread import SpinThread
 from uavbc_ros.cli import main as uavbc_main
 from uavbc_ros.core.config import SCHEMA
 from uavbc_ros.nodes import conversions as cv
@@ -190,29 +189,7 @@ def test_wrong_type_at_start_is_one_line(module, override, text, tmp_path):
     assert _one_line(stderr) == text
 
 
-class _Ros:
-    """Private context, a MultiThreadedExecutor on a thread, a probe node."""
-
-    def __init__(self, namespace):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.namespace = namespace
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
-        self.probe = rclpy.create_node('probe', namespace=namespace, context=self.context)
-        self.executor.add_node(self.probe)
-        self.nodes = [self.probe]
-        self._spin = SpinThread(self.executor)
-
-    def add(self, node):
-        self.executor.add_node(node)
-        self.nodes.append(node)
-        return node
-
-    def close(self):
-        self._spin.stop()
-        for node in self.nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
+_Ros = InProcessRos
 
 
 @pytest.fixture

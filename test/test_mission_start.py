@@ -11,13 +11,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
+from inprocess_ros import InProcessRos
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.parameter import Parameter
-from spin_thread import SpinThread
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Float64Stamped
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
@@ -26,7 +23,7 @@ from uavbc_ros.core.config import Config
 from uavbc_ros.core.evaluate import evaluate_plan
 from uavbc_ros.core.model import Scenario
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS, SCALAR_QOS
+from uavbc_ros.nodes.planner_node import LATCHED_QOS, POSE_QOS, SCALAR_QOS
 from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC
 
 pytestmark = pytest.mark.ros
@@ -38,38 +35,18 @@ HELD_XY_M = np.array([0.0, 18.0])  # 8 m from q_I
 LEAD_S = 3.0
 
 
-class Ros:
-    """Private context, spinning MultiThreadedExecutor, probe node (one namespace per test)."""
+class Ros(InProcessRos):
+    """In-process ROS (inprocess_ros) recording plan, schedule, preview and diagnostics."""
 
     def __init__(self, namespace: str):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.namespace = namespace
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
-        self.probe = rclpy.create_node('probe', namespace=namespace, context=self.context)
-        self.executor.add_node(self.probe)
-        self.nodes = []
+        """Start the context and its probe, subscribed to the planner's topics."""
+        super().__init__(namespace)
         self.got = {'plan': [], 'schedule': [], 'plan/preview': [], 'diagnostics': []}
         for topic, kind in (('plan', Path), ('schedule', ScheduleMsg),
                             ('plan/preview', Path)):
             self.probe.create_subscription(kind, topic, self.got[topic].append, LATCHED_QOS)
         self.probe.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                        self.got['diagnostics'].append, diagnostics_qos())
-        self._spin = SpinThread(self.executor)
-
-    def add_planner(self, **overrides) -> PlannerNode:
-        params = [Parameter(k.replace('__', '.'), value=v) for k, v in overrides.items()]
-        node = PlannerNode(context=self.context, parameter_overrides=params,
-                           namespace=self.namespace)
-        self.executor.add_node(node)
-        self.nodes.append(node)
-        return node
-
-    def close(self):
-        self._spin.stop()
-        for node in self.nodes + [self.probe]:
-            node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def wait_for(predicate, timeout_s=60.0, every=None):

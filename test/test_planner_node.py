@@ -11,18 +11,16 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from inprocess_ros import InProcessRos
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
-import rclpy
-from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
-from spin_thread import SpinThread
 from std_srvs.srv import Trigger
 from uavbc_interfaces.msg import Schedule as ScheduleMsg
 
 from uavbc_ros.nodes import conversions as cv
-from uavbc_ros.nodes.planner_node import LATCHED_QOS, PlannerNode, POSE_QOS
+from uavbc_ros.nodes.planner_node import LATCHED_QOS, POSE_QOS
 from uavbc_ros.nodes.qos import diagnostics_qos, DIAGNOSTICS_TOPIC
 
 pytestmark = pytest.mark.ros
@@ -31,27 +29,13 @@ DURATION_S = 60.0
 SLOT_S = 0.5
 
 
-class Ros:
-    """A private context with a spinning MultiThreadedExecutor and a probe node."""
+class Ros(InProcessRos):
+    """In-process ROS (inprocess_ros) with the planner's latched topics recorded."""
 
     def __init__(self, namespace: str):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.namespace = namespace
-        self.nodes = []
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
-        self.probe = rclpy.create_node('probe', namespace=namespace, context=self.context)
-        self.executor.add_node(self.probe)
+        """Start the context and its probe; nothing is subscribed yet (:meth:`subscribe`)."""
+        super().__init__(namespace)
         self.received = {'plan': [], 'schedule': [], 'diagnostics': []}
-        self._spin = SpinThread(self.executor)
-
-    def add_planner(self, **overrides) -> PlannerNode:
-        params = [Parameter(k.replace('__', '.'), value=v) for k, v in overrides.items()]
-        node = PlannerNode(context=self.context, parameter_overrides=params,
-                           namespace=self.namespace)
-        self.executor.add_node(node)
-        self.nodes.append(node)
-        return node
 
     def subscribe(self):
         """Late-joining subscriptions to the planner's latched topics."""
@@ -60,12 +44,6 @@ class Ros:
                                        self.received['schedule'].append, LATCHED_QOS)
         self.probe.create_subscription(DiagnosticArray, DIAGNOSTICS_TOPIC,
                                        self.received['diagnostics'].append, diagnostics_qos())
-
-    def close(self):
-        self._spin.stop()
-        for node in self.nodes + [self.probe]:
-            node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def wait_for(predicate, timeout_s=60.0):

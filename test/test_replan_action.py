@@ -9,13 +9,9 @@ cancelled or preempted, whatever the machine's load.
 import re
 import time
 
+from inprocess_ros import InProcessRos
 import pytest
-import rclpy
-from rclpy.executors import MultiThreadedExecutor
-from rclpy.parameter import Parameter
-from spin_thread import SpinThread
 
-from uavbc_ros.nodes.planner_node import PlannerNode
 
 try:
     from rclpy.action import ActionClient
@@ -32,22 +28,15 @@ STATUS_CANCELED = 5
 STATUS_ABORTED = 6
 
 
-class Env:
-    """A private context: the planner and a client node spun by a MultiThreadedExecutor."""
+class Env(InProcessRos):
+    """In-process ROS (inprocess_ros): the planner and the probe's replan_action client."""
 
     def __init__(self, namespace: str, **overrides):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        params = [Parameter(k.replace('__', '.'), value=v) for k, v in overrides.items()]
-        self.planner = PlannerNode(context=self.context, parameter_overrides=params,
-                                   namespace=namespace)
-        self.probe = rclpy.create_node('probe', namespace=namespace, context=self.context)
-        self.executor = MultiThreadedExecutor(num_threads=4, context=self.context)
-        for node in (self.planner, self.probe):
-            self.executor.add_node(node)
-        self.client = ActionClient(self.probe, Replan, 'replan_action')
+        """Start the planner with parameter ``overrides`` and the client."""
+        super().__init__(namespace)
+        self.planner = self.add_planner(**overrides)
+        self.client = self.own(ActionClient(self.probe, Replan, 'replan_action'))
         self.feedback = []
-        self._spin = SpinThread(self.executor)
 
     def send(self, reason: str = ''):
         assert self.client.wait_for_server(timeout_sec=30.0), 'no replan_action server'
@@ -57,13 +46,6 @@ class Env:
         handle = future.result()
         assert handle.accepted
         return handle
-
-    def close(self):
-        self._spin.stop()
-        self.client.destroy()
-        for node in (self.planner, self.probe):
-            node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
 
 
 def wait_for(predicate, timeout_s=60.0):

@@ -87,7 +87,19 @@ def run(args: argparse.Namespace) -> int:
         return fail('solver failure: {}'.format(err), EXIT_FAILED)
     except ConfigError as err:       # a solver.time_limit_s that cannot be held at this N
         return fail(err, EXIT_USAGE)
-    print('\n'.join(summary_lines(result, cfg)))
+    return _report(result, cfg, out, summary_lines(result, cfg), solver_warnings,
+                   solver_error=result.status == PlanStatus.SOLVER_ERROR)
+
+
+def _report(result, cfg, out: Path | None, lines: list[str], solver_warnings,
+            solver_error: bool = False) -> int:
+    """Print the summary and the warnings, write the JSON to ``out``; the exit status.
+
+    One line on stderr, after the JSON is written: EXIT_FAILED for ``solver_error``,
+    EXIT_INFEASIBLE for a plan that violates a true constraint; EXIT_USAGE when ``out``
+    cannot be written.
+    """
+    print('\n'.join(lines))
     for line in solver_warnings:
         print('  warning         ' + line)
     if out is not None:
@@ -99,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         except OSError as err:
             return fail('--out: cannot write {}: {}'.format(out, err.strerror), EXIT_USAGE)
         print('  plan written to {}'.format(out))
-    if result.status == PlanStatus.SOLVER_ERROR:
+    if solver_error:
         return fail('solver failure: ' + result.message, EXIT_FAILED)
     if not result.feasible:
         msg = result.message if 'infeasible' in result.message else \
@@ -155,21 +167,4 @@ def run_fleet(args: argparse.Namespace, cfg, out: Path | None) -> int:
         return fail('solver failure: {}'.format(err), EXIT_FAILED)
     except ConfigError as err:
         return fail(err, EXIT_USAGE)
-    print('\n'.join(fleet_summary_lines(result, cfg)))
-    for line in solver_warnings:
-        print('  warning         ' + line)
-    if out is not None:
-        data = result.to_json_dict()
-        data['config'] = cfg.nested()
-        data['warnings'] = list(solver_warnings)
-        try:
-            out.write_text(json.dumps(data, indent=1) + '\n')
-        except OSError as err:
-            return fail('--out: cannot write {}: {}'.format(out, err.strerror), EXIT_USAGE)
-        print('  plan written to {}'.format(out))
-    if not result.feasible:
-        msg = result.message if 'infeasible' in result.message else \
-            'infeasible: ' + result.message
-        print('uavbc: ' + msg, file=sys.stderr)
-        return EXIT_INFEASIBLE
-    return EXIT_OK
+    return _report(result, cfg, out, fleet_summary_lines(result, cfg), solver_warnings)

@@ -117,12 +117,13 @@ def tau_greedy(prob: TauProblem, compiled: bool = True) -> np.ndarray:
     return np.clip(tau, 0.0, 1.0)
 
 
-def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
-    """Optimum of P1^tau by the HiGHS LP solver (independent of the greedy).
+def _energy_rows(prob: TauProblem, extra_columns: int = 0):
+    """Energy causality (P1t:d) as LP rows over [tau (N+1), s (N+1), ``extra_columns``].
 
-    Variables [tau (N+1), s (N+1)] with energy states s_n = s_{n-1} + e_n - (e_n + c) tau_n,
-    s_{-1} = E_0, s >= 0 (sparse, two nonzeros per row).  Scaled to microjoules and megabits
-    (docs/model.md D8).
+    s_n - s_{n-1} + w_n tau_n = e_n with s_{-1} = E_0 (sparse, two nonzeros per row), in
+    units of the largest per-slot harvest + circuit energy; bits are in units of
+    ``b_scale``, the largest bits per unit tau (docs/model.md D8).  Returns
+    ``(b_scale, a_eq, b_eq)``.
     """
     from scipy import sparse    # here: most plans never solve an LP, and scipy is slow to load
 
@@ -132,25 +133,48 @@ def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
     b_scale = max(float(np.max(np.abs(r))), 1e-30)
     e = prob.harvest_j / e_scale
     w = (prob.harvest_j + prob.circuit_j) / e_scale
-    cost = np.concatenate([-r / b_scale, np.zeros(n1)])
-    # s_n - s_{n-1} + w_n tau_n = e_n   (s_{-1} = E_0)
     eye = sparse.identity(n1, format='csr')
     shift = sparse.eye(n1, k=-1, format='csr')
-    a_eq = sparse.hstack([sparse.diags(w), eye - shift], format='csr')
+    blocks = [sparse.diags(w), eye - shift]
+    if extra_columns:
+        blocks.append(sparse.csr_matrix((n1, extra_columns)))
+    a_eq = sparse.hstack(blocks, format='csr')
     b_eq = e.copy()
     b_eq[0] += prob.initial_j / e_scale
+    return b_scale, a_eq, b_eq
+
+
+def _solve_lp(what: str, cost, a_ub, b_ub, a_eq, b_eq, bounds) -> np.ndarray:
+    """Solve one tau LP with HiGHS; SubproblemError naming ``what`` when it fails."""
+    from scipy.optimize import linprog  # here, as scipy.sparse in _energy_rows
+
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
+                  bounds=bounds, method='highs')
+    if res.status != 0:
+        raise SubproblemError('{} (HiGHS) failed: {}'.format(what, res.message))
+    return res.x
+
+
+def tau_lp(prob: TauProblem, include_caching: bool = True) -> np.ndarray:
+    """Optimum of P1^tau by the HiGHS LP solver (independent of the greedy).
+
+    Variables [tau (N+1), s (N+1)] with the energy states of :func:`_energy_rows`,
+    s >= 0; scaled to microjoules and megabits (docs/model.md D8).
+    """
+    from scipy import sparse
+
+    r = np.asarray(prob.bits_per_tau, dtype=float)
+    n1 = r.size
+    b_scale, a_eq, b_eq = _energy_rows(prob)
+    cost = np.concatenate([-r / b_scale, np.zeros(n1)])
     a_ub = b_ub = None
     if include_caching:
         a_ub = sparse.csr_matrix(np.concatenate(
             [(r - prob.uplink_bits_per_tau) / b_scale, np.zeros(n1)])[None, :])
         b_ub = np.array([prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1
-    from scipy.optimize import linprog  # here, as scipy.sparse
-    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
-                  bounds=bounds, method='highs')
-    if res.status != 0:
-        raise SubproblemError('tau LP (HiGHS) failed: ' + str(res.message))
-    return np.clip(res.x[:n1], 0.0, 1.0)
+    x = _solve_lp('tau LP', cost, a_ub, b_ub, a_eq, b_eq, bounds)
+    return np.clip(x[:n1], 0.0, 1.0)
 
 
 def tau_lp_capped(prob: TauProblem) -> np.ndarray:
@@ -167,33 +191,20 @@ def tau_lp_capped(prob: TauProblem) -> np.ndarray:
     at fixed eta_max and then capping eta would waste the uplink: a lower eta lets more slots
     backscatter within the same cache budget.
     """
-    from scipy import sparse    # here, as in tau_lp
+    from scipy import sparse
 
     r = np.asarray(prob.bits_per_tau, dtype=float)
     u = np.asarray(prob.uplink_bits_per_tau, dtype=float)
     n1 = r.size
-    e_scale = max(float(np.max(prob.harvest_j + prob.circuit_j)), 1e-30)
-    b_scale = max(float(np.max(np.abs(r))), 1e-30)
-    e = prob.harvest_j / e_scale
-    w = (prob.harvest_j + prob.circuit_j) / e_scale
+    b_scale, a_eq, b_eq = _energy_rows(prob, extra_columns=1)
     cost = np.concatenate([np.zeros(2 * n1), [-1.0]])
-    eye = sparse.identity(n1, format='csr')
-    shift = sparse.eye(n1, k=-1, format='csr')
-    a_eq = sparse.hstack([sparse.diags(w), eye - shift,
-                          sparse.csr_matrix((n1, 1))], format='csr')
-    b_eq = e.copy()
-    b_eq[0] += prob.initial_j / e_scale
     a_ub = sparse.csr_matrix(np.vstack([
         np.concatenate([-r / b_scale, np.zeros(n1), [1.0]]),
         np.concatenate([-u / b_scale, np.zeros(n1), [1.0]])]))
     b_ub = np.array([0.0, prob.cached_bits / b_scale])
     bounds = [(0.0, 1.0)] * n1 + [(0.0, None)] * n1 + [(None, None)]
-    from scipy.optimize import linprog  # here, as in tau_lp
-    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq,
-                  bounds=bounds, method='highs')
-    if res.status != 0:
-        raise SubproblemError('capped tau LP (HiGHS) failed: ' + str(res.message))
-    return _repair_energy(prob, np.clip(res.x[:n1], 0.0, 1.0))
+    x = _solve_lp('capped tau LP', cost, a_ub, b_ub, a_eq, b_eq, bounds)
+    return _repair_energy(prob, np.clip(x[:n1], 0.0, 1.0))
 
 
 def tau_exact(prob: TauProblem) -> np.ndarray:
