@@ -11,9 +11,11 @@ default (test/c_build.py).  Without a built library they skip; under CI=true the
 must be built.
 """
 
+import collections
 import ctypes
 import os
 import re
+import threading
 
 import c_build
 import cvxpy as cp
@@ -86,13 +88,14 @@ def test_the_c_enums_and_the_python_enums_agree():
 
 
 @needs_library
-def test_one_workspace_per_size_and_thread(monkeypatch):
-    """Three solves of one size create one workspace; another size a second one.
+def test_workspaces_are_made_once_per_size_and_lent_to_one_solve(monkeypatch):
+    """Solves of one size share one workspace, on any thread; another size makes another.
 
-    Of the sizes, only the WORKSPACES_PER_THREAD used last are kept.
+    Two solves at once each hold their own; of the sizes, only the WORKSPACE_SIZES used
+    last keep their idle workspaces.
     """
     lib = slot_ipm.library()
-    monkeypatch.setattr(lib, '_local', type(lib._local)())     # this test's own cache
+    monkeypatch.setattr(lib, '_idle', collections.OrderedDict())     # this test's own
     created = []
     real = lib.create
 
@@ -106,14 +109,25 @@ def test_one_workspace_per_size_and_thread(monkeypatch):
         assert info['status'] in slot_ipm.CONVERGED
         np.testing.assert_allclose(x[:, 2], np.cumsum(x[:, 0]), atol=1e-9)
         assert len(created) == (1 if solve < 3 else 2)
+    # the planner's pool threads are new in every pass: they reuse the idle workspace
+    other = threading.Thread(target=slot_ipm.solve, args=(_state_projection(7),))
+    other.start()
+    other.join()
+    assert len(created) == 2
+    # two solves at once never share one
+    dims = slot_ipm.Dims(9, 3, 1, 0, 0, 0, 1)
+    with lib.workspace(dims) as first, lib.workspace(dims) as second:
+        assert first != second and len(created) == 4
+    with lib.workspace(dims) as again:
+        assert again in (first, second) and len(created) == 4
     # a mission's replans shorten the horizon: only the sizes used last are kept
-    monkeypatch.setattr(slot_ipm, 'WORKSPACES_PER_THREAD', 2)
+    monkeypatch.setattr(slot_ipm, 'WORKSPACE_SIZES', 2)
     for n1 in (10, 11, 12):
         prob = slot_ipm.SlotQcqp.empty(n1, 3, 1)     # min |x|^2, nothing active
         prob.P[:] = np.eye(3)
         prob.has_eq = False
         assert np.array_equal(slot_ipm.solve(prob)[0], np.zeros((n1, 3)))
-    assert list(lib._local.spaces) == [(11, 3, 1, 0, 0, 0, 1), (12, 3, 1, 0, 0, 0, 1)]
+    assert list(lib._idle) == [(11, 3, 1, 0, 0, 0, 1), (12, 3, 1, 0, 0, 0, 1)]
 
 
 @needs_library

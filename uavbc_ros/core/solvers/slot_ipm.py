@@ -27,7 +27,8 @@ blocks only (docs/model.md D11), and ``slot_shape`` is the shape of x by slot th
 The C API is ``slot_ipm.h`` (dims, settings, a workspace laid out once per size,
 ``slot_qcqp_solve``, a status enum and an info struct); :class:`Dims`, :class:`Problem`,
 :class:`Solution`, :class:`Settings` and :class:`Info` mirror its structures, and
-:class:`Library` keeps one workspace per program size and thread.  The library is built
+:class:`Library` keeps the workspaces, made once per program size and lent to one solve
+at a time.  The library is built
 with the package (setup.py); when it is missing, :func:`available` is False and the steps
 use Clarabel (:mod:`.conic`) instead.
 """
@@ -35,6 +36,7 @@ use Clarabel (:mod:`.conic`) instead.
 from __future__ import annotations
 
 import collections
+import contextlib
 import ctypes
 import dataclasses
 import enum
@@ -54,8 +56,11 @@ TOL_GAP = 1e-8
 #: iterations than the cold start on the default plan; 1e-3 and above more often fail to
 #: converge (then retried cold).
 WARM_MU = 1e-4
-#: Workspaces kept per thread: the trajectory and joint steps of the sizes used last.
-WORKSPACES_PER_THREAD = 8
+#: Program sizes whose idle workspaces are kept: the trajectory and joint steps of the
+#: sizes used last (replans shorten the horizon, so sizes keep changing over a mission).
+WORKSPACE_SIZES = 8
+#: Idle workspaces kept per size: one per planner thread that may solve at once.
+IDLE_PER_SIZE = 4
 
 
 class Status(enum.StrEnum):
@@ -132,10 +137,8 @@ _STRUCTS = (Dims, Problem, Solution, Settings, Info)
 class Library:
     """The functions of one build of ``_slot_ipm`` (ctypes), and its workspaces.
 
-    Workspaces (slot_ipm.h) are made once per program size and thread and kept for the
-    :data:`WORKSPACES_PER_THREAD` sizes used last (replans shorten the horizon, so sizes
-    keep changing over a mission): per thread, an ordered dict from the Dims tuple to
-    (buffer, workspace pointer).
+    Workspaces (slot_ipm.h) are made once per program size and lent to one solve at a
+    time (:meth:`workspace`).
     """
 
     def __init__(self, path: str | Path):
@@ -181,18 +184,24 @@ class Library:
         names.restype = ctypes.c_char_p
         #: the scenario parameters plan_candidate reads, in its order (_plan_candidate.c)
         self.candidate_parameters = tuple(names().decode().split(','))
-        self._local = threading.local()
+        #: idle workspaces: Dims tuple -> [(buffer, workspace pointer)], least recent first
+        self._idle: collections.OrderedDict = collections.OrderedDict()
+        self._idle_lock = threading.Lock()
 
-    def workspace(self, dims: Dims) -> int:
-        """Return the workspace for ``dims`` in this thread (made on first use)."""
+    @contextlib.contextmanager
+    def workspace(self, dims: Dims):
+        """Lend a workspace for ``dims`` for one solve (made when none of that size is idle).
+
+        Idle workspaces are kept per size for the :data:`WORKSPACE_SIZES` sizes used last,
+        at most :data:`IDLE_PER_SIZE` of each; a thread takes one for the time of a solve.
+        Not per thread: the planner's pool threads live for one portfolio pass, and their
+        workspaces would be made again (fresh pages, cold caches) in every pass.
+        """
         key = (dims.n1, dims.k, dims.m, dims.neq, dims.has_speed, dims.ix, dims.iy)
-        spaces = getattr(self._local, 'spaces', None)
-        if spaces is None:
-            spaces = self._local.spaces = collections.OrderedDict()
-        entry = spaces.get(key)
-        if entry is not None:
-            spaces.move_to_end(key)
-        else:
+        with self._idle_lock:
+            idle = self._idle.get(key)
+            entry = idle.pop() if idle else None
+        if entry is None:
             size = self.memsize(ctypes.byref(dims))
             if size == 0:
                 raise SlotSolveError('slot IPM: bad sizes {}'.format(key))
@@ -200,10 +209,17 @@ class Library:
             ws = self.create(ctypes.byref(dims), buf.ctypes.data, size)
             if not ws:
                 raise SlotSolveError('slot IPM: no workspace for sizes {}'.format(key))
-            entry = spaces[key] = (buf, ws)
-            while len(spaces) > WORKSPACES_PER_THREAD:
-                spaces.popitem(last=False)
-        return entry[1]
+            entry = (buf, ws)
+        try:
+            yield entry[1]
+        finally:
+            with self._idle_lock:
+                idle = self._idle.setdefault(key, [])
+                self._idle.move_to_end(key)
+                if len(idle) < IDLE_PER_SIZE:
+                    idle.append(entry)
+                while len(self._idle) > WORKSPACE_SIZES:
+                    self._idle.popitem(last=False)
 
 
 def library_path() -> Path | None:
@@ -344,7 +360,6 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
     m = prob.qb.shape[1]
     step2 = float(prob.step2)
     dims = Dims(n1, k, m, prob.neq, int(step2 >= 0.0), 0, 1)
-    ws = lib.workspace(dims)
     x = np.array(prob.x0, dtype=np.float64, order='C')
     ncon = n1 * m + (n1 - 1 if step2 >= 0.0 and n1 > 1 else 0)
     lam_in = lam_out = None
@@ -365,8 +380,9 @@ def solve(prob: SlotQcqp, max_iterations: int | None = None, verbose: bool = Fal
                    lam_out.ctypes.data if lam_out is not None else None)
     settings = Settings(int(max_iterations), TOL_FEAS, TOL_GAP, WARM_MU, int(verbose))
     info = Info()
-    lib.solve(ctypes.byref(problem), ctypes.byref(sol), ctypes.byref(settings), ws,
-              ctypes.byref(info))
+    with lib.workspace(dims) as ws:
+        lib.solve(ctypes.byref(problem), ctypes.byref(sol), ctypes.byref(settings), ws,
+                  ctypes.byref(info))
     status = _STATUS_ORDER[info.status]
     start = _START_ORDER[info.start]
     if warm is not None:
