@@ -10,7 +10,9 @@ the executor is shut down; only after :meth:`SpinThread.stop` may the nodes be d
 :class:`InProcessRos` does all of it in :meth:`InProcessRos.close`.
 """
 
+import re
 import threading
+import time
 
 import rclpy
 from rclpy.executors import MultiThreadedExecutor
@@ -19,6 +21,26 @@ from rclpy.parameter import Parameter
 from uavbc_ros.nodes.node_main import stop_executor
 
 SPIN_TURN_S = 0.05
+
+
+def namespace_of(request, limit: int | None = None) -> str:
+    """Return a ROS namespace of the test's own (nothing latched by another reaches it).
+
+    ``limit``: at most that many characters of the test's name.
+    """
+    return '/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower())[:limit]
+
+
+def wait_for(predicate, timeout_s: float = 60.0, every=None) -> bool:
+    """Poll ``predicate`` until it holds or ``timeout_s`` passes; ``every()`` on each turn."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        if every is not None:
+            every()
+        time.sleep(0.02)
+    return bool(predicate())
 
 
 class SpinThread:

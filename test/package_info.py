@@ -1,10 +1,15 @@
-"""Facts about the package read from its source files, without running setup.py.
+"""Facts about the package read from its source files.
 
-Importing ``setup.py`` would run ``setup()``; the tests parse it instead.
+Importing ``setup.py`` would run ``setup()``; the tests parse it instead, or run it in a
+child process with ``setup()`` replaced by a recorder (:func:`recorded_setup_kwargs`).
 """
 
 import ast
+import functools
+import json
 from pathlib import Path
+import subprocess
+import sys
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 PACKAGE_NAME = 'uavbc_ros'
@@ -36,3 +41,23 @@ def setup_call_keywords() -> dict:
         if isinstance(node, ast.Call) and getattr(node.func, 'id', None) == 'setup':
             return {kw.arg: kw.value for kw in node.keywords}
     raise LookupError('setup.py has no setup(...) call')
+
+
+@functools.lru_cache(maxsize=None)
+def recorded_setup_kwargs() -> dict:
+    """Return the keyword arguments ``setup.py`` passes to ``setup()`` (JSON values).
+
+    Run in a child process with ``setuptools.setup`` replaced by a recorder; once per test
+    session.
+    """
+    code = (
+        'import json, setuptools, sys\n'
+        'captured = {}\n'
+        'setuptools.setup = lambda **kw: captured.update(kw)\n'
+        'sys.argv = ["setup.py"]\n'
+        'exec(compile(open("setup.py").read(), "setup.py", "exec"), {"__name__": "__main__"})\n'
+        'print(json.dumps(captured, default=str))\n')
+    proc = subprocess.run([sys.executable, '-c', code], cwd=REPO_ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout.strip().splitlines()[-1])

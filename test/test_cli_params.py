@@ -26,7 +26,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
-from inprocess_ros import InProcessRos
+from inprocess_ros import InProcessRos, namespace_of, wait_for
 import pytest
 from rcl_interfaces.msg import Log, Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -194,18 +194,9 @@ _Ros = InProcessRos
 
 @pytest.fixture
 def ros(request):
-    env = _Ros('/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower())[:60])
+    env = _Ros(namespace_of(request, 60))
     yield env
     env.close()
-
-
-def _wait_for(predicate, timeout_s=60.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return bool(predicate())
 
 
 def test_wrong_type_through_the_set_parameters_service_keeps_the_value(ros):
@@ -252,19 +243,19 @@ def test_replan_after_the_mission_end_says_why(ros):
                                       Parameter('mission.start_time_s',
                                                 value=time.time() - 100.0),
                                       Parameter('resume.wait_s', value=0.1)]))
-    assert _wait_for(lambda: planner.diagnostic_values()['plan_id'] == 0), 'no plan'
+    assert wait_for(lambda: planner.diagnostic_values()['plan_id'] == 0), 'no plan'
     assert planner.diagnostic_values()['mission_state'] == 'ended'
     result = planner.set_parameters([Parameter('radio.source_power_w', value=6.0)])[0]
     assert result.successful, result.reason
-    assert _wait_for(lambda: planner.diagnostic_values()['last_refused_replan'])
+    assert wait_for(lambda: planner.diagnostic_values()['last_refused_replan'])
     refusal = planner.diagnostic_values()['last_refused_replan']
     assert refusal.startswith('no replan: the mission has (almost) ended'), refusal
     assert refusal.endswith('(requested by parameter change: radio.source_power_w); keeping '
                             'plan 0'), refusal
     assert planner.diagnostic_values()['plan_id'] == 0
     name = planner.get_fully_qualified_name().lstrip('/').replace('/', '.')
-    assert _wait_for(lambda: any(m.name == name and m.msg == refusal and m.level == Log.WARN
-                                 for m in logs), 30.0), [m.msg for m in logs]
+    assert wait_for(lambda: any(m.name == name and m.msg == refusal and m.level == Log.WARN
+                                for m in logs), 30.0), [m.msg for m in logs]
 
 
 # --- /clock and the recorder ----------------------------------------------------------------
@@ -339,14 +330,14 @@ def test_documented_pose_example_is_accepted_and_an_unstamped_pose_is_stale(ros)
     assert values['header'] == {'stamp': 'now', 'frame_id': 'map'}
     controller = ros.add(BackscatterController(context=ros.context, namespace=ros.namespace))
     pub = ros.probe.create_publisher(PoseStamped, 'pose', sensor_qos())
-    assert _wait_for(lambda: pub.get_subscription_count() > 0, 30.0)
+    assert wait_for(lambda: pub.get_subscription_count() > 0, 30.0)
     position = values['pose']['position']
     xyz = (position['x'], position['y'], position['z'])
     # without a stamp (what the example gave before): rejected as stale
     pub.publish(cv.pose_to_msg(xyz, 0.0, frame_id=values['header']['frame_id']))
-    assert _wait_for(lambda: controller.pose_rejections == 1, 30.0)
+    assert wait_for(lambda: controller.pose_rejections == 1, 30.0)
     assert controller.last_pose_rejection.startswith('stale'), controller.last_pose_rejection
     # ros2 topic pub fills `stamp: now` with its clock's time when it publishes
     pub.publish(cv.pose_to_msg(xyz, time.time(), frame_id=values['header']['frame_id']))
-    assert _wait_for(lambda: controller._pose_input.gate.last_stamp_s is not None, 30.0)
+    assert wait_for(lambda: controller._pose_input.gate.last_stamp_s is not None, 30.0)
     assert controller.pose_rejections == 1

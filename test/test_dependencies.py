@@ -7,13 +7,11 @@ requirements-test.txt, never the runtime.
 """
 
 import ast
-import json
 import re
-import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 
-from package_info import PACKAGE_NAME, REPO_ROOT
+from package_info import PACKAGE_NAME, recorded_setup_kwargs, REPO_ROOT
 import pytest
 
 #: import name -> distribution name, where they differ.
@@ -48,19 +46,8 @@ def _requirements(filename: str) -> list:
 
 @pytest.fixture(scope='module')
 def setup_kwargs():
-    """install_requires, extras_require and tests_require of setup.py (run in a child)."""
-    code = (
-        'import json, setuptools, sys\n'
-        'captured = {}\n'
-        'setuptools.setup = lambda **kw: captured.update(kw)\n'
-        'sys.argv = ["setup.py"]\n'
-        'exec(compile(open("setup.py").read(), "setup.py", "exec"), {"__name__": "__main__"})\n'
-        'print(json.dumps({k: captured.get(k) for k in ("install_requires", '
-        '"extras_require", "tests_require")}))\n')
-    proc = subprocess.run([sys.executable, '-c', code], cwd=REPO_ROOT, capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    """install_requires, extras_require and tests_require of setup.py (package_info)."""
+    return recorded_setup_kwargs()
 
 
 def _third_party_imports() -> dict:

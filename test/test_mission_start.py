@@ -6,12 +6,11 @@ calls ``start`` and checks the published plan against the true constraints of th
 that starts at the vehicle's position (``evaluate_plan``, P1/P2 constraints).
 """
 
-import re
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
-from inprocess_ros import InProcessRos
+from inprocess_ros import InProcessRos, namespace_of, wait_for
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -49,20 +48,9 @@ class Ros(InProcessRos):
                                        self.got['diagnostics'].append, diagnostics_qos())
 
 
-def wait_for(predicate, timeout_s=60.0, every=None):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        if every is not None:
-            every()
-        time.sleep(0.05)
-    return bool(predicate())
-
-
 @pytest.fixture
 def ros(request):
-    env = Ros('/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower()))
+    env = Ros(namespace_of(request))
     yield env
     env.close()
 

@@ -7,7 +7,6 @@ plus the rule that ``uavbc --help`` lists only subcommands that exist (no stubs)
 import ast
 import configparser
 import importlib
-import json
 import os
 from pathlib import Path
 import re
@@ -15,7 +14,7 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 
-from package_info import node_entry_points, PACKAGE_NAME, REPO_ROOT
+from package_info import node_entry_points, PACKAGE_NAME, recorded_setup_kwargs, REPO_ROOT
 import pytest
 from uavbc_ros import cli
 
@@ -36,26 +35,10 @@ def _depends(*tags: str) -> set:
     return {e.text.strip() for tag in tags for e in root.findall(tag)}
 
 
-def _setup_kwargs() -> dict:
-    """Run setup.py with setuptools.setup replaced by a recorder (in a subprocess)."""
-    code = (
-        'import json, setuptools, sys\n'
-        'captured = {}\n'
-        'setuptools.setup = lambda **kw: captured.update(kw)\n'
-        'sys.argv = ["setup.py"]\n'
-        'exec(compile(open("setup.py").read(), "setup.py", "exec"), {"__name__": "__main__"})\n'
-        'print(json.dumps({k: captured[k] for k in ("name", "version", "data_files", '
-        '"entry_points", "packages")}))\n')
-    proc = subprocess.run([sys.executable, '-c', code], cwd=REPO_ROOT, capture_output=True,
-                          text=True, timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    return json.loads(proc.stdout.strip().splitlines()[-1])
-
-
 @pytest.fixture(scope='module')
 def setup_kwargs():
     """Keyword arguments setup.py passes to setuptools.setup()."""
-    return _setup_kwargs()
+    return recorded_setup_kwargs()
 
 
 def _console_scripts(setup_kwargs) -> dict:

@@ -6,12 +6,11 @@ Wall-clock ROS time (no sim time): the scenario is long enough (60 s) for the te
 """
 
 import math
-import re
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from inprocess_ros import InProcessRos
+from inprocess_ros import InProcessRos, namespace_of, wait_for
 from nav_msgs.msg import Path
 import numpy as np
 import pytest
@@ -46,19 +45,10 @@ class Ros(InProcessRos):
                                        self.received['diagnostics'].append, diagnostics_qos())
 
 
-def wait_for(predicate, timeout_s=60.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return bool(predicate())
-
-
 @pytest.fixture
 def ros(request):
     # One namespace per test: nothing latched by another test can reach this one.
-    env = Ros('/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower()))
+    env = Ros(namespace_of(request))
     yield env
     env.close()
 
@@ -260,7 +250,7 @@ def test_a_destroyed_planner_leaves_the_ros_graph(request):
     node's handle: the planner stayed discoverable in the process, and a later
     ``uavbc mission`` refused the domain ("uavbc node(s) planner already running").
     """
-    namespace = '/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower())
+    namespace = namespace_of(request)
     watcher = Ros('/graph_watcher')
     try:
         def planner_seen():

@@ -6,10 +6,8 @@ on and no ``/clock`` solves a replan only within a step, so a goal stays queued 
 cancelled or preempted, whatever the machine's load.
 """
 
-import re
-import time
 
-from inprocess_ros import InProcessRos
+from inprocess_ros import InProcessRos, namespace_of, wait_for
 import pytest
 
 
@@ -48,15 +46,6 @@ class Env(InProcessRos):
         return handle
 
 
-def wait_for(predicate, timeout_s=60.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if predicate():
-            return True
-        time.sleep(0.02)
-    return bool(predicate())
-
-
 def result_of(handle):
     future = handle.get_result_async()
     assert wait_for(future.done, 120.0), 'no result'
@@ -66,7 +55,7 @@ def result_of(handle):
 @pytest.fixture
 def make_env(request):
     envs = []
-    namespace = '/' + re.sub('[^a-z0-9_]', '_', request.node.name.lower())
+    namespace = namespace_of(request)
 
     def make(**overrides):
         env = Env(namespace, scenario__duration_s=60.0, resume__wait_s=0.2, **overrides)

@@ -39,7 +39,7 @@ from ..errors import SubproblemError
 from ..evaluate import evaluate_plan
 from ..model import straight_line
 from ..planning.planner import Planner, SolverOptions
-from ..planning.result import PlanResult, PlanStatus, SCHEMA_VERSION
+from ..planning.result import Evaluated, PlanResult, PlanStatus, SCHEMA_VERSION
 from ..planning.trajectory_step import caching_implied
 
 #: Step multipliers of the line search (halvings) and of its extrapolation.
@@ -55,7 +55,7 @@ REPAIR_ROUNDS = 5
 
 
 @dataclasses.dataclass
-class FleetResult:
+class FleetResult(Evaluated):
     """A fleet plan: one :class:`..result.PlanResult` per UB and the fleet's verdicts.
 
     ``plans[k].evaluation`` holds UB k's own constraints (no demand); ``evaluation`` the
@@ -74,21 +74,6 @@ class FleetResult:
     message: str = ''
     timings_s: dict[str, float] = dataclasses.field(default_factory=dict)
     benchmarks: dict[str, dict] = dataclasses.field(default_factory=dict)
-
-    @property
-    def feasible(self) -> bool:
-        """Every per-UB and fleet constraint holds."""
-        return self.evaluation.feasible
-
-    @property
-    def objective_bits(self) -> float:
-        """sum_k D_k, the bits the fleet delivers."""
-        return self.evaluation.objective_bits
-
-    @property
-    def served_bits(self) -> float:
-        """Delivered plus the cached parts."""
-        return self.evaluation.served_bits
 
     def to_json_dict(self) -> dict:
         """JSON of ``uavbc plan --out`` for K >= 2: the fleet fields and ``ubs`` per UB."""

@@ -43,8 +43,29 @@ class PlanStatus(str, enum.Enum):
     SOLVER_ERROR = 'solver_error'
 
 
+class Evaluated:
+    """The verdict of a plan (one UB or a fleet), read from its ``evaluation``."""
+
+    evaluation: typing.Any
+
+    @property
+    def feasible(self) -> bool:
+        """Every true constraint holds (P1/P2; for a fleet also time sharing, separation)."""
+        return self.evaluation.feasible
+
+    @property
+    def objective_bits(self) -> float:
+        """Bits delivered over the backscatter link (P1:a; for a fleet the sum over UBs)."""
+        return self.evaluation.objective_bits
+
+    @property
+    def served_bits(self) -> float:
+        """Objective plus the cached part: the paper's 'total throughput' (docs/model.md D2)."""
+        return self.evaluation.served_bits
+
+
 @dataclasses.dataclass
-class PlanResult:
+class PlanResult(Evaluated):
     """Plan (q, tau, eta) with its objective, history and true-constraint verdicts.
 
     Shapes: ``q_xy_m`` (N + 1, 2), ``tau`` and ``eta`` (N + 1,).  ``history_bits[j]`` is the
@@ -69,21 +90,6 @@ class PlanResult:
     timings_s: dict[str, float] = dataclasses.field(default_factory=dict)
     first_slot: int = 0
     scenario: 'Scenario | None' = dataclasses.field(default=None, repr=False, compare=False)
-
-    @property
-    def feasible(self) -> bool:
-        """Every true constraint of P1/P2 holds."""
-        return self.evaluation.feasible
-
-    @property
-    def objective_bits(self) -> float:
-        """Bits delivered over the backscatter link (P1:a)."""
-        return self.evaluation.objective_bits
-
-    @property
-    def served_bits(self) -> float:
-        """Objective plus sigma S: the paper's plotted 'total throughput' (docs/model.md D2)."""
-        return self.evaluation.served_bits
 
     def _planned(self) -> tuple['Scenario', np.ndarray, np.ndarray, np.ndarray]:
         """Scenario and the (q, tau, eta) it was planned for (slots first_slot..N)."""
