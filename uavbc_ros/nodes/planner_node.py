@@ -233,6 +233,17 @@ def constraint_text(check) -> str:
     return 'violated by {:.6g}{} ({})'.format(check.max_violation, unit, check.equation)
 
 
+def _respond(response: Trigger.Response, answer: tuple[bool, str] | None,
+             timeout_s: float) -> Trigger.Response:
+    """Fill a Trigger response with ``answer`` (success, text), or say it timed out."""
+    if answer is None:
+        response.success = False
+        response.message = 'no answer within {:g} s; see diagnostics'.format(timeout_s)
+    else:
+        response.success, response.message = answer
+    return response
+
+
 class PlannerNode(Node):
     """Mission planner node; see the module docstring for topics, services and behaviour."""
 
@@ -767,13 +778,7 @@ class PlannerNode(Node):
                                                       self._start_t0_s))
         ticket = self._request(START_REASON)
         timeout = float(cfg.solver.time_limit_s) + 30.0
-        answer = await self._answer_of(ticket, timeout)
-        if answer is None:
-            response.success = False
-            response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
-        else:
-            response.success, response.message = answer
-        return response
+        return _respond(response, await self._answer_of(ticket, timeout), timeout)
 
     def _mission_start(self) -> float:
         pinned = float(self.get_parameter('mission.start_time_s').value)
@@ -1052,12 +1057,7 @@ class PlannerNode(Node):
         finally:
             with self._lock:
                 self._service_busy = False
-        if answer is None:
-            response.success = False
-            response.message = 'no answer within {:g} s; see diagnostics'.format(timeout)
-        else:
-            response.success, response.message = answer
-        return response
+        return _respond(response, answer, timeout)
 
     # --- replan action (replan_action) ------------------------------------------------------
     def _create_replan_action(self):
