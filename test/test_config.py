@@ -439,6 +439,7 @@ def test_alias_bomb_set_option_is_refused_quickly():
     assert len(message) < 300
 
 
+@pytest.mark.slow
 def test_recursive_and_deep_yaml_rejected(tmp_path):
     """A value that contains itself and 5000 nested lists are one-line errors."""
     path = _write(tmp_path, 'scenario:\n  start_xy_m: ' + '[' * 5000 + ']' * 5000 + '\n')
@@ -447,6 +448,7 @@ def test_recursive_and_deep_yaml_rejected(tmp_path):
     _assert_one_line_error(err, str(path))
 
 
+@pytest.mark.slow
 def test_yaml_value_limit_counts_aliases(tmp_path):
     """Up to MAX_YAML_VALUES values with aliases expanded are read; one more is refused."""
     # one mapping + one key + one list of n items: n + 3 values

@@ -83,6 +83,7 @@ def test_markers_are_registered():
     assert re.search(r'^\s+ros: ', text, re.M) and re.search(r'^\s+slow: ', text, re.M)
 
 
+@pytest.mark.slow
 def test_modules_importing_ros_are_marked():
     """An import of ROS sits in a module marked ros, or in a test function marked ros."""
     ros_names = _ros_helpers()

@@ -137,6 +137,7 @@ def test_unreachable_end_point_is_infeasible():
     assert 'infeasible' in r.message and 'm/s' in r.message
 
 
+@pytest.mark.slow
 def test_literal_uplink_caching_binds_and_is_respected():
     """docs/model.md D1: literal gamma_u caps delivery at about sigma S; plan stays within."""
     cfg = cfg_with(**{'radio.uplink_noise_normalised': False, 'cache.demand_bits': 1e6,

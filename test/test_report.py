@@ -23,8 +23,10 @@ CLOSE = ('planned_bits', 'energy_mean_j', 'harvest_time_s', 'deviation_max_m',
          'deviation_mean_m', 'planned_backscatter_time_s')
 
 
-@pytest.mark.parametrize('with_positions, layout', [(True, 'legacy'), (False, 'legacy'),
-                                                    (True, 'current'), (False, 'current')])
+@pytest.mark.parametrize('with_positions, layout', [
+    (True, 'legacy'), (False, 'legacy'),
+    pytest.param(True, 'current', marks=pytest.mark.slow),    # draws the plots too
+    (False, 'current')])
 def test_report_numbers_on_independent_bag(tmp_path, capsys, with_positions, layout):
     """The same numbers from a bag of the legacy layout and one of the current types.
 
