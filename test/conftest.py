@@ -29,10 +29,24 @@ def pytest_addoption(parser):
 
 
 def _runs_slow(config) -> bool:
-    """Tell whether the slow tier is wanted: --run-slow, a -m naming it, or a node id."""
-    if config.getoption('--run-slow') or 'slow' in (config.getoption('markexpr') or ''):
-        return True
-    return any('::' in str(arg) for arg in config.args)
+    """Tell whether the whole slow tier is wanted: --run-slow, or a -m naming it."""
+    return bool(config.getoption('--run-slow')
+                or 'slow' in (config.getoption('markexpr') or ''))
+
+
+def _named(config) -> tuple[str, ...]:
+    """Node ids named on the command line, relative to the rootdir (``test/x.py::name``)."""
+    named = []
+    for arg in map(str, config.args):
+        if '::' not in arg:
+            continue
+        path, rest = arg.split('::', 1)
+        try:
+            path = Path(path).resolve().relative_to(config.rootpath).as_posix()
+        except ValueError:       # outside the rootdir: pytest names it as given
+            pass
+        named.append('{}::{}'.format(path, rest))
+    return tuple(named)
 
 
 def pytest_collection_modifyitems(config, items):
@@ -43,10 +57,16 @@ def pytest_collection_modifyitems(config, items):
     """
     if _runs_slow(config):
         return
-    slow = [item for item in items if item.get_closest_marker('slow') is not None]
+    named = _named(config)
+
+    def is_named(nodeid: str) -> bool:     # the test itself, a parameter or a class of it
+        return any(nodeid == n or nodeid.startswith((n + '[', n + '::')) for n in named)
+    slow = [item for item in items if item.get_closest_marker('slow') is not None
+            and not is_named(item.nodeid)]
     if slow:
         config.hook.pytest_deselected(items=slow)
-        items[:] = [item for item in items if item.get_closest_marker('slow') is None]
+        ids = {id(item) for item in slow}
+        items[:] = [item for item in items if id(item) not in ids]
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):
